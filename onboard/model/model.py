@@ -1,0 +1,146 @@
+"""``FPRModel``: the stable public surface of the robot model.
+
+Every method takes the state as arrays and returns arrays; inputs are
+validated (sizes, finiteness, quaternion norm) once per call. For the
+control loop, :meth:`FPRModel.evaluate` computes J, M, c and g together from
+one set of frames.
+
+Which algorithm backs which method:
+
+* ``inertia`` — composite-rigid-body algorithm (spatial vectors, 2.5.3);
+  ``inertia_rne`` — recursive Newton–Euler (2.5.2), for cross-checks.
+* ``bias`` (= Cν + g), ``coriolis_vector`` (= Cν) — recursive Newton–Euler.
+* ``coriolis`` (the matrix C) — Echeandia's algorithm (2.5.3).
+* ``gravity`` — static model (2.5.4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from onboard.model import dynamics_rne, dynamics_spatial, geometry, kinematics, statics
+from onboard.model.geometry import Frames
+from onboard.model.params import RobotParams
+from onboard.model.state import checked_q, checked_vector
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ModelTerms:
+    """J, M, c and g at one state (the control loop's per-step model)."""
+
+    J: Array  #: (3n, 6+n) Jacobian (2.20)
+    M: Array  #: (6+n, 6+n) inertia matrix
+    c: Array  #: (6+n,) bias C ν + g (2.25)
+    g: Array  #: (6+n,) gravity wrench (2.86)
+
+
+class FPRModel:
+    """Geometry, kinematics and dynamics of an FPR with ``params.n`` legs."""
+
+    def __init__(self, params: RobotParams) -> None:
+        self.params = params
+        self.n = params.n
+
+    # -- state handling -------------------------------------------------
+    def frames(self, q: ArrayLike) -> Frames:
+        """Validated leg frames at ``q`` (raises ``StateError`` on bad input)."""
+        return geometry.frames(self.params, checked_q(q, self.n))
+
+    def _nu(self, nu: ArrayLike, name: str = "nu") -> Array:
+        return checked_vector(nu, self.params.dof, name)
+
+    # -- geometry --------------------------------------------------------
+    def igm(self, q: ArrayLike) -> Array:
+        """Multirotor positions, shape (n, 3) (2.9)."""
+        qa = checked_q(q, self.n)
+        return geometry.igm(self.params, qa, geometry.frames(self.params, qa))
+
+    def leg_angles(self, p_p: ArrayLike, quat: ArrayLike, p_quads: ArrayLike) -> Array:
+        """Leg angles from world positions of the platform and multirotors (2.11)."""
+        return geometry.leg_angles_world(self.params, p_p, quat, p_quads)
+
+    def leg_angles_local(self, p_quads_in_platform: ArrayLike) -> Array:
+        """Leg angles from multirotor positions in F_p (4.18)."""
+        return geometry.leg_angles_local(self.params, p_quads_in_platform)
+
+    # -- kinematics ------------------------------------------------------
+    def jacobian(self, q: ArrayLike) -> Array:
+        """``J(q)`` with ``v = J ν`` (2.20)."""
+        return kinematics.jacobian(self.params, self.frames(q))
+
+    def jacobian_dot(self, q: ArrayLike, nu: ArrayLike) -> Array:
+        """``J̇(q, ν)`` (2.23)."""
+        return kinematics.jacobian_dot(self.params, self.frames(q), self._nu(nu))
+
+    def inverse_kinematics(self, q: ArrayLike, nu: ArrayLike) -> Array:
+        """Multirotor velocities ``v = J ν``, shape (3n,) (2.20)."""
+        return self.jacobian(q) @ self._nu(nu)
+
+    def forward_kinematics(self, q: ArrayLike, v: ArrayLike) -> Array:
+        """``ν = J⁺ v`` (2.21)."""
+        return kinematics.forward_kinematics(self.jacobian(q), checked_vector(v, 3 * self.n, "v"))
+
+    def forward_kinematics_accel(self, q: ArrayLike, nu: ArrayLike, v_dot: ArrayLike) -> Array:
+        """``ν̇ = J⁺(v̇ − J̇ν)`` (2.24)."""
+        fr, nua = self.frames(q), self._nu(nu)
+        J = kinematics.jacobian(self.params, fr)
+        Jd = kinematics.jacobian_dot(self.params, fr, nua)
+        return kinematics.forward_kinematics_accel(J, Jd, nua, checked_vector(v_dot, 3 * self.n, "v_dot"))
+
+    def actuation_wrench(self, q: ArrayLike, f: ArrayLike) -> Array:
+        """``τ = Jᵀ f`` (2.28) for thrusts ``f`` (3n, world frame)."""
+        return kinematics.actuation_wrench(self.jacobian(q), checked_vector(f, 3 * self.n, "f"))
+
+    # -- dynamics --------------------------------------------------------
+    def inertia(self, q: ArrayLike) -> Array:
+        """``M(q)`` by the composite-rigid-body algorithm."""
+        return dynamics_spatial.inertia_crba(self.params, self.frames(q))
+
+    def inertia_rne(self, q: ArrayLike) -> Array:
+        """``M(q)`` by recursive Newton–Euler (independent check)."""
+        return dynamics_rne.inertia_rne(self.params, self.frames(q))
+
+    def bias(self, q: ArrayLike, nu: ArrayLike) -> Array:
+        """``c(q, ν) = C(q, ν) ν + g(q)`` (2.25–2.26), by recursive Newton–Euler."""
+        return dynamics_rne.bias_rne(self.params, self.frames(q), self._nu(nu))
+
+    def coriolis_vector(self, q: ArrayLike, nu: ArrayLike) -> Array:
+        """``C(q, ν) ν`` by recursive Newton–Euler with g = 0."""
+        return dynamics_rne.bias_rne(self.params, self.frames(q), self._nu(nu), gravity=0.0)
+
+    def coriolis(self, q: ArrayLike, nu: ArrayLike) -> Array:
+        """Coriolis matrix ``C(q, ν)`` with ``Ṁ = C + Cᵀ`` (2.65, 2.84)."""
+        return dynamics_spatial.coriolis_matrix(self.params, self.frames(q), self._nu(nu))
+
+    def gravity(self, q: ArrayLike) -> Array:
+        """``g(q)`` by the static model (2.86–2.91)."""
+        return statics.gravity_static(self.params, self.frames(q))
+
+    def inverse_dynamics(self, q: ArrayLike, nu: ArrayLike, nu_dot: ArrayLike) -> Array:
+        """``τ = M ν̇ + c`` (2.25), by recursive Newton–Euler."""
+        return dynamics_rne.rne(
+            self.params, self.frames(q), self._nu(nu), self._nu(nu_dot, "nu_dot"), self.params.g
+        )
+
+    def forward_dynamics(self, q: ArrayLike, nu: ArrayLike, tau: ArrayLike) -> Array:
+        """``ν̇ = M⁻¹(τ − c)`` (2.25)."""
+        fr, nua = self.frames(q), self._nu(nu)
+        M = dynamics_spatial.inertia_crba(self.params, fr)
+        c = dynamics_rne.bias_rne(self.params, fr, nua)
+        return np.linalg.solve(M, checked_vector(tau, self.params.dof, "tau") - c)
+
+    def evaluate(self, q: ArrayLike, nu: ArrayLike) -> ModelTerms:
+        """J, M, c, g at one state, sharing one set of frames."""
+        fr, nua = self.frames(q), self._nu(nu)
+        p = self.params
+        return ModelTerms(
+            J=kinematics.jacobian(p, fr),
+            M=dynamics_spatial.inertia_crba(p, fr),
+            c=dynamics_rne.bias_rne(p, fr, nua),
+            g=statics.gravity_static(p, fr),
+        )

@@ -1,0 +1,288 @@
+"""Typed bus messages: one msgspec Struct per zenoh message.
+
+Each Struct is, at once, the wire codec (msgpack by default, JSON for logs
+and tools, see :mod:`onboard.bus.codec`), the validation of what arrives
+(types, fixed lengths, finite numbers, unit quaternions, schema version —
+a bad payload never becomes a message) and the JSON Schema written into
+MCAP channels (:func:`json_schema`).
+
+Conventions
+-----------
+- Every message carries ``v`` (schema version, :data:`SCHEMA_VERSION`) and
+  a tag field ``msg`` naming its type, so a payload of another type or
+  another version is refused on decode (then dropped and counted).
+- ``stamp_s`` is the *sender's* clock in seconds (monotonic or simulator
+  time). It is informative only: staleness is always judged on the
+  receiver's clock at arrival (unsynchronised Raspberry Pis).
+- ``seq`` counts up per sender and key; receivers drop duplicates and
+  out-of-order samples.
+- Frames are the thesis' z-up frames (never NED): velocities and attitudes
+  of :class:`AgentInfo` are expressed in the flat platform frame F_Fp
+  (thesis sec. 4.2.3). Quaternions are Hamilton, w first.
+- ``agent`` is the 0-based leg index ``i`` into the model arrays (thesis
+  index i+1); it is also the ``<i>`` of the keys (:mod:`onboard.bus.keys`).
+- Units are in the field names (``_rad``, ``_mps``, ``_n``, ``_v``, ``_s``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import msgspec
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "BusMessage",
+    "AgentInfo",
+    "AgentTelemetry",
+    "Teleop",
+    "Command",
+    "CommandAck",
+    "SimTruth",
+    "MESSAGE_TYPES",
+    "json_schema",
+    "AgentState",
+    "CommandAction",
+    "AckResult",
+    "CommMode",
+    "ControllerKind",
+]
+
+#: Version of every schema below. Bump it on any incompatible change;
+#: receivers refuse (drop and count) messages of another version.
+SCHEMA_VERSION = 1
+
+#: Largest accepted deviation of a quaternion's norm from 1.
+QUAT_TOL = 1e-3
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+Wrench = tuple[float, float, float, float, float, float]
+
+AgentState = Literal["link_down", "ready", "armed", "offboard", "landing", "disarmed"]
+CommandAction = Literal["arm", "offboard", "land", "disarm", "kill"]
+AckResult = Literal["accepted", "rejected", "failed"]
+CommMode = Literal["C", "NC"]
+ControllerKind = Literal["motion", "impedance"]
+
+
+def _finite(name: str, value: Any) -> None:
+    stack = [value]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, float):
+            if not math.isfinite(x):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+        elif isinstance(x, (tuple, list)):
+            stack.extend(x)
+        elif isinstance(x, dict):
+            stack.extend(x.values())
+
+
+def _unit(name: str, q: Quat) -> None:
+    n = math.sqrt(sum(c * c for c in q))
+    if abs(n - 1.0) > QUAT_TOL:
+        raise ValueError(f"{name} must be a unit quaternion (w first), norm is {n:.6g}")
+
+
+class BusMessage(
+    msgspec.Struct,
+    kw_only=True,
+    forbid_unknown_fields=True,
+    tag_field="msg",
+    tag=lambda name: f"fpr.{name}",
+):
+    """Common header of every bus message (version, sender stamp, sequence)."""
+
+    v: int = SCHEMA_VERSION
+    stamp_s: float = 0.0
+    seq: int = 0
+
+    def __post_init__(self) -> None:
+        if self.v != SCHEMA_VERSION:
+            raise ValueError(f"schema version {self.v} != {SCHEMA_VERSION}")
+        if self.seq < 0:
+            raise ValueError(f"seq must be >= 0, got {self.seq}")
+        for name in self.__struct_fields__:
+            _finite(name, getattr(self, name))
+        self._check()
+
+    def _check(self) -> None:
+        """Message-specific semantic checks (override)."""
+
+
+class AgentInfo(BusMessage):
+    """Information vector ζ_i shared at control rate, eq. (4.36).
+
+    ζ_i = [θ_i, ^{Fp}v_i, ^{Fp}q_i, f^d_{t,i}]: the C-controller (4.27) needs
+    θ_j and ^{Fp}v_j of every peer (eq. 4.31); the decentralized momentum
+    observer (4.35) also needs ^{Fp}q_j and f^d_{t,j} to build ^{Fp}f_j (4.37).
+    """
+
+    agent: int
+    theta_rad: float                     # leg angle θ_i (4.18)
+    v_fp_mps: Vec3                       # ^{Fp}v_i, quadrotor velocity in F_Fp (4.23)
+    q_fp: Quat = (1.0, 0.0, 0.0, 0.0)    # ^{Fp}q_i, quadrotor attitude in F_Fp (4.36)
+    thrust_n: float = 0.0                # f^d_{t,i}, last thrust magnitude commanded (4.30)
+    #: roll and pitch of the platform in F_Fp as computed by this agent (4.21);
+    #: identical on every agent in theory, so GCS and peers can cross-check.
+    platform_rp_rad: tuple[float, float] = (0.0, 0.0)
+    #: False while the marker/EKF estimate is stale: peers treat ζ_i as absent.
+    valid: bool = True
+
+    def _check(self) -> None:
+        if self.agent < 0:
+            raise ValueError(f"agent must be >= 0, got {self.agent}")
+        _unit("q_fp", self.q_fp)
+        if self.thrust_n < 0.0:
+            raise ValueError(f"thrust_n must be >= 0, got {self.thrust_n}")
+
+
+class AgentTelemetry(BusMessage):
+    """Estimator, controller and link state of one agent (GCS, MCAP logs)."""
+
+    agent: int
+    state: AgentState
+    # PX4 / MAVLink link
+    link_ok: bool = False
+    px4_mode: str = ""                   # e.g. "OFFBOARD", "POSCTL", "" if unknown
+    armed: bool = False
+    battery_v: float = 0.0
+    battery_remaining: float = -1.0      # 0..1, -1 unknown
+    mc_bat_scale_en: int = -1            # PX4 param, -1 unknown (1 = double compensation!)
+    link_rx_dropped: int = 0             # MAVLink messages dropped (wrong sysid, garbage)
+    # estimation
+    f_max_n: float = 0.0                 # battery-dependent max thrust estimate (C.1-C.6)
+    detection_rate_hz: float = 0.0       # ArUco detections per second
+    marker_age_s: float = -1.0           # since last accepted detection, -1 never
+    ekf_stale: bool = True
+    # control
+    comm_mode: CommMode = "NC"
+    controller: ControllerKind = "motion"
+    peers_fresh: list[int] = []
+    holding: bool = False                # holding last safe reference (failsafe)
+    teleop_fresh: bool = False
+    thrust_norm: float = 0.0             # last normalised thrust sent to PX4 (0..1)
+    # loop statistics (receiver-independent: the agent's own clock)
+    loop_rate_hz: float = 0.0
+    loop_period_mean_s: float = 0.0
+    loop_jitter_p99_s: float = 0.0
+    loop_overruns: int = 0
+    bus_rx_dropped: int = 0              # zenoh payloads dropped (malformed, stale, dup)
+    alerts: list[str] = []
+
+    def _check(self) -> None:
+        if self.agent < 0:
+            raise ValueError(f"agent must be >= 0, got {self.agent}")
+
+
+class Teleop(BusMessage):
+    """Operator reference: χ^d, χ̇^d (eq. 4.25), desired interaction wrench.
+
+    χ = [^{Fp}v_p, ^{Fp}ψ̇_p, ^{Fp}ϑ_p, ^{Fp}φ_p, θ_l] (4.25), stored as named
+    fields; :meth:`chi` and :meth:`chi_dot` give the vectors in that order.
+    """
+
+    v_p_mps: Vec3 = (0.0, 0.0, 0.0)              # ^{Fp}v_p^d
+    yaw_rate_rps: float = 0.0                    # ^{Fp}ψ̇_p^d
+    pitch_rad: float = 0.0                       # ^{Fp}ϑ_p^d
+    roll_rad: float = 0.0                        # ^{Fp}φ_p^d
+    theta_rad: list[float] = []                  # θ_l^d, one per leg (n)
+    # χ̇^d, from the operator-side low-pass filter (sec. 4.3.1)
+    a_p_mps2: Vec3 = (0.0, 0.0, 0.0)             # ^{Fp}v̇_p^d
+    yaw_acc_rps2: float = 0.0                    # ^{Fp}ψ̈_p^d
+    pitch_rate_rps: float = 0.0
+    roll_rate_rps: float = 0.0
+    theta_rate_rps: list[float] = []             # θ̇_l^d (n)
+    #: desired interaction wrench on the platform τ_e^d = [f (F_Fp), m (F_p)] (3.26)
+    wrench_d: Wrench = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    controller: ControllerKind = "motion"
+    #: "auto": C when every peer's ζ is fresh, else NC; or force one.
+    comm_mode: Literal["auto", "C", "NC"] = "auto"
+
+    def _check(self) -> None:
+        if self.theta_rate_rps and len(self.theta_rate_rps) != len(self.theta_rad):
+            raise ValueError(
+                f"theta_rate_rps has {len(self.theta_rate_rps)} entries, theta_rad {len(self.theta_rad)}"
+            )
+
+    def chi(self) -> list[float]:
+        """χ^d in the order of eq. (4.25)."""
+        return [*self.v_p_mps, self.yaw_rate_rps, self.pitch_rad, self.roll_rad, *self.theta_rad]
+
+    def chi_dot(self) -> list[float]:
+        """χ̇^d in the order of eq. (4.25)."""
+        rates = self.theta_rate_rps or [0.0] * len(self.theta_rad)
+        return [*self.a_p_mps2, self.yaw_acc_rps2, self.pitch_rate_rps, self.roll_rate_rps, *rates]
+
+
+class Command(BusMessage):
+    """Ground-station command; every addressed agent answers a CommandAck."""
+
+    id: int                                       # unique per GCS session, echoed in the ack
+    action: CommandAction
+    targets: list[int] = []                       # agent indices; empty = every agent
+
+    def _check(self) -> None:
+        if any(t < 0 for t in self.targets):
+            raise ValueError(f"targets must be >= 0, got {self.targets}")
+
+    def addresses(self, agent: int) -> bool:
+        return not self.targets or agent in self.targets
+
+
+class CommandAck(BusMessage):
+    """Answer of one agent to a :class:`Command` (same ``id``)."""
+
+    id: int
+    agent: int
+    action: CommandAction
+    result: AckResult
+    state: AgentState                             # agent state after handling
+    reason: str = ""
+
+
+class SimTruth(BusMessage):
+    """Simulator ground truth on fpr/<robot>/sim/** (never read by agents).
+
+    ``q`` and ``nu`` follow the model: q = [p_p, q_p (w first), θ] and
+    ν = [v_p (world), ω_p (platform body), θ̇], z-up world frame.
+    """
+
+    t_s: float                                    # simulation time
+    q: list[float]                                # 7 + n
+    nu: list[float]                               # 6 + n
+    quad_pos_m: list[Vec3] = []                   # quadrotor CoM positions, world
+    quad_quat: list[Quat] = []                    # quadrotor attitudes, world, w first
+    thrust_n: list[float] = []                    # actual rotor thrust magnitudes
+    external_wrench: Wrench = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # applied on the platform, world
+    extra: dict[str, float] = {}
+
+    def _check(self) -> None:
+        if len(self.q) < 10 or len(self.nu) != len(self.q) - 1:
+            raise ValueError(f"q/nu lengths {len(self.q)}/{len(self.nu)} are not 7+n/6+n")
+        _unit("q[3:7]", tuple(self.q[3:7]))  # type: ignore[arg-type]
+
+
+MESSAGE_TYPES: tuple[type[BusMessage], ...] = (
+    AgentInfo,
+    AgentTelemetry,
+    Teleop,
+    Command,
+    CommandAck,
+    SimTruth,
+)
+
+
+def json_schema(typ: type[BusMessage]) -> dict[str, Any]:
+    """JSON Schema (draft 2020-12) of one message type, self-contained (for MCAP)."""
+    (schema,), components = msgspec.json.schema_components([typ], ref_template="#/$defs/{name}")
+    out = dict(components[typ.__name__])
+    others = {k: v for k, v in components.items() if k != typ.__name__}
+    if others:
+        out["$defs"] = others
+    out["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    out["$id"] = f"fpr.{typ.__name__}.v{SCHEMA_VERSION}"
+    del schema
+    return out

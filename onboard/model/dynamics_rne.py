@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 from onboard.model.geometry import Frames
 from onboard.model.params import RobotParams
+from onboard.model.vec import cross, matvec, tmatvec
 
 Array = NDArray[np.float64]
 
@@ -36,45 +37,66 @@ def rne(params: RobotParams, fr: Frames, nu: Array, nu_dot: Array, gravity: floa
 
     # Platform's own Newton–Euler terms (2.31) in F_p.
     ms_p, I_p = params.ms_p, params.I_p
-    f_p = params.m_p * pa + np.cross(wd, ms_p) + np.cross(w, np.cross(w, ms_p))[None, :]
-    m_p = wd @ I_p.T + np.cross(ms_p[None, :], pa) + np.cross(w, I_p @ w)[None, :]
+    f_p = params.m_p * pa + cross(wd, ms_p) + cross(w, cross(w, ms_p))
+    m_p = wd @ I_p.T + cross(ms_p, pa) + cross(w, I_p @ w)
 
     # Forward recursion to the legs (2.33–2.34), in each F_li.
     r_pa = fr.r_pa  # (n,3)
-    w_lp = np.einsum("kji,j->ki", R_l, w)  # ˡⁱω_p = ᵖR_liᵀ ᵖω_p, (n,3)
+    w_lp = w @ R_l  # ˡⁱω_p = ᵖR_liᵀ ᵖω_p, (n,3)
     w_l = w_lp.copy()
     w_l[:, 2] += td  # + θ̇ δ
-    acc_at_a = (
-        pa[:, None, :]
-        + np.cross(wd[:, None, :], r_pa[None, :, :])
-        + np.cross(w, np.cross(w, r_pa))[None, :, :]
-    )  # ᵖa at A_i, (B,n,3)
-    a_l = np.einsum("kji,bkj->bki", R_l, acc_at_a)  # (B,n,3)
-    wd_l = np.einsum("kji,bj->bki", R_l, wd)
+    acc_at_a = pa[:, None, :] + cross(wd[:, None, :], r_pa) + cross(w, cross(w, r_pa))  # ᵖa at A_i, (B,n,3)
+    a_l = tmatvec(R_l, acc_at_a)  # (B,n,3)
+    wd_l = tmatvec(R_l, wd[:, None, :])
     wd_l[:, :, 2] += tdd
-    wd_l += (td[:, None] * np.cross(w_lp, np.array([0.0, 0.0, 1.0])))[None, :, :]
+    wd_l[:, :, 0] += td * w_lp[:, 1]  # + θ̇ (ˡⁱω_p × δ) = θ̇ [ω_y, -ω_x, 0]
+    wd_l[:, :, 1] -= td * w_lp[:, 0]
 
     # Leg Newton–Euler (2.40) with composite parameters.
     m, ms, I = params.m, params.ms, params.I
-    f_l = (
-        m[None, :, None] * a_l
-        + np.cross(wd_l, ms[None, :, :])
-        + np.cross(w_l, np.cross(w_l, ms))[None, :, :]
-    )
-    Iw = np.einsum("kij,kj->ki", I, w_l)
-    m_l = np.einsum("kij,bkj->bki", I, wd_l) + np.cross(ms[None, :, :], a_l) + np.cross(w_l, Iw)[None, :, :]
+    f_l = m[:, None] * a_l + cross(wd_l, ms) + cross(w_l, cross(w_l, ms))
+    m_l = matvec(I, wd_l) + cross(ms, a_l) + cross(w_l, matvec(I, w_l))
 
     # Backward recursion (2.43–2.45).
-    f_lp = np.einsum("kij,bkj->bki", R_l, f_l)  # ᵖf_p,i
-    m_lp = np.einsum("kij,bkj->bki", R_l, m_l)
+    f_lp = matvec(R_l, f_l)  # ᵖf_p,i
+    m_lp = matvec(R_l, m_l)
     f_p = f_p + f_lp.sum(axis=1)
-    m_p = m_p + (m_lp + np.cross(r_pa[None, :, :], f_lp)).sum(axis=1)
+    m_p = m_p + (m_lp + cross(r_pa, f_lp)).sum(axis=1)
 
     tau = np.empty_like(nd)
     tau[:, 0:3] = f_p @ R_p.T
     tau[:, 3:6] = m_p
     tau[:, 6:] = m_l[:, :, 2]  # δ_iᵀ ˡⁱm_p,i
     return tau if batch else tau[0]
+
+
+def _bias(params: RobotParams, fr: Frames, nu: Array, gravity: float) -> Array:
+    """:func:`rne` with ``ν̇ = 0``, the zero terms skipped (the control-loop path)."""
+    R_p, R_l = fr.R_p, fr.R_l
+    w = nu[3:6]
+    td = nu[6:]
+    pa = gravity * R_p[2]  # R_pᵀ [0, 0, g]
+    ms_p, I_p = params.ms_p, params.I_p
+    f_p = params.m_p * pa + cross(w, cross(w, ms_p))
+    m_p = cross(ms_p, pa) + cross(w, I_p @ w)
+    r_pa = fr.r_pa
+    w_lp = w @ R_l
+    w_l = w_lp.copy()
+    w_l[:, 2] += td
+    a_l = tmatvec(R_l, pa + cross(w, cross(w, r_pa)))
+    wd_l = np.zeros_like(w_lp)
+    wd_l[:, 0] = td * w_lp[:, 1]
+    wd_l[:, 1] = -td * w_lp[:, 0]
+    m, ms, I = params.m, params.ms, params.I
+    f_l = m[:, None] * a_l + cross(wd_l, ms) + cross(w_l, cross(w_l, ms))
+    m_l = matvec(I, wd_l) + cross(ms, a_l) + cross(w_l, matvec(I, w_l))
+    f_lp = matvec(R_l, f_l)
+    m_lp = matvec(R_l, m_l)
+    tau = np.empty(6 + params.n)
+    tau[0:3] = R_p @ (f_p + f_lp.sum(axis=0))
+    tau[3:6] = m_p + (m_lp + cross(r_pa, f_lp)).sum(axis=0)
+    tau[6:] = m_l[:, 2]
+    return tau
 
 
 def inertia_rne(params: RobotParams, fr: Frames) -> Array:
@@ -85,5 +107,4 @@ def inertia_rne(params: RobotParams, fr: Frames) -> Array:
 
 def bias_rne(params: RobotParams, fr: Frames, nu: Array, gravity: float | None = None) -> Array:
     """``c(q, ν) = C ν + g``: RNE with ``ν̇ = 0`` (``gravity=0`` gives ``C ν`` only)."""
-    g = params.g if gravity is None else gravity
-    return rne(params, fr, nu, np.zeros(params.dof), g)
+    return _bias(params, fr, nu, params.g if gravity is None else gravity)

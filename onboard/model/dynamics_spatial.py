@@ -18,11 +18,13 @@ thesis' listing repeats ``S_p`` in the first product).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
 from onboard.model.geometry import Frames
-from onboard.model.kinematics import skew_rows
+from onboard.model.vec import skew_rows
 from onboard.model.params import RobotParams
 
 Array = NDArray[np.float64]
@@ -74,18 +76,37 @@ def coriolis_factor(v: Array, Ihat: Array) -> Array:
     return 0.5 * (cross_force(v) @ Ihat + cross_force_bar(Iv) - Ihat @ cross_motion(v))
 
 
-def leg_motion_transforms(fr: Frames) -> Array:
+@dataclass(frozen=True)
+class SpatialConstants:
+    """Configuration-independent spatial quantities of one robot (computed once)."""
+
+    I_p: Array  #: (6,6) platform spatial inertia (2.51)
+    I_l: Array  #: (n,6,6) leg + multirotor spatial inertias (2.52)
+    shift: Array  #: (n,6,6) ``[[1, 0], [-[ᵖr_PAi]x, 1]]``, the translation part of ⁱX_p
+
+
+def spatial_constants(params: RobotParams) -> SpatialConstants:
+    """Precompute :class:`SpatialConstants` (pass it to the functions below)."""
+    n = params.n
+    shift = np.tile(np.eye(6), (n, 1, 1))
+    shift[:, 3:6, 0:3] = -skew_rows(params.r_pa)
+    return SpatialConstants(
+        I_p=spatial_inertia(np.asarray(params.m_p), params.ms_p, params.I_p),
+        I_l=spatial_inertia(params.m, params.ms, params.I),
+        shift=shift,
+    )
+
+
+def leg_motion_transforms(fr: Frames, sc: SpatialConstants) -> Array:
     """``ⁱX̃_p`` (motion, F_p → F_li), shape (n, 6, 6) (2.60).
 
     ``ⁱX_p = diag(E, E) [[1, 0], [-[ᵖr_PAi]x, 1]]`` with ``E = ᵖR_liᵀ``.
     """
     E = np.swapaxes(fr.R_l, -1, -2)
-    n = E.shape[0]
-    X = np.zeros((n, 6, 6))
-    X[:, 0:3, 0:3] = E
-    X[:, 3:6, 3:6] = E
-    X[:, 3:6, 0:3] = -E @ skew_rows(fr.r_pa)
-    return X
+    D = np.zeros((E.shape[0], 6, 6))
+    D[:, 0:3, 0:3] = E
+    D[:, 3:6, 3:6] = E
+    return D @ sc.shift
 
 
 def _platform_subspace(R_p: Array, nu_p: Array) -> tuple[Array, Array]:
@@ -102,21 +123,14 @@ def _platform_subspace(R_p: Array, nu_p: Array) -> tuple[Array, Array]:
     return S, Sd
 
 
-def _platform_inertia(params: RobotParams) -> Array:
-    return spatial_inertia(np.asarray(params.m_p), params.ms_p, params.I_p)
-
-
-def _leg_inertias(params: RobotParams) -> Array:
-    return spatial_inertia(params.m, params.ms, params.I)
-
-
-def inertia_crba(params: RobotParams, fr: Frames) -> Array:
+def inertia_crba(params: RobotParams, fr: Frames, sc: SpatialConstants | None = None) -> Array:
     """``M(q)`` by the composite-rigid-body algorithm (2.53–2.63)."""
+    sc = sc or spatial_constants(params)
     n = params.n
     S_p, _ = _platform_subspace(fr.R_p, np.zeros(6))
-    X = leg_motion_transforms(fr)  # ⁱX_p
+    X = leg_motion_transforms(fr, sc)  # ⁱX_p
     Xt = np.swapaxes(X, -1, -2)  # ᵖX_i* = ⁱX_pᵀ
-    I_l = _leg_inertias(params)
+    I_l = sc.I_l
     F2 = I_l[:, :, 2]  # Ĩ_i S_i, (n,6)
     M = np.zeros((6 + n, 6 + n))
     idx = np.arange(n)
@@ -124,19 +138,22 @@ def inertia_crba(params: RobotParams, fr: Frames) -> Array:
     pF2 = np.einsum("kij,kj->ki", Xt, F2)  # ᵖF_i (2.57)
     M[0:6, 6:] = (S_p.T @ pF2.T)  # (2.63)
     M[6:, 0:6] = M[0:6, 6:].T
-    Ic = _platform_inertia(params) + (Xt @ I_l @ X).sum(axis=0)  # (2.59)
+    Ic = sc.I_p + (Xt @ I_l @ X).sum(axis=0)  # (2.59)
     M[0:6, 0:6] = S_p.T @ Ic @ S_p
     return M
 
 
-def inertia_coriolis(params: RobotParams, fr: Frames, nu: Array) -> tuple[Array, Array]:
+def inertia_coriolis(
+    params: RobotParams, fr: Frames, nu: Array, sc: SpatialConstants | None = None
+) -> tuple[Array, Array]:
     """``(M(q), C(q, ν))`` with ``Ṁ = C + Cᵀ`` (2.64–2.85)."""
+    sc = sc or spatial_constants(params)
     n = params.n
     td = nu[6:]
     S_p, Sd_p = _platform_subspace(fr.R_p, nu[0:6])
-    X = leg_motion_transforms(fr)
+    X = leg_motion_transforms(fr, sc)
     Xt = np.swapaxes(X, -1, -2)
-    I_p, I_l = _platform_inertia(params), _leg_inertias(params)
+    I_p, I_l = sc.I_p, sc.I_l
 
     v_p = S_p @ nu[0:6]  # ṽ_p
     v_l = X @ v_p  # ⁱX_p ṽ_p, (n,6)
@@ -167,6 +184,6 @@ def inertia_coriolis(params: RobotParams, fr: Frames, nu: Array) -> tuple[Array,
     return M, C
 
 
-def coriolis_matrix(params: RobotParams, fr: Frames, nu: Array) -> Array:
+def coriolis_matrix(params: RobotParams, fr: Frames, nu: Array, sc: SpatialConstants | None = None) -> Array:
     """``C(q, ν)`` only (see :func:`inertia_coriolis`)."""
-    return inertia_coriolis(params, fr, nu)[1]
+    return inertia_coriolis(params, fr, nu, sc)[1]

@@ -34,8 +34,7 @@ def leg_rotations(alpha: Array, theta: Array) -> Array:
 
 def joint_positions(params: RobotParams) -> Array:
     """``ᵖr_PAi = r · [cos α_i, sin α_i, 0]``, shape (n, 3) (2.7, 2.12)."""
-    a = params.alpha
-    return params.r * np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)
+    return params.r_pa
 
 
 @dataclass(frozen=True)
@@ -56,7 +55,7 @@ class Frames:
 def frames(params: RobotParams, q: Array) -> Frames:
     """Leg frames and lever arms at ``q`` (unchecked; see ``state.checked_q``)."""
     R_l = leg_rotations(params.alpha, q[7:])
-    r_pa = joint_positions(params)
+    r_pa = params.r_pa
     l_dir = R_l[:, :, 0]
     return Frames(
         R_p=quat_to_rot(q[3:7]),

@@ -9,17 +9,9 @@ from numpy.typing import NDArray
 
 from onboard.model.geometry import Frames
 from onboard.model.params import RobotParams
+from onboard.model.vec import skew_rows
 
 Array = NDArray[np.float64]
-
-
-def skew_rows(v: Array) -> Array:
-    """Batched skew matrices ``[v_i]x`` for ``v`` of shape (..., 3)."""
-    S = np.zeros(v.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
-    return S
 
 
 def jacobian(params: RobotParams, fr: Frames) -> Array:

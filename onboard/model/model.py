@@ -45,6 +45,7 @@ class FPRModel:
     def __init__(self, params: RobotParams) -> None:
         self.params = params
         self.n = params.n
+        self._sc = dynamics_spatial.spatial_constants(params)
 
     # -- state handling -------------------------------------------------
     def frames(self, q: ArrayLike) -> Frames:
@@ -99,7 +100,7 @@ class FPRModel:
     # -- dynamics --------------------------------------------------------
     def inertia(self, q: ArrayLike) -> Array:
         """``M(q)`` by the composite-rigid-body algorithm."""
-        return dynamics_spatial.inertia_crba(self.params, self.frames(q))
+        return dynamics_spatial.inertia_crba(self.params, self.frames(q), self._sc)
 
     def inertia_rne(self, q: ArrayLike) -> Array:
         """``M(q)`` by recursive Newton–Euler (independent check)."""
@@ -115,7 +116,7 @@ class FPRModel:
 
     def coriolis(self, q: ArrayLike, nu: ArrayLike) -> Array:
         """Coriolis matrix ``C(q, ν)`` with ``Ṁ = C + Cᵀ`` (2.65, 2.84)."""
-        return dynamics_spatial.coriolis_matrix(self.params, self.frames(q), self._nu(nu))
+        return dynamics_spatial.coriolis_matrix(self.params, self.frames(q), self._nu(nu), self._sc)
 
     def gravity(self, q: ArrayLike) -> Array:
         """``g(q)`` by the static model (2.86–2.91)."""
@@ -130,7 +131,7 @@ class FPRModel:
     def forward_dynamics(self, q: ArrayLike, nu: ArrayLike, tau: ArrayLike) -> Array:
         """``ν̇ = M⁻¹(τ − c)`` (2.25)."""
         fr, nua = self.frames(q), self._nu(nu)
-        M = dynamics_spatial.inertia_crba(self.params, fr)
+        M = dynamics_spatial.inertia_crba(self.params, fr, self._sc)
         c = dynamics_rne.bias_rne(self.params, fr, nua)
         return np.linalg.solve(M, checked_vector(tau, self.params.dof, "tau") - c)
 
@@ -140,7 +141,7 @@ class FPRModel:
         p = self.params
         return ModelTerms(
             J=kinematics.jacobian(p, fr),
-            M=dynamics_spatial.inertia_crba(p, fr),
+            M=dynamics_spatial.inertia_crba(p, fr, self._sc),
             c=dynamics_rne.bias_rne(p, fr, nua),
             g=statics.gravity_static(p, fr),
         )

@@ -150,6 +150,7 @@ class RobotParams:
     tilt_max: float  #: γ_max [rad]
     quad_inertia: np.ndarray  #: (3,3) quadrotor inertia at its CoM
     arm_length: float
+    r_pa: np.ndarray  #: (n,3) ᵖr_PAi = r [cos α_i, sin α_i, 0] (2.7, 2.12)
 
     @property
     def m_tot(self) -> float:
@@ -200,6 +201,7 @@ class RobotParams:
             tilt_max=math.radians(c.quadrotors.tilt_max_deg),
             quad_inertia=np.asarray(c.quadrotors.inertia, dtype=float),
             arm_length=c.quadrotors.arm_length,
+            r_pa=c.platform.radius * np.stack([np.cos(alpha), np.sin(alpha), np.zeros(n)], axis=1),
         )
 
 

@@ -239,9 +239,12 @@ class Recorder:
                     item = self._queue.get(timeout=timeout)
                 except queue.Empty:
                     item = None
+                if isinstance(item, tuple):
+                    self._maybe_rotate()
                 n = 0
                 while item is not None:
                     if item is _STOP:
+                        self._add_written(n)
                         self._close_file()
                         return
                     if item is _ROTATE:
@@ -256,9 +259,7 @@ class Recorder:
                         item = self._queue.get_nowait()
                     except queue.Empty:
                         item = None
-                if n:
-                    with self._lock:
-                        self._stats.written += n
+                self._add_written(n)
                 now = time.monotonic()
                 if now - self._last_flush >= interval:
                     self._flush()
@@ -268,6 +269,11 @@ class Recorder:
         except Exception as exc:  # never let the thread die silently
             _log.exception("recorder thread crashed")
             self._fail(exc)
+
+    def _add_written(self, n: int) -> None:
+        if n:
+            with self._lock:
+                self._stats.written += n
 
     def _write(self, item: tuple[Any, ...]) -> None:
         topic, data, schema, log_ns, pub_ns, seq = item

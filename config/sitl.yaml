@@ -1,0 +1,40 @@
+# Simulator truths (the agents never read this file). See sitl/config.py.
+physics:
+  timestep: 0.001            # 1 kHz
+  hinge_damping: 0.002       # N m s/rad
+  hinge_frictionloss: 0.001  # N m
+  ball_damping: 0.0005       # N m s/rad
+  ground: true
+  joint_offset: false        # true: spherical joint at d, beta of robot.yaml (thesis 2.3.3)
+rotors:
+  drag_to_thrust: 0.016      # c_Q / c_T [m] (3.41)
+  time_constant: 0.03        # first-order motor lag [s]
+battery:                     # true f_max = a_f V + b_f (C.2), Table C.1
+  a_f: [8.02, 8.22, 8.15]
+  b_f: [-61.66, -64.01, -62.28]
+  cells: 3
+  cell_full_v: 4.2
+  cell_empty_v: 3.5
+  capacity_mah: 4000
+  internal_resistance_ohm: 0.03
+  power_coefficient: 3.5     # W / N^1.5
+  initial_charge: 1.0
+autopilot:
+  rate_hz: 250               # attitude + rate loops (3.39-3.40)
+  offboard_loss_timeout_s: 1.0   # COM_OF_LOSS_T
+  land_descent_thrust: 0.9
+  land_duration_s: 10.0
+  max_tilt_deg: 60.0
+noise:                       # thesis 4.4.1: 2 cm / 2 deg on the camera pose (camera side)
+  gyro_rad_s: 0.003
+  gyro_bias_rad_s: 0.002
+  accel_m_s2: 0.05
+  attitude_deg: 0.5
+  velocity_m_s: 0.02
+  position_m: 0.02
+  seed: 1
+mavlink:
+  remote_host: 127.0.0.1
+  remote_port_base: 14540    # PX4 offboard port: agent i listens on 14540 + i
+  local_port_base: 14580     # autopilot i binds 14580 + i (PX4 SITL's -u port)
+  sysid_base: 1

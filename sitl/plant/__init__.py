@@ -1,0 +1,1 @@
+"""The physical plant of the simulator: a MuJoCo model of the FPR."""

@@ -1,0 +1,12 @@
+"""Battery-dependent maximum-thrust calibration (thesis Appendix C).
+
+From a hover flight log, estimate f_max(t) with the observers of eqs. (C.4)
+and (C.6) (:mod:`onboard.estimation.max_thrust`), keep only hover segments,
+regress against the battery voltage to f_max = a_f V + b_f (eq. C.2) and write
+``battery: {a_f, b_f}`` into an agent's config.  CLI: ``fpr-calibrate-thrust``.
+"""
+
+from .calibrate import CalibrationRefused, CalibrationResult, calibrate
+from .hoverlog import HoverLog, LogError, read_log
+
+__all__ = ["CalibrationRefused", "CalibrationResult", "calibrate", "HoverLog", "LogError", "read_log"]

@@ -1,0 +1,96 @@
+"""``fpr-calibrate-thrust``: battery-dependent max thrust from a hover log (thesis App. C).
+
+Examples::
+
+    fpr-calibrate-thrust flight.ulg --mass 1.007 --plot cal.png
+    fpr-calibrate-thrust hover.npz --config config/agents/agent1.yaml --dry-run
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+
+from .calibrate import CalibrationOptions, CalibrationRefused, calibrate
+from .config_writer import ConfigWriteError, write_battery
+from .hover import HoverCriteria
+from .hoverlog import LogError, read_log
+
+log = logging.getLogger("fpr-calibrate-thrust")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="fpr-calibrate-thrust",
+        description="Estimate f_max = a_f V + b_f (thesis eq. C.2) from a hover flight log "
+                    "(PX4 .ulg, or our .csv/.npz) with the observers of eqs. (C.4)/(C.6), "
+                    "and write battery: {a_f, b_f} into an agent config.")
+    ap.add_argument("log", help="hover log: PX4 .ulg, or .csv / .npz (see docs)")
+    ap.add_argument("--mass", type=float, help="vehicle mass in kg (required unless the log has it)")
+    ap.add_argument("--method", choices=["auto", "velocity", "acceleration"], default="auto",
+                    help="observer for the fit: velocity = eq. (C.6), acceleration = eq. (C.4); "
+                         "auto picks C.6 when the log has velocity (default)")
+    ap.add_argument("--gain", type=float, default=1.0, help="observer gain K_I [1/s] (default 1)")
+    ap.add_argument("--min-hover", type=float, default=5.0, help="hover seconds needed (default 5)")
+    ap.add_argument("--min-voltage-span", type=float, default=0.2,
+                    help="voltage variation needed during hover, V (default 0.2)")
+    ap.add_argument("--voltage-field", default="voltage_filtered_v",
+                    help="ULog battery_status field (default voltage_filtered_v)")
+    ap.add_argument("--allow-insignificant", action="store_true",
+                    help="accept a slope whose confidence interval contains 0")
+    ap.add_argument("--plot", type=Path, help="write the estimate/regression/residual figure (PNG)")
+    ap.add_argument("--config", type=Path, help="agent config YAML to update (battery: {a_f, b_f})")
+    ap.add_argument("--dry-run", action="store_true", help="print the config change, do not write")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(name)s: %(message)s")
+    opts = CalibrationOptions(K_I=args.gain, method=args.method, min_hover_s=args.min_hover,
+                              min_voltage_span=args.min_voltage_span,
+                              require_significant=not args.allow_insignificant,
+                              hover=HoverCriteria())
+    try:
+        if not (args.gain > 0):
+            raise CalibrationRefused(f"--gain = {args.gain!r}: must be > 0")
+        hl = read_log(args.log, **({"voltage_field": args.voltage_field}
+                                   if str(args.log).lower().endswith(".ulg") else {}))
+        res = calibrate(hl, args.mass, opts)
+    except (LogError, CalibrationRefused) as exc:
+        print(f"fpr-calibrate-thrust: {exc}", file=sys.stderr)
+        return 2
+    print(res.summary())
+    if args.plot:
+        try:
+            from .plot import plot_calibration
+            plot_calibration(res, args.plot)
+            print(f"plot written to {args.plot}")
+        except OSError as exc:
+            print(f"fpr-calibrate-thrust: cannot write plot {args.plot}: {exc.strerror or exc}",
+                  file=sys.stderr)
+            return 2
+    if args.config:
+        note = (f"{Path(args.log).name}, {res.method}, R^2 {res.fit.r2:.4f}, "
+                f"{datetime.now(timezone.utc):%Y-%m-%d}")
+        try:
+            d = write_battery(args.config, res.a_f, res.b_f, note, dry_run=args.dry_run)
+        except ConfigWriteError as exc:
+            print(f"fpr-calibrate-thrust: {exc}", file=sys.stderr)
+            return 2
+        if args.dry_run:
+            print(f"dry run: would change {args.config}:\n{d}" if d else
+                  f"dry run: {args.config} already up to date")
+        else:
+            print(f"updated {args.config}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,136 @@
+"""Write ``battery: {a_f, b_f}`` into an agent's YAML config, keeping the rest.
+
+Text-level edit (no YAML round trip), so comments, key order and formatting
+of everything else survive; the result is re-parsed and checked to differ
+from the original only in ``battery.a_f`` / ``battery.b_f``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+import re
+import tempfile
+from pathlib import Path
+
+import yaml
+
+__all__ = ["ConfigWriteError", "update_battery_text", "write_battery", "diff"]
+
+_TOP = re.compile(r"^battery\s*:(?P<rest>.*)$")
+_MARK = "# fpr-calibrate-thrust:"
+
+
+class ConfigWriteError(ValueError):
+    """The config cannot be updated safely (one line)."""
+
+
+def _fmt(x: float) -> str:
+    return repr(round(float(x), 4))
+
+
+def _parse(text: str, source: str) -> dict:
+    try:
+        data = yaml.safe_load(text) if text.strip() else {}
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1})" if mark is not None else ""
+        raise ConfigWriteError(f"{source}: not valid YAML{where}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigWriteError(f"{source}: top level is not a mapping")
+    return data
+
+
+def update_battery_text(text: str, a_f: float, b_f: float, note: str | None = None,
+                        source: str = "<config>") -> str:
+    """Return ``text`` with ``battery.a_f``/``battery.b_f`` set (block added if absent)."""
+    old = _parse(text, source)
+    if "battery" in old and old["battery"] is not None and not isinstance(old["battery"], dict):
+        raise ConfigWriteError(f"{source}: field 'battery' = {old['battery']!r}: not a mapping")
+    lines = text.splitlines()
+    mark_line = f"{_MARK} {note}" if note else None
+    start = next((i for i, ln in enumerate(lines) if _TOP.match(ln)), None)
+    if start is None:
+        block = ["battery:"] + ([f"  {mark_line}"] if mark_line else []) + [
+            f"  a_f: {_fmt(a_f)}   # N/V, eq. (C.2)", f"  b_f: {_fmt(b_f)}   # N"]
+        while lines and not lines[-1].strip():
+            lines.pop()
+        new_lines = lines + ([""] if lines else []) + block
+    else:
+        rest = _TOP.match(lines[start]).group("rest").strip()
+        if rest and not rest.startswith("#"):
+            # inline (flow) mapping: rewrite as a block with the same other keys
+            others = {k: v for k, v in (old.get("battery") or {}).items() if k not in ("a_f", "b_f")}
+            body = [f"  {k}: {yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}"
+                    for k, v in others.items()]
+            repl = ["battery:"] + ([f"  {mark_line}"] if mark_line else []) + [
+                f"  a_f: {_fmt(a_f)}   # N/V, eq. (C.2)", f"  b_f: {_fmt(b_f)}   # N"] + body
+            new_lines = lines[:start] + repl + lines[start + 1:]
+        else:
+            end = start + 1
+            while end < len(lines) and (not lines[end].strip() or lines[end][:1] in (" ", "\t")):
+                end += 1
+            while end > start + 1 and not lines[end - 1].strip():
+                end -= 1
+            body = lines[start + 1:end]
+            indents = [len(ln) - len(ln.lstrip()) for ln in body if ln.strip() and not ln.lstrip().startswith("#")]
+            ind = " " * (min(indents) if indents else 2)
+            body = [ln for ln in body if not ln.strip().startswith(_MARK)]
+            after = 0
+            for key, val, unit in (("a_f", a_f, "N/V, eq. (C.2)"), ("b_f", b_f, "N")):
+                pat = re.compile(rf"^{ind}{key}\s*:\s*(?P<val>[^#]*?)\s*(?P<com>#.*)?$")
+                for j, ln in enumerate(body):
+                    m = pat.match(ln)
+                    if m:
+                        com = m.group("com") or f"# {unit}"
+                        body[j] = f"{ind}{key}: {_fmt(val)}   {com}"
+                        after = j + 1
+                        break
+                else:
+                    body.insert(after, f"{ind}{key}: {_fmt(val)}   # {unit}")
+                    after += 1
+            if mark_line:
+                body.insert(0, f"{ind}{mark_line}")
+            new_lines = lines[:start + 1] + body + lines[end:]
+    new_text = "\n".join(new_lines) + "\n"
+    new = _parse(new_text, source)
+    bat = new.get("battery") or {}
+    if (bat.get("a_f") != round(float(a_f), 4) or bat.get("b_f") != round(float(b_f), 4)
+            or {k: v for k, v in new.items() if k != "battery"} != {k: v for k, v in old.items() if k != "battery"}
+            or {k: v for k, v in bat.items() if k not in ("a_f", "b_f")}
+            != {k: v for k, v in (old.get("battery") or {}).items() if k not in ("a_f", "b_f")}):
+        raise ConfigWriteError(f"{source}: could not update the battery block safely "
+                               "(unusual layout); edit it by hand")
+    return new_text
+
+
+def diff(old: str, new: str, path: str) -> str:
+    return "".join(difflib.unified_diff(old.splitlines(True), new.splitlines(True),
+                                        fromfile=f"{path} (current)", tofile=f"{path} (calibrated)"))
+
+
+def write_battery(path: str | Path, a_f: float, b_f: float, note: str | None = None,
+                  dry_run: bool = False) -> str:
+    """Update the file in place (atomically) unless ``dry_run``; returns the diff."""
+    p = Path(path)
+    try:
+        old = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigWriteError(f"{p}: agent config not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigWriteError(f"{p}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+    new = update_battery_text(old, a_f, b_f, note, str(p))
+    d = diff(old, new, str(p))
+    if not dry_run and new != old:
+        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(new)
+            os.chmod(tmp, p.stat().st_mode & 0o7777)
+            os.replace(tmp, p)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    return d

@@ -1,0 +1,49 @@
+"""Wrench capability of the FPR (paper sections 3–4, thesis chapter 5).
+
+Pure numpy/scipy. Public API::
+
+    from onboard.wrench import capacity_margin, leg_sweep, admissible_leg_range
+    m = capacity_margin(params, q)            # Margins(zeta, zeta_f, zeta_tau, feasible, reason)
+    sw = leg_sweep(params, quat)              # LegSweep over 1..89 deg
+    rng = admissible_leg_range(params, quat, threshold=1.0)
+"""
+
+from onboard.wrench.api import (
+    LegRange,
+    LegSweep,
+    admissible_leg_range,
+    capacity_margin,
+    check_leg_angles,
+    default_thrust_set,
+    leg_sweep,
+)
+from onboard.wrench.errors import WrenchInputError
+from onboard.wrench.margins import Margins, WrenchSet, margins_of, wrench_set
+from onboard.wrench.maps import OrientationMap, orientation_map
+from onboard.wrench.models import MODELS, WrenchProblem, wrench_problem
+from onboard.wrench.thrust_set import PRESETS, ThrustSet, exact_volume, make_thrust_set, preset_thrust_set
+
+__all__ = [
+    "MODELS",
+    "PRESETS",
+    "LegRange",
+    "LegSweep",
+    "Margins",
+    "OrientationMap",
+    "ThrustSet",
+    "WrenchInputError",
+    "WrenchProblem",
+    "WrenchSet",
+    "admissible_leg_range",
+    "capacity_margin",
+    "check_leg_angles",
+    "default_thrust_set",
+    "exact_volume",
+    "leg_sweep",
+    "make_thrust_set",
+    "margins_of",
+    "orientation_map",
+    "preset_thrust_set",
+    "wrench_problem",
+    "wrench_set",
+]

@@ -1,0 +1,117 @@
+"""Capacity margins (paper 3.5, eq. 46) and static feasibility margins (thesis 5.29).
+
+For the available wrench set ``S = {A w <= b}`` (R⁶) and the holding wrench
+``p`` (gravity):
+
+* ``ζ``   — distance from ``p`` to the nearest facet of ``S`` with moments
+  divided by ``r_p`` (eq. 46 and the paragraph after it) [N];
+* ``ζ_f`` — the same in the force slice ``{f : (f, m_p,g) ∈ S}`` (paper ζ_f,
+  thesis margin of F_p^s, eqs 5.30, 5.33, Table 5.4) [N];
+* ``ζ_τ`` — in the moment slice ``{m : (f_p,g, m) ∈ S}`` (ζ_τ, M_p^s, 5.31, 5.34) [N m].
+
+Each is ``min_j (b_j − a_jᵀp)/‖a_j‖`` over the rows (restricted to the
+force or moment part of ``a_j`` for the slices), exact because every facet is
+among the rows and every row supports ``S``. A margin <= 0 means gravity
+cannot be held: ``Margins.feasible`` is then False, ``reason`` says why and
+the margins are non-positive (``−inf`` when a limb cannot be balanced at all).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.wrench.models import WrenchProblem
+from onboard.wrench.polytope import HRep, Polygon, slice_thrust_set, wrench_hrep
+from onboard.wrench.thrust_set import ThrustSet
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Capacity margins of one configuration.
+
+    ``zeta`` [N] (moments scaled by 1/r_p), ``zeta_f`` [N], ``zeta_tau`` [N m].
+    ``feasible`` is True only if all three are > 0 (gravity held with room to
+    spare); otherwise ``reason`` is a one-line explanation.
+    """
+
+    zeta: float
+    zeta_f: float
+    zeta_tau: float
+    feasible: bool
+    reason: str = ""
+
+    def as_dict(self) -> dict[str, float | bool | str | None]:
+        """JSON-friendly dict (non-finite margins become ``None``)."""
+
+        def fin(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return {
+            "zeta_n": fin(self.zeta),
+            "zeta_f_n": fin(self.zeta_f),
+            "zeta_tau_nm": fin(self.zeta_tau),
+            "feasible": self.feasible,
+            "reason": self.reason,
+        }
+
+
+@dataclass(frozen=True)
+class WrenchSet:
+    """The available platform wrench set at one configuration (for plots and checks)."""
+
+    problem: WrenchProblem
+    polygons: tuple[Polygon, ...]  #: limb-balanced thrust slices P_i (F_0)
+    hrep: HRep | None  #: None if some limb cannot be balanced (empty set)
+    empty_leg: int | None = None  #: first leg whose slice is empty
+
+
+def wrench_set(problem: WrenchProblem, ats: ThrustSet) -> WrenchSet:
+    """Slices P_i and the exact H-rep of ``S = ⊕ A_i P_i`` (eqs 40–44)."""
+    polys = []
+    for i in range(problem.A.shape[0]):
+        P = slice_thrust_set(ats, problem.u[i], float(problem.c[i]))
+        polys.append(P)
+        if P.dim < 0:
+            return WrenchSet(problem, tuple(polys), None, i)
+    hrep = wrench_hrep(polys, problem.A)
+    return WrenchSet(problem, tuple(polys), hrep)
+
+
+def margins_from_hrep(hrep: HRep, p: Array, r_p: float) -> tuple[float, float, float]:
+    """Signed (ζ, ζ_f, ζ_τ) of point ``p`` for ``{A w <= b}`` (eq. 46)."""
+    if not hrep.full_dim:
+        return 0.0, 0.0, 0.0
+    A, b = hrep.A, hrep.b
+    slack = b - A @ p
+    nf = np.linalg.norm(A[:, 0:3], axis=1)
+    nm = np.linalg.norm(A[:, 3:6], axis=1)
+    zeta = float(np.min(slack / np.sqrt(nf**2 + (r_p * nm) ** 2)))
+    eps = 1e-9
+    mf, mm = nf > eps, nm > eps
+    zf = float(np.min(slack[mf] / nf[mf])) if mf.any() else math.inf
+    zt = float(np.min(slack[mm] / nm[mm])) if mm.any() else math.inf
+    return zeta, zf, zt
+
+
+def margins_of(ws: WrenchSet) -> Margins:
+    """Margins with the explicit feasibility flag (see module docstring)."""
+    pb = ws.problem
+    if ws.hrep is None:
+        i = ws.empty_leg
+        return Margins(
+            -math.inf, -math.inf, -math.inf, False,
+            f"leg {i + 1} cannot be balanced: joint moment {pb.c[i]:.3f} N m is beyond what its thrust set gives",
+        )
+    if not ws.hrep.full_dim:
+        return Margins(0.0, 0.0, 0.0, False, "a limb is at its thrust limit (flat wrench set): zero margin")
+    z, zf, zt = margins_from_hrep(ws.hrep, pb.p, pb.r_p)
+    if z > 0 and zf > 0 and zt > 0:
+        return Margins(z, zf, zt, True, "")
+    z, zf, zt = min(z, 0.0), min(zf, 0.0), min(zt, 0.0)
+    return Margins(z, zf, zt, False, "gravity wrench is outside the available wrench set (margins are violations)")

@@ -1,0 +1,143 @@
+"""The ground station's side of the zenoh bus.
+
+One subscription on ``fpr/<robot>/**`` receives everything: each sample is
+decoded with the type its key carries (:func:`onboard.bus.keys.message_type`,
+validated by :class:`onboard.bus.codec.Codec`; bad payloads are dropped and
+counted by reason), recorded (re-encoded as JSON for MCAP), and dispatched to
+the health model and the fleet commander. Agent presence comes from zenoh
+liveliness tokens ``fpr/<robot>/agent/<i>/alive`` (with history, so agents
+already up are seen at start).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import msgspec
+import zenoh
+
+from onboard.bus import keys
+from onboard.bus.codec import Codec, DropCounter, WireFormat
+from onboard.bus.messages import AgentInfo, AgentTelemetry, BusMessage, Command, CommandAck, MESSAGE_TYPES, Teleop
+
+from .recorder import Recorder
+
+__all__ = ["loopback_config", "GcsLink"]
+
+_log = logging.getLogger("gcs.bus")
+
+
+def loopback_config(listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Config:
+    """Peer-mode zenoh config on explicit loopback endpoints, multicast scouting off."""
+    c = zenoh.Config()
+    c.insert_json5("mode", '"peer"')
+    c.insert_json5("scouting/multicast/enabled", "false")
+    c.insert_json5("listen/endpoints", json.dumps(listen or []))
+    c.insert_json5("connect/endpoints", json.dumps(connect or []))
+    return c
+
+
+class GcsLink:
+    """Bridge a zenoh session to the ground-station components.
+
+    Callbacks (all optional) run on zenoh's threads and must be quick:
+    ``on_telemetry(msg, now)``, ``on_info(msg, now)``, ``on_ack(msg)``,
+    ``on_alive(agent, alive, now)``.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        robot: str,
+        recorder: Recorder | None = None,
+        wire: WireFormat = "msgpack",
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.session, self.robot = session, keys.check_robot(robot)
+        self.recorder, self.clock = recorder, clock
+        self.codecs = {t: Codec(t, wire) for t in MESSAGE_TYPES}
+        self.drops = DropCounter()
+        self.received = 0
+        self.on_telemetry: Callable[[AgentTelemetry, float], None] | None = None
+        self.on_info: Callable[[AgentInfo, float], None] | None = None
+        self.on_ack: Callable[[CommandAck], None] | None = None
+        self.on_alive: Callable[[int, bool, float], None] | None = None
+        self._lock = threading.Lock()
+        self._teleop_pub = session.declare_publisher(keys.teleop(robot))
+        self._cmd_pub = session.declare_publisher(keys.command(robot))
+        self._sub = session.declare_subscriber(keys.robot_all(robot), self._on_sample)
+        self._alive = session.liveliness().declare_subscriber(
+            keys.all_agents(robot, "alive"), self._on_alive, history=True
+        )
+
+    # ---------------------------------------------------------------- outgoing
+    def publish_teleop(self, msg: Teleop) -> None:
+        self._teleop_pub.put(self.codecs[Teleop].encode(msg))
+
+    def send_command(self, msg: Command) -> None:
+        self._cmd_pub.put(self.codecs[Command].encode(msg))
+
+    # ---------------------------------------------------------------- incoming
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        parsed = keys.parse_agent_key(str(sample.key_expr))
+        if parsed is None:
+            return
+        alive = sample.kind == zenoh.SampleKind.PUT
+        if self.on_alive is not None:
+            self.on_alive(parsed[1], alive, self.clock())
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            self._dispatch(str(sample.key_expr), sample.payload.to_bytes())
+        except Exception:  # a bad sample never kills the subscription
+            _log.exception("bus sample handling failed")
+            with self._lock:
+                self.drops["handler"] += 1
+
+    def _dispatch(self, key: str, data: bytes) -> None:
+        now = self.clock()
+        with self._lock:
+            self.received += 1
+        typ = keys.message_type(key)
+        msg: BusMessage | None = None
+        if typ is not None:
+            with self._lock:
+                msg = self.codecs[typ].try_decode(data, self.drops)
+            if msg is None:
+                return
+        if self.recorder is not None:
+            if msg is not None:
+                self.recorder.record_struct(key, msg)
+            else:
+                self.recorder.record(key, _as_json(data))
+        if isinstance(msg, AgentTelemetry) and self.on_telemetry:
+            self.on_telemetry(msg, now)
+        elif isinstance(msg, AgentInfo) and self.on_info:
+            self.on_info(msg, now)
+        elif isinstance(msg, CommandAck) and self.on_ack:
+            self.on_ack(msg)
+
+    def close(self) -> None:
+        for x in (self._alive, self._sub, self._teleop_pub, self._cmd_pub):
+            try:
+                x.undeclare()
+            except Exception:
+                pass
+
+
+def _as_json(data: bytes) -> bytes:
+    """Untyped payload (unknown key) as JSON: JSON as is, msgpack converted, else wrapped."""
+    try:
+        json.loads(data)
+        return data
+    except (ValueError, UnicodeDecodeError):
+        pass
+    try:
+        return msgspec.json.encode(msgspec.msgpack.decode(data))
+    except Exception:
+        return msgspec.json.encode({"raw_hex": data.hex()})

@@ -30,8 +30,6 @@ from onboard.estimation.config import CameraConfig, MarkerConfig
 
 __all__ = ["Effects", "Decoy", "render_marker", "marker_corners_px", "look_at"]
 
-#: Texture pixels per marker bit.
-_PX_PER_BIT = 24
 _NOISE_BANK = 1 << 21
 
 
@@ -74,17 +72,40 @@ class Effects:
 NO_EFFECTS = Effects()
 
 
+#: Texture resolutions [texels per marker bit] of the mip pyramid.
+_MIP_PPB = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
+
+
 @lru_cache(maxsize=64)
-def _texture(dictionary: str, marker_id: int, margin: float, paper: int, ink: int) -> tuple[np.ndarray, float]:
-    """Marker image with a white margin; returns (texture, texture_side / marker_side)."""
+def _texture(dictionary: str, marker_id: int, margin: float, paper: int, ink: int, ppb: int = 32) -> tuple[np.ndarray, float]:
+    """Marker image with a white margin at ``ppb`` texels per bit; returns (texture, texture_side / marker_side).
+
+    Levels below the master resolution are area-averaged from it, so that
+    bilinear sampling at about one texel per pixel approximates the area
+    integration of a real sensor (no aliasing of the marker edges).
+    """
     d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary))
     bits = d.markerSize + 2
-    side = bits * _PX_PER_BIT
+    master = 32
+    side = bits * master
     m = cv2.aruco.generateImageMarker(d, int(marker_id), side, borderBits=1)
-    pad = int(round(margin * side))
+    pad_bits = round(margin * bits * 4) / 4.0  # margin in quarter bits
+    pad = int(round(pad_bits * master))
     tex = cv2.copyMakeBorder(m, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
-    tex = np.where(tex > 127, np.uint8(paper), np.uint8(ink)).astype(np.uint8)
-    return tex, tex.shape[0] / side
+    tex = np.where(tex > 127, np.float32(paper), np.float32(ink)).astype(np.float32)
+    ratio = tex.shape[0] / side
+    if ppb != master:
+        n = int(round(tex.shape[0] * ppb / master))
+        tex = cv2.resize(tex, (n, n), interpolation=cv2.INTER_AREA)
+    return np.clip(np.round(tex), 0, 255).astype(np.uint8), ratio
+
+
+def _mip_level(texels_per_px: float) -> int:
+    """Coarsest mip resolution that still has at least one texel per image pixel."""
+    for ppb in _MIP_PPB:
+        if ppb >= texels_per_px:
+            return ppb
+    return _MIP_PPB[-1]
 
 
 @lru_cache(maxsize=1)
@@ -112,6 +133,15 @@ def marker_corners_px(camera: CameraConfig, size_m: float, T_cam_marker: np.ndar
     dist = camera.dist if (distort and camera.dist.size) else None
     pts, _ = cv2.projectPoints(obj, rvec, T[:3, 3], camera.K, dist)
     return pts.reshape(4, 2)
+
+
+def _draw_marker(img: np.ndarray, marker: MarkerConfig, marker_id: int, size_m: float, eff: "Effects", K: np.ndarray, T: np.ndarray) -> np.ndarray | None:
+    """Draw marker ``marker_id`` (``size_m``) at ``ᶜT_M`` = ``T``, at the mip level matching its image size."""
+    bits = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, marker.dictionary)).markerSize + 2
+    z = max(float(T[2, 3]), 1e-3)
+    px_per_bit = max(K[0, 0], K[1, 1]) * size_m / bits / z  # approximate projected bit size
+    tex, ratio = _texture(marker.dictionary, marker_id, eff.margin, eff.paper, eff.ink, _mip_level(px_per_bit))
+    return _draw_plane(img, tex, size_m * ratio, K, T)
 
 
 def _draw_plane(img: np.ndarray, tex: np.ndarray, side_m: float, K: np.ndarray, T: np.ndarray) -> np.ndarray | None:
@@ -185,13 +215,11 @@ def render_marker(
     K = camera.K
     for dec in effects.decoys:
         size = dec.size_m if dec.size_m is not None else marker.size_m
-        tex, ratio = _texture(marker.dictionary, dec.marker_id, effects.margin, effects.paper, effects.ink)
-        _draw_plane(img, tex, size * ratio, K, np.asarray(dec.T_cam_marker, float))
+        _draw_marker(img, marker, dec.marker_id, size, effects, K, np.asarray(dec.T_cam_marker, float))
     quad = None
     if T_cam_marker is not None:
         T = np.asarray(T_cam_marker, float)
-        tex, ratio = _texture(marker.dictionary, marker.id, effects.margin, effects.paper, effects.ink)
-        if _draw_plane(img, tex, marker.size_m * ratio, K, T) is not None:
+        if _draw_marker(img, marker, marker.id, marker.size_m, effects, K, T) is not None:
             quad = marker_corners_px(camera, marker.size_m, T, distort=False)
     need_rng = (effects.occlusion > 0 and effects.occlusion_side is None) or effects.noise_std > 0 or (
         effects.blur_px > 0 and effects.blur_angle_deg is None

@@ -1,0 +1,39 @@
+"""Thrust distribution ``f = [Jᵀ]† τ`` (3.32, 4.27, 4.33).
+
+For n = 3, J is square (9 x 9) and ``f = J⁻ᵀ τ`` exactly. For n > 3, ``Jᵀ``
+is (6+n) x 3n with more columns than rows and (3.32) has infinitely many
+solutions; the Moore–Penrose pseudo-inverse picks the minimum-norm one,
+``f = J (JᵀJ)⁻¹ τ`` — the smallest total squared thrust that produces τ,
+which is also the one every agent computes identically from the same J, τ.
+Near a singular configuration (legs at 0 or 90°) ``JᵀJ`` is ill-conditioned;
+the solve then falls back to an SVD least-squares solution (finite, never
+NaN), and the returned flag says so.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+__all__ = ["distribute"]
+
+#: Condition number beyond which the configuration is treated as singular.
+COND_MAX = 1e8
+
+
+def distribute(J: Array, tau: Array) -> tuple[Array, bool]:
+    """``f = [Jᵀ]† τ`` (3.32); returns ``(f, singular)``."""
+    m, k = J.shape
+    try:
+        if m == k:
+            f = np.linalg.solve(J.T, tau)
+        else:
+            f = J @ np.linalg.solve(J.T @ J, tau)
+        if np.all(np.isfinite(f)) and np.abs(f).max(initial=0.0) < 1e6:
+            return f, False
+    except np.linalg.LinAlgError:
+        pass
+    f = np.linalg.lstsq(J.T, tau, rcond=1.0 / COND_MAX)[0]
+    return f, True

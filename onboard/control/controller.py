@@ -1,0 +1,282 @@
+"""The decentralized controller of one agent (thesis 4.3).
+
+Every agent runs the whole robot's law and keeps its own share (4.3.2):
+
+1. teleop reference qᵈ, νᵈ, ν̇ᵈ from χᵈ, χ̇ᵈ (4.26), saturated away from
+   singular legs;
+2. the robot state (4.24): ``q = [0₃, ᶠᵖ𝔮_p, θ]``, ``ν = J⁺ v`` (2.21) from the
+   multirotor velocities; peers' θ_j, v_j are their shared ζ_j in the
+   **C** scheme, or their desired values θ_jᵈ, ``v_jᵈ = J_j νᵈ`` (4.32) in the
+   **NC** scheme; ``Mode.AUTO`` picks C when every peer is present;
+3. J, M, C, c, g at that state (:mod:`onboard.control.terms`);
+4. the wrench observer with the applied wrench ``τ = Jᵀ f`` rebuilt from the
+   agents' attitudes and thrust commands (4.35–4.37);
+5. the law — PID computed torque (4.27–4.28) or impedance (4.33–4.34) —
+   giving τ and all thrusts ``f = [Jᵀ]† τ``;
+6. saturation of every agent's thrust to the available set, then the own
+   setpoint: thrust, attitude (3.36–3.38), yaw re-basing (4.38), u_f (C.1).
+
+Pure: no clocks, time is ``ControlInput.t``. The state carried between steps
+is the PID integral, the observer and the last commands.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.control import allocation, terms
+from onboard.control.config import BatteryThrust, ControlGains, Law
+from onboard.control.impedance import ImpedanceLaw, contact_force_estimate, desired_wrench
+from onboard.control.interface import (
+    AgentInfo,
+    ControlInput,
+    ControlInputError,
+    ControlOutput,
+    Mode,
+    as_vector,
+)
+from onboard.control.observers import WrenchObserver, make_observer
+from onboard.control.pid import PidLaw
+from onboard.control.reference import teleop_reference
+from onboard.control.setpoints import saturate_thrusts, setpoint
+from onboard.control.tracking import tracking_error
+from onboard.model.params import RobotParams
+from onboard.model.rotations import QUAT_NORM_TOL, quat_to_rot
+
+Array = NDArray[np.float64]
+
+__all__ = ["Controller"]
+
+
+def _unit_quat(x: object, name: str) -> Array:
+    a = as_vector(x, 4, name)
+    nrm = math.sqrt(float(a @ a))
+    if abs(nrm - 1.0) > QUAT_NORM_TOL:
+        raise ControlInputError(f"{name} {a.tolist()} has norm {nrm:.6g}, too far from 1")
+    return a / nrm
+
+
+def _yaw_of(R: Array) -> float:
+    return math.atan2(R[1, 0], R[0, 0])
+
+
+class Controller:
+    """Decentralized controller of agent ``index`` (0-based) of a robot.
+
+    Parameters
+    ----------
+    params:
+        Robot parameters (``onboard.model.load_robot``); n, β, thrust limits.
+    gains:
+        ``config/gains.yaml`` (:func:`onboard.control.load_gains`).
+    index:
+        This agent's index, ``0 <= index < n``.
+    battery:
+        ``f_max = a_f V + b_f`` of this quadrotor (C.2). Default: entry
+        ``index`` of ``gains.setpoints.battery`` (Table C.1), or none (then
+        ``f_max = params.thrust_max``) if the list is shorter.
+    """
+
+    def __init__(
+        self,
+        params: RobotParams,
+        gains: ControlGains,
+        index: int,
+        battery: BatteryThrust | None = None,
+    ) -> None:
+        n = params.n
+        if not 0 <= index < n:
+            raise ValueError(f"agent index {index} out of range for n = {n} legs")
+        self.params = params
+        self.gains = gains
+        self.index = index
+        self.n = n
+        if battery is None and index < len(gains.setpoints.battery):
+            battery = gains.setpoints.battery[index]
+        self.battery = battery
+        self.pid = PidLaw(gains.pid, n)
+        self.impedance = ImpedanceLaw(gains.impedance, n)
+        self.observer: WrenchObserver = make_observer(gains.observer, n)
+        self.dt_clamped = 0  #: steps whose Δt exceeded ``observer.max_dt``
+        self.time_not_advancing = 0  #: steps with t <= previous t
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget integral, observer and last commands (e.g. before take-off)."""
+        self.pid.reset()
+        self.observer.reset()
+        self._t_prev: float | None = None
+        self._last_f = np.zeros(3 * self.n)
+        self._last_thrust = 0.0
+        self._saturated_prev = False
+        self._first = True
+
+    # ------------------------------------------------------------------
+    def _check(self, inp: ControlInput) -> tuple[Array, Array, Array, list[AgentInfo | None]]:
+        n = self.n
+        if not math.isfinite(inp.t):
+            raise ControlInputError(f"t must be finite, got {inp.t!r}")
+        quat_p = _unit_quat(inp.quat_p, "quat_p")
+        chi_d = as_vector(inp.chi_d, 6 + n, "chi_d")
+        chi_d_dot = as_vector(inp.chi_d_dot, 6 + n, "chi_d_dot")
+        agents = list(inp.agents)
+        if len(agents) != n:
+            raise ControlInputError(f"agents must list all n = {n} agents (None for a missing peer), got {len(agents)}")
+        for j, a in enumerate(agents):
+            if a is None:
+                continue
+            if not math.isfinite(a.theta):
+                raise ControlInputError(f"agents[{j}].theta must be finite, got {a.theta!r}")
+            as_vector(a.v, 3, f"agents[{j}].v")
+            if a.quat is not None:
+                _unit_quat(a.quat, f"agents[{j}].quat")
+            if a.thrust is not None and not math.isfinite(a.thrust):
+                raise ControlInputError(f"agents[{j}].thrust must be finite, got {a.thrust!r}")
+        own = agents[self.index]
+        if own is None or own.quat is None:
+            raise ControlInputError(f"agents[{self.index}] (own) must be present with its attitude quat")
+        for name in ("yaw_local", "battery_v"):
+            val = getattr(inp, name)
+            if val is not None and not math.isfinite(val):
+                raise ControlInputError(f"{name} must be finite or None, got {val!r}")
+        if not math.isfinite(inp.contact_force):
+            raise ControlInputError(f"contact_force must be finite, got {inp.contact_force!r}")
+        if inp.wrench_d is not None:
+            as_vector(inp.wrench_d, 6 + n, "wrench_d")
+        return quat_p, chi_d, chi_d_dot, agents
+
+    def _dt(self, t: float) -> float:
+        if self._t_prev is None:
+            self._t_prev = t
+            return 0.0
+        dt = t - self._t_prev
+        if dt <= 0.0:
+            self.time_not_advancing += 1
+            return 0.0
+        self._t_prev = t
+        if dt > self.gains.observer.max_dt:
+            self.dt_clamped += 1
+            dt = self.gains.observer.max_dt
+        return dt
+
+    def _f_max(self, voltage: float | None) -> tuple[float, bool]:
+        if voltage is None or self.battery is None:
+            return self.params.thrust_max, False
+        sp = self.gains.setpoints
+        f = self.battery.f_max(voltage)  # (C.2)
+        if f < sp.f_max_min:
+            return sp.f_max_min, True
+        if f > sp.f_max_max:
+            return sp.f_max_max, True
+        return f, False
+
+    # ------------------------------------------------------------------
+    def step(self, inp: ControlInput) -> ControlOutput:
+        """One control step; raises :class:`ControlInputError` on malformed input."""
+        p, n, i = self.params, self.n, self.index
+        quat_p, chi_d, chi_d_dot, agents = self._check(inp)
+        own = agents[i]
+        assert own is not None and own.quat is not None
+        dt = self._dt(inp.t)
+
+        # 1. Reference (4.26) at the measured roll/pitch of the platform.
+        R_p = quat_to_rot(quat_p)
+        roll = math.atan2(R_p[2, 1], R_p[2, 2])  # (4.21)
+        pitch = -math.asin(max(-1.0, min(1.0, R_p[2, 0])))
+        ref = teleop_reference(chi_d, chi_d_dot, roll, pitch, self.gains.reference)
+
+        # 2. Scheme and state (4.24, 4.31–4.32).
+        peers_ok = all(a is not None for a in agents)
+        mode = Mode.C if (peers_ok and inp.mode is not Mode.NC) else Mode.NC
+        fallback = mode is Mode.NC and inp.mode is not Mode.NC
+        q = np.empty(7 + n)
+        q[0:3] = 0.0
+        q[3:7] = quat_p
+        if mode is Mode.C:
+            q[7:] = [a.theta for a in agents]  # type: ignore[union-attr]
+        else:
+            q[7:] = ref.q_d[7:]
+            q[7 + i] = own.theta
+        fr, J = terms.frames_and_jacobian(p, q)
+        if mode is Mode.C:
+            v = np.concatenate([a.v for a in agents])  # type: ignore[union-attr]
+        else:
+            v = J @ ref.nu_d  # ᶠᵖvᵈ = J νᵈ (4.32)
+            v[3 * i : 3 * i + 3] = own.v
+        if 3 * n == 6 + n:
+            nu = np.linalg.solve(J, v)  # (2.21)
+        else:
+            nu = np.linalg.solve(J.T @ J, J.T @ v)
+        tm = terms.dynamics_terms(p, fr, J, nu)
+
+        # 3. Observer (4.35) with the applied wrench rebuilt from attitudes/thrusts (4.37).
+        if dt > 0.0 or self._first:
+            f_app = self._last_f.copy()  # peers without attitude/thrust: own last computation
+            for j, a in enumerate(agents):
+                if a is None or a.quat is None:
+                    continue
+                ft = a.thrust if a.thrust is not None else (self._last_thrust if j == i else None)
+                if ft is not None:
+                    f_app[3 * j : 3 * j + 3] = quat_to_rot(a.quat)[:, 2] * ft
+            beta = tm.Ct_nu - tm.g + J.T @ f_app  # Cᵀν − g + τ (3.6)
+            self.observer.update(dt, tm.M @ nu, beta)  # first call: 𝒫(t₀)
+        tau_e_hat = self.observer.estimate
+
+        # 4. Law (4.27–4.28 or 4.33–4.34).
+        eps = tracking_error(q, ref.q_d)  # (4.29)
+        law = inp.law if inp.law is not None else self.gains.law
+        if law is Law.PID:
+            u = self.pid.accel(eps, nu, ref.nu_d, ref.nu_d_dot, dt, self._saturated_prev)
+            tau = tm.M @ u + tm.c  # (4.27)
+        else:
+            tau_e_d = desired_wrench(R_p, inp.contact_force, inp.wrench_d, n)  # (3.43–3.44)
+            u = self.impedance.accel(eps, nu, ref.nu_d, ref.nu_d_dot, tau_e_hat, tau_e_d)
+            tau = tm.M @ u + tm.c - tau_e_hat  # (4.33)
+        f_raw, singular = allocation.distribute(J, tau)  # (3.32)
+
+        # 5. Saturation of every agent's thrust, own setpoint.
+        f_all, sat = saturate_thrusts(f_raw.reshape(n, 3), p.thrust_max, p.tilt_max)
+        f_max, batt_clamped = self._f_max(inp.battery_v)
+        leg_dir = R_p @ fr.l_dir[i]  # unit A_iB_i in F_Fp
+        R_own = quat_to_rot(own.quat)
+        sp = setpoint(f_all[i], leg_dir, p.beta, _yaw_of(R_own), inp.yaw_local, f_max)
+
+        f_all[i] = sp.f
+        f_flat = f_all.reshape(-1)
+        self._last_f = f_flat.copy()
+        self._last_thrust = sp.thrust
+        self._saturated_prev = bool(sat.any())
+        self._first = False
+        return ControlOutput(
+            t=inp.t,
+            agent=i,
+            mode=mode,
+            law=law,
+            fallback=fallback,
+            thrust=sp.thrust,
+            u_f=sp.u_f,
+            f_max=f_max,
+            quat=sp.quat,
+            quat_fp=sp.quat_fp,
+            yaw=sp.yaw,
+            f_own=sp.f,
+            f=f_flat,
+            f_raw=f_raw,
+            saturated=bool(sat[i]),
+            saturated_any=bool(sat.any()),
+            u_f_clipped=sp.u_f_clipped,
+            battery_clamped=batt_clamped,
+            reference_saturated=ref.saturated,
+            singular=singular,
+            tau=tau,
+            tau_e_hat=tau_e_hat.copy(),
+            contact_force_est=contact_force_estimate(R_p, tau_e_hat),
+            q=q,
+            nu=nu,
+            q_d=ref.q_d,
+            nu_d=ref.nu_d,
+            eps=eps,
+        )

@@ -119,13 +119,22 @@ class HRep:
     full_dim: bool  #: False if the set is flat (then every margin is 0)
 
 
-def _null_vectors(M: Array) -> Array:
-    """Null vector of each (5, 6) matrix in ``M`` (K, 5, 6) by cofactors (generalised cross product)."""
-    K = M.shape[0]
-    out = np.empty((K, 6))
-    cols = np.arange(6)
-    for j in range(6):
-        out[:, j] = (-1.0) ** j * np.linalg.det(M[:, :, cols != j])
+def _complement(vectors: Array) -> Array:
+    """Orthonormal basis (6, k) of the orthogonal complement of the rows of ``vectors``."""
+    if vectors.shape[0] == 0:
+        return np.eye(6)
+    _, s, vt = np.linalg.svd(vectors)
+    r = int(np.sum(s > 1e-10 * s[0]))
+    return vt[r:].T
+
+
+def _cofactor_normals(M: Array) -> Array:
+    """Vector orthogonal to the k−1 rows of each (K, k−1, k) matrix (generalised cross product)."""
+    K, km1, k = M.shape
+    out = np.empty((K, k))
+    cols = np.arange(k)
+    for j in range(k):
+        out[:, j] = (-1.0) ** j * np.linalg.det(M[:, :, cols != j]) if km1 > 0 else 1.0
     return out
 
 
@@ -135,52 +144,104 @@ def _patterns(dims: list[int]) -> list[tuple[int, ...]]:
     return [p for p in itertools.product(*choices) if sum(p) == 5]
 
 
-def minkowski_hrep(mapped: list[Array], planes: list[Array], dims: list[int]) -> HRep:
-    """H-rep of ``⊕_i conv(mapped[i])`` in R⁶.
+def _combo_normals(edge_sets: list[Array]) -> Array:
+    """Normals in R^k orthogonal to one vector from each of the k−1 sets (all combinations).
 
-    ``mapped[i]``: (m_i, 6) polygon vertices in order; ``planes[i]``: (6, 2) the
-    image of the polygon's plane; ``dims[i]``: 2, 1 or 0.
+    Returns (E_1, …, E_{k−1}, k). Uses a 3 + 2 split when k = 6.
     """
-    # Generator directions per summand.
-    edge_dirs: list[Array] = []
-    for Q, d in zip(mapped, dims):
+    k = edge_sets[0].shape[1] if edge_sets else 0
+    m = len(edge_sets)
+    if m == 1:  # k = 2
+        e = edge_sets[0]
+        return np.stack([-e[:, 1], e[:, 0]], axis=1)
+    if m == 5:  # k = 6: complement of the first three, then a 3-D cross product
+        g = np.meshgrid(*[np.arange(s.shape[0]) for s in edge_sets[:3]], indexing="ij")
+        M3 = np.stack([s[ix.ravel()] for s, ix in zip(edge_sets[:3], g)], axis=1)  # (K3, 3, 6)
+        _, _, vt = np.linalg.svd(M3)  # full 6x6: last three rows span the complement
+        N = np.transpose(vt[:, 3:, :], (0, 2, 1))  # (K3, 6, 3)
+        c4 = np.einsum("kij,ei->kej", N, edge_sets[3])  # (K3, E4, 3)
+        c5 = np.einsum("kij,ei->kej", N, edge_sets[4])  # (K3, E5, 3)
+        cr = np.cross(c4[:, :, None, :], c5[:, None, :, :])  # (K3, E4, E5, 3)
+        a = np.einsum("kij,kabj->kabi", N, cr)
+        # null vectors of rank-deficient triples are arbitrary: zero them
+        _, s, _ = np.linalg.svd(M3)
+        bad = s[:, 2] <= 1e-9 * s[:, 0]
+        a[bad] = 0.0
+        return a.reshape(tuple(s_.shape[0] for s_ in edge_sets) + (6,))
+    g = np.meshgrid(*[np.arange(s.shape[0]) for s in edge_sets], indexing="ij")
+    M = np.stack([s[ix.ravel()] for s, ix in zip(edge_sets, g)], axis=1)
+    return _cofactor_normals(M).reshape(tuple(s.shape[0] for s in edge_sets) + (k,))
+
+
+def minkowski_hrep(mapped: list[Array], planes: list[Array], dims: list[int], zs: list[Array] | None = None) -> HRep:
+    """Facets of ``⊕_i conv(mapped[i])`` in R⁶ (generalised hyperplane shifting).
+
+    ``mapped[i]``: (m_i, 6) polygon vertices in counter-clockwise order;
+    ``planes[i]``: (6, 2) image of the polygon's plane basis; ``dims[i]``: 2, 1
+    or 0; ``zs[i]``: (m_i, 2) in-plane coordinates (for the outward edge normals).
+    A candidate normal from a pattern is kept only if every chosen polygon edge
+    is the face of its polygon in that direction (sign test), i.e. only facets.
+    """
+    n = len(mapped)
+    dirs: list[Array] = []  # unit edge directions in R⁶
+    outw: list[Array | None] = []  # R⁶ images of outward in-plane edge normals
+    for i, (Q, d) in enumerate(zip(mapped, dims)):
         if d == 2:
             e = np.roll(Q, -1, axis=0) - Q
+            z = zs[i] if zs is not None else None
+            if z is None:
+                raise ValueError("in-plane coordinates are needed for 2-D summands")
+            t = np.roll(z, -1, axis=0) - z
+            outw.append(np.stack([t[:, 1], -t[:, 0]], axis=1) @ planes[i].T)
         elif d == 1:
             e = (Q[1] - Q[0])[None, :]
+            outw.append(None)
         else:
             e = np.zeros((0, 6))
+            outw.append(None)
         nrm = np.linalg.norm(e, axis=1)
-        edge_dirs.append(e / np.where(nrm > 0, nrm, 1.0)[:, None])
-    gens = [edge_dirs[i] if d >= 1 else np.zeros((0, 6)) for i, d in enumerate(dims)]
-    allg = [planes[i].T for i, d in enumerate(dims) if d == 2] + [gens[i] for i, d in enumerate(dims) if d == 1]
-    rank = np.linalg.matrix_rank(np.vstack(allg), tol=1e-9) if allg else 0
-    if rank < 6:
+        dirs.append(e / np.where(nrm > 0, nrm, 1.0)[:, None])
+    gens = [planes[i].T for i in range(n) if dims[i] == 2] + [dirs[i] for i in range(n) if dims[i] == 1]
+    if not gens or np.linalg.matrix_rank(np.vstack(gens), tol=1e-9) < 6:
         return HRep(np.zeros((0, 6)), np.zeros(0), False)
     normals = []
     for pat in _patterns(dims):
-        fixed = [planes[i].T for i, t in enumerate(pat) if t == 2]  # each (2, 6)
-        free = [gens[i] for i, t in enumerate(pat) if t == 1]  # each (E_i, 6)
-        F = np.vstack(fixed) if fixed else np.zeros((0, 6))
-        if free:
-            grids = np.meshgrid(*[np.arange(g.shape[0]) for g in free], indexing="ij")
-            rows = [g[ix.ravel()] for g, ix in zip(free, grids)]  # each (K, 6)
-            K = rows[0].shape[0]
-            M = np.concatenate([np.broadcast_to(F, (K,) + F.shape), np.stack(rows, axis=1)], axis=1)
+        fixed = [planes[i].T for i in range(n) if pat[i] == 2]
+        C = _complement(np.vstack(fixed) if fixed else np.zeros((0, 6)))  # (6, k)
+        free = [i for i in range(n) if pat[i] == 1]
+        if C.shape[1] != len(free) + 1:
+            continue  # planes not independent
+        a = _combo_normals([dirs[i] @ C for i in free]) @ C.T  # (E_1, …, 6)
+        shape = a.shape[:-1]
+        pos = np.ones(shape, dtype=bool)
+        neg = np.ones(shape, dtype=bool)
+        cond = False
+        for ax, i in enumerate(free):
+            w = outw[i]
+            if w is None:
+                continue
+            cond = True
+            bshape = [1] * len(shape)
+            bshape[ax] = w.shape[0]
+            # dot each normal with the outward normal of its own edge on this axis
+            s = np.einsum("...j,...j->...", a, w.reshape(tuple(bshape) + (6,)))
+            scale = 1e-9 * np.linalg.norm(w, axis=1).reshape(bshape)
+            pos &= s > scale
+            neg &= s < -scale
+        a = a.reshape(-1, 6)
+        pos, neg = pos.ravel(), neg.ravel()
+        if cond:
+            normals.append(np.vstack([a[pos], -a[neg]]))
         else:
-            M = F[None]
-        normals.append(_null_vectors(M))
+            normals.append(np.vstack([a, -a]))
     a = np.vstack(normals)
     nrm = np.linalg.norm(a, axis=1)
-    a = a[nrm > 1e-9 * nrm.max()]
-    a /= np.linalg.norm(a, axis=1)[:, None]
-    hi = np.zeros(a.shape[0])
-    lo = np.zeros(a.shape[0])
+    keep = nrm > 1e-12 * max(float(nrm.max(initial=0.0)), 1e-300)
+    a = a[keep] / nrm[keep][:, None]
+    b = np.zeros(a.shape[0])
     for Q in mapped:
-        proj = a @ Q.T  # (K, m_i)
-        hi += proj.max(axis=1)
-        lo += proj.min(axis=1)
-    return HRep(np.vstack([a, -a]), np.concatenate([hi, -lo]), True)
+        b += (a @ Q.T).max(axis=1)
+    return HRep(a, b, True)
 
 
 def product_hrep(polys: list[Polygon], A: Array) -> HRep | None:
@@ -220,4 +281,4 @@ def wrench_hrep(polys: list[Polygon], A: Array) -> HRep:
             return h
     mapped = [P.points @ A[i].T for i, P in enumerate(polys)]
     planes = [A[i] @ P.basis for i, P in enumerate(polys)]
-    return minkowski_hrep(mapped, planes, [P.dim for P in polys])
+    return minkowski_hrep(mapped, planes, [P.dim for P in polys], [P.z for P in polys])

@@ -74,7 +74,8 @@ class Envelope:
         m_prev = self.margin(prev)
         if m_prev < self.threshold:
             # outside already: allow only moves that do not make it worse
-            return self._result(req, m_req, False) if m_req >= m_prev else self._result(prev, m_prev, True)
+            improving = m_req >= m_prev and m_req > -math.inf  # a failed evaluation never passes
+            return self._result(req, m_req, False) if improving else self._result(prev, m_prev, True)
         lo, hi, m_lo = 0.0, 1.0, m_prev
         for _ in range(self.iterations):
             mid = 0.5 * (lo + hi)

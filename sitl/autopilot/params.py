@@ -1,0 +1,78 @@
+"""PX4-named parameters of the built-in autopilot (read/write over MAVLink).
+
+Integer parameters travel byte-wise in PARAM_VALUE's float (PX4's encoding,
+which MAVSDK expects from a PX4 autopilot).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sitl.config import AutopilotConfig, BatteryConfig
+
+__all__ = ["Param", "ParamTable", "INT32", "REAL32"]
+
+INT32 = 6  #: MAV_PARAM_TYPE_INT32
+REAL32 = 9  #: MAV_PARAM_TYPE_REAL32
+
+
+@dataclass
+class Param:
+    name: str
+    value: float | int
+    type: int
+
+
+class ParamTable:
+    """Ordered PX4-like parameter set; names are at most 16 characters."""
+
+    def __init__(self, ap: AutopilotConfig, bat: BatteryConfig, sysid: int) -> None:
+        g = ap.gains
+        items: list[tuple[str, float | int, int]] = [
+            ("SYS_AUTOSTART", 4001, INT32),  # generic quadrotor x
+            ("MAV_SYS_ID", sysid, INT32),
+            ("MAV_TYPE", 2, INT32),
+            ("COM_OF_LOSS_T", ap.offboard_loss_timeout_s, REAL32),
+            ("COM_OBL_RC_ACT", 2, INT32),  # 2 = land (the action this autopilot takes)
+            ("MC_BAT_SCALE_EN", 0, INT32),
+            ("MC_ROLL_P", 1.0 / g.tau[0], REAL32),
+            ("MC_PITCH_P", 1.0 / g.tau[1], REAL32),
+            ("MC_YAW_P", 1.0 / g.tau[2], REAL32),
+            ("MC_ROLLRATE_P", g.kp[0], REAL32),
+            ("MC_ROLLRATE_I", g.ki[0], REAL32),
+            ("MC_ROLLRATE_D", g.kd[0], REAL32),
+            ("MC_PITCHRATE_P", g.kp[1], REAL32),
+            ("MC_PITCHRATE_I", g.ki[1], REAL32),
+            ("MC_PITCHRATE_D", g.kd[1], REAL32),
+            ("MC_YAWRATE_P", g.kp[2], REAL32),
+            ("MC_YAWRATE_I", g.ki[2], REAL32),
+            ("MC_YAWRATE_D", g.kd[2], REAL32),
+            ("BAT1_N_CELLS", bat.cells, INT32),
+            ("BAT1_V_CHARGED", bat.cell_full_v, REAL32),
+            ("BAT1_V_EMPTY", bat.cell_empty_v, REAL32),
+        ]
+        self._p = {n: Param(n, v, t) for n, v, t in items}
+        self.names = [n for n, _, _ in items]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._p
+
+    def get(self, name: str) -> Param:
+        return self._p[name]
+
+    def value(self, name: str) -> float:
+        return float(self._p[name].value)
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def by_index(self, i: int) -> Param:
+        return self._p[self.names[i]]
+
+    def set(self, name: str, value: float) -> Param:
+        p = self._p[name]
+        p.value = int(round(value)) if p.type == INT32 else float(value)
+        return p
+
+    def __len__(self) -> int:
+        return len(self.names)

@@ -1,0 +1,1 @@
+"""Scenarios flown in the simulator (criteria computed from ground truth)."""

@@ -1,0 +1,94 @@
+"""A centralized ground-truth controller for simulator checks (not the
+thesis' decentralized controllers, which live in ``onboard/control``).
+
+Computed-torque PD on the FPR coordinates with the onboard model:
+``τ = M(q)(K_P e − K_D (ν − ν^d)) + c(q, ν)`` plus a small integral on the
+position, then thrusts ``f = J^{-T} τ`` (2.28; least squares for n > 3),
+thrust magnitude and attitude per (3.36)–(3.38), and the normalised
+collective ``u_f = f_t / f_max`` with f_max from a battery law (C.1–C.2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from onboard.model import FPRModel
+from onboard.model.rotations import quat_conj, quat_mul, quat_to_rot, rot_to_quat
+
+Array = NDArray[np.float64]
+
+__all__ = ["TruthController", "ThrustAttitude", "thrust_attitude_setpoint"]
+
+
+@dataclass(frozen=True)
+class ThrustAttitude:
+    thrust_n: float
+    quat: Array  #: FLU → ENU
+
+
+def thrust_attitude_setpoint(f: Array, leg_dir: Array, beta: float) -> ThrustAttitude:
+    """(3.36)–(3.38): magnitude, z along f, x by the leg/β rule."""
+    ft = float(np.linalg.norm(f))
+    z = f / ft if ft > 1e-9 else np.array([0.0, 0.0, 1.0])
+    xp = np.cross(leg_dir, z)
+    xp /= np.linalg.norm(xp)
+    a = beta - math.pi / 2
+    x = xp * math.cos(a) + np.cross(z, xp) * math.sin(a)  # xp ⟂ z: Rodrigues without the axial term
+    return ThrustAttitude(ft, rot_to_quat(np.column_stack([x, np.cross(z, x), z])))
+
+
+@dataclass
+class TruthController:
+    model: FPRModel
+    kp: Array = field(default_factory=lambda: np.array([9.0, 9, 16, 9, 9, 9]))
+    kd: Array = field(default_factory=lambda: np.array([6.0, 6, 8, 6, 6, 6]))
+    ki_pos: float = 2.0
+    kp_theta: float = 9.0
+    kd_theta: float = 6.0
+    _int: Array = field(default_factory=lambda: np.zeros(3))
+
+    def wrench(self, q: Array, nu: Array, q_d: Array, dt: float, nu_d: Array | None = None) -> Array:
+        """Generalised actuation wrench τ (6 + n)."""
+        n = self.model.n
+        nu_d = np.zeros(6 + n) if nu_d is None else nu_d
+        e = np.zeros(6 + n)
+        e[0:3] = q_d[0:3] - q[0:3]
+        qe = quat_mul(quat_conj(q[3:7]), q_d[3:7])  # body-frame error
+        e[3:6] = 2.0 * math.copysign(1.0, qe[0] if qe[0] != 0 else 1.0) * qe[1:4]
+        e[6:] = q_d[7:] - q[7:]
+        self._int = np.clip(self._int + e[0:3] * dt, -0.5, 0.5)
+        kp = np.r_[self.kp, np.full(n, self.kp_theta)]
+        kd = np.r_[self.kd, np.full(n, self.kd_theta)]
+        a = kp * e - kd * (nu - nu_d)
+        a[0:3] += self.ki_pos * self._int
+        terms = self.model.evaluate(q, nu)
+        return terms.M @ a + terms.c
+
+    def thrusts(self, q: Array, tau: Array) -> Array:
+        """``f = J^{-T} τ`` as (n, 3) world vectors (2.28)."""
+        J = self.model.jacobian(q)
+        f = np.linalg.lstsq(J.T, tau, rcond=None)[0]
+        return f.reshape(self.model.n, 3)
+
+    def setpoints(self, q: Array, nu: Array, q_d: Array, dt: float) -> list[ThrustAttitude]:
+        f = self.thrusts(q, self.wrench(q, nu, q_d, dt))
+        fr = self.model.frames(q)
+        R_p = fr.R_p
+        out = []
+        for i in range(self.model.n):
+            leg = R_p @ fr.l_dir[i]
+            out.append(thrust_attitude_setpoint(f[i], leg, self.model.params.beta))
+        return out
+
+
+def flat_target(model: FPRModel, z: float, theta_deg: float, xy: ArrayLike = (0.0, 0.0), yaw: float = 0.0) -> Array:
+    """q^d for a level platform at height ``z`` with all legs at ``theta_deg``."""
+    x, y = xy
+    return np.r_[x, y, z, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2), np.full(model.n, math.radians(theta_deg))]
+
+
+_ = quat_to_rot

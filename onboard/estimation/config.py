@@ -140,21 +140,27 @@ class EkfConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     ``r_quat``.  A detection is accepted when its Mahalanobis distance²
     is below the χ²(6) quantile ``chi2_prob`` AND it is within ``gate_pos_m``
     / ``gate_rot_deg`` of the prediction (thesis 10 cm / 10°, Table 4.8).
+    ``max_dt_s``: longest single prediction step (longer gaps are sub-stepped);
+    ``history_s``: how far back a delayed detection is still applied at its
+    capture stamp; ``leg_constraint_sigma_m``: std of the leg-length/plane
+    pseudo-measurement (0 disables it; only used when the EKF is given the
+    leg anchor).
     """
 
-    q_pos: float = 0.02
+    q_pos: float = 0.04
     q_quat: float = 0.02
     r_pos_m: float = 0.04
     r_quat: float = 0.025
-    p0_pos_m: float = 0.5
-    p0_quat: float = 0.5
+    p0_pos_m: float = 0.05
+    p0_quat: float = 0.03
     chi2_prob: float = 0.9999
     gate_pos_m: float = 0.10
     gate_rot_deg: float = 10.0
     stale_after_s: float = 0.5
     history_s: float = 0.5
     reset_after_rejects: int = 10
-    max_dt_s: float = 0.2
+    max_dt_s: float = 0.02
+    leg_constraint_sigma_m: float = 0.01
 
     def __post_init__(self) -> None:
         for name in ("q_pos", "q_quat", "r_pos_m", "r_quat", "p0_pos_m", "p0_quat",
@@ -164,6 +170,8 @@ class EkfConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
                 raise FieldError(name, v, "must be finite and > 0")
         if not 0.5 < self.chi2_prob < 1.0:
             raise FieldError("chi2_prob", self.chi2_prob, "must be in (0.5, 1)")
+        if not (math.isfinite(self.leg_constraint_sigma_m) and self.leg_constraint_sigma_m >= 0):
+            raise FieldError("leg_constraint_sigma_m", self.leg_constraint_sigma_m, "must be >= 0 (0: off)")
         if not (math.isfinite(self.history_s) and self.history_s >= 0):
             raise FieldError("history_s", self.history_s, "must be >= 0")
         if self.reset_after_rejects < 0:

@@ -1,0 +1,31 @@
+"""Stand-in for fpr-agent in the deployment tests: declares the zenoh liveliness
+token the real agent declares, unless its config says ``fail: true``."""
+
+import argparse
+import json
+import signal
+import sys
+import time
+
+import yaml
+import zenoh
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--listen", required=True)
+ap.add_argument("--key", required=True)
+ap.add_argument("--config", required=True)
+a = ap.parse_args()
+cfg = yaml.safe_load(open(a.config)) or {}
+if cfg.get("fail"):
+    print("config says fail", flush=True)
+    sys.exit(3)
+conf = zenoh.Config()
+conf.insert_json5("mode", '"peer"')
+conf.insert_json5("listen/endpoints", json.dumps([a.listen]))
+conf.insert_json5("scouting/multicast/enabled", "false")
+session = zenoh.open(conf)
+token = session.liveliness().declare_token(a.key)
+print(f"alive on {a.listen} as {a.key} with {cfg}", flush=True)
+signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+while True:
+    time.sleep(1)

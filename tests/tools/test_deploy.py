@@ -1,0 +1,230 @@
+"""fpr-deploy against a real OpenSSH server on 127.0.0.1 (started here).
+
+No systemd in the sandbox: the service manager is the 'command' kind with a fake
+manager script (tests/tools/fakesvc.sh) on the "remote" side that runs the
+unit's ExecStart in the background; the agent is a stand-in (fake_agent.py)
+that declares the real zenoh liveliness token, checked by a real zenoh session.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import signal
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tools.deploy.build import build_wheel
+from tools.deploy.cli import main
+
+from .sshd import free_port, sshd_available, start_sshd
+
+HERE = Path(__file__).resolve().parent
+
+pytestmark = pytest.mark.skipif(sshd_available() is not None, reason=str(sshd_available()))
+
+
+@pytest.fixture(scope="module")
+def sshd(tmp_path_factory):
+    srv = start_sshd(tmp_path_factory.mktemp("sshd"))
+    yield srv
+    srv.proc.terminate()
+    srv.proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    return build_wheel(tmp_path_factory.mktemp("wheel"))
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """Remote-side helpers (fake service manager, stand-in agent) in a temp dir."""
+    d = tmp_path_factory.mktemp("remote")
+    shutil.copy(HERE / "fakesvc.sh", d / "fakesvc.sh")
+    (d / "fakesvc.sh").chmod(0o755)
+    shutil.copy(HERE / "fake_agent.py", d / "fake_agent.py")
+    yield d
+    for pid in d.rglob("*.pid"):   # stop the stand-in agents we started
+        try:
+            os.kill(int(pid.read_text().strip()), signal.SIGTERM)
+        except (ValueError, ProcessLookupError):
+            pass
+
+
+def write_cfg(path: Path, sshd, site: Path, hosts: list[dict], base: int, **extra) -> Path:
+    fake = site / "fakesvc.sh"
+    cfg = {
+        "robot": "test",
+        "remote_dir": str(site / "default"),
+        "python": sys.executable,
+        "pip_args": ["--no-deps", "--no-index"],
+        "ssh": {"user": sshd.user, "port": sshd.port, "client_keys": [str(sshd.client_key)],
+                "known_hosts": str(sshd.known_hosts), "connect_timeout_s": 5},
+        "service": {
+            "manager": "command",
+            "unit_dir": "{remote_dir}/units",
+            "commands": {"daemon_reload": f"{fake} daemon-reload",
+                         "enable": f"{fake} enable {{unit_path}}",
+                         "restart": f"{fake} restart {{unit_path}}",
+                         "is_active": f"{fake} is-active {{unit_path}}"},
+            "exec_start": f"{sys.executable} {site / 'fake_agent.py'} --listen tcp/127.0.0.1:{base}{{index}} "
+                          f"--key fpr/test/agent/{{index}}/alive --config {{config}}",
+        },
+        "liveliness": {"kind": "zenoh", "endpoint": f"tcp/127.0.0.1:{base}{{index}}",
+                       "key": "fpr/test/agent/{index}/alive", "timeout_s": 20},
+        "hosts": hosts,
+    }
+    cfg.update(extra)
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def agent_cfg(d: Path, name: str, **content) -> str:
+    p = d / f"{name}.yaml"
+    p.write_text("# agent config\n" + yaml.safe_dump(content))
+    return str(p)
+
+
+def base_port() -> int:
+    # ports base*10 + index, index 1..3
+    return random.randint(2000, 6400)
+
+
+def test_deploy_two_pis_then_rollback_one(tmp_path, sshd, wheel, site, capsys):
+    base = base_port()
+    rd = {n: site / f"deploy1-{n}" for n in ("pi1", "pi2")}
+    hosts = [{"name": n, "host": "127.0.0.1", "index": i, "remote_dir": str(rd[n]),
+              "agent_config": agent_cfg(tmp_path, n, id=i, mavlink="udp://:14540")}
+             for i, n in ((1, "pi1"), (2, "pi2"))]
+    cfg = write_cfg(tmp_path / "deploy.yaml", sshd, site, hosts, base)
+    assert main(["--config", str(cfg), "--wheel", str(wheel), "--release", "r1"]) == 0
+    out = capsys.readouterr().out
+    assert "deployment of r1: OK on every host" in out
+    assert out.count("liveliness token fpr/test/agent/") == 2
+    for i, n in ((1, "pi1"), (2, "pi2")):
+        cur = rd[n] / "current"
+        assert cur.is_symlink() and os.readlink(cur) == str(rd[n] / "releases" / "r1")
+        assert (cur / "agent.yaml").read_text() == Path(hosts[i - 1]["agent_config"]).read_text()
+        assert (cur / "venv" / "bin" / "fpr-agent").is_file()
+        unit = (rd[n] / "units" / "fpr-agent.service").read_text()
+        assert f"--config {cur}/agent.yaml" in unit and "[Install]" in unit
+        assert (rd[n] / "units" / "fpr-agent.service.enabled").exists()
+    calls = (site / "calls.log").read_text()
+    assert "daemon-reload" in calls and "restart" in calls
+
+    # second release: pi2's new config makes its agent die -> pi2 rolled back, pi1 updated
+    Path(hosts[1]["agent_config"]).write_text("id: 2\nfail: true\n")
+    cfg = write_cfg(tmp_path / "deploy.yaml", sshd, site, hosts, base,
+                    liveliness={"kind": "zenoh", "endpoint": f"tcp/127.0.0.1:{base}{{index}}",
+                                "key": "fpr/test/agent/{index}/alive", "timeout_s": 4})
+    assert main(["--config", str(cfg), "--wheel", str(wheel), "--release", "r2"]) == 1
+    out = capsys.readouterr().out
+    assert "deployment of r2: INCOMPLETE" in out
+    assert "pi1: OK, running release r2" in out
+    line = next(ln for ln in out.splitlines() if ln.strip().startswith("pi2:"))
+    assert "ROLLED BACK to" in line and "r1" in line and "liveliness" in line
+    assert os.readlink(rd["pi1"] / "current").endswith("r2")
+    assert os.readlink(rd["pi2"] / "current").endswith("r1")
+    # pi2 runs r1 again and is alive: query its token with a real zenoh session
+    import zenoh
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{base}2"]))
+    import time
+    deadline = time.monotonic() + 20
+    found = False
+    while not found and time.monotonic() < deadline:
+        try:
+            with zenoh.open(conf) as s:
+                found = any(r.ok is not None for r in s.liveliness().get("fpr/test/agent/2/alive", timeout=2))
+        except Exception:
+            pass
+        if not found:
+            time.sleep(0.3)
+    assert found
+
+
+def test_unreachable_pi_stops_activation_everywhere(tmp_path, sshd, wheel, site, capsys):
+    base = base_port()
+    dead_port = free_port()
+    rd = site / "deploy2-pi1"
+    hosts = [{"name": "pi1", "host": "127.0.0.1", "index": 1, "remote_dir": str(rd),
+              "agent_config": agent_cfg(tmp_path, "pi1", id=1)},
+             {"name": "pi3", "host": "127.0.0.1", "port": dead_port, "index": 3,
+              "remote_dir": str(site / "deploy2-pi3"), "agent_config": agent_cfg(tmp_path, "pi3", id=3)}]
+    cfg = write_cfg(tmp_path / "deploy.yaml", sshd, site, hosts, base)
+    assert main(["--config", str(cfg), "--wheel", str(wheel), "--release", "r1"]) == 1
+    out = capsys.readouterr().out
+    assert "not activating any host: staging failed on pi3" in out
+    pi3 = next(ln for ln in out.splitlines() if ln.strip().startswith("pi3:"))
+    assert "NOT updated" in pi3 and f"cannot connect to {sshd.user}@127.0.0.1:{dead_port}" in pi3
+    pi1 = next(ln for ln in out.splitlines() if ln.strip().startswith("pi1:"))
+    assert "staged but not activated" in pi1
+    assert not (rd / "current").exists()           # pi1 was not switched
+    assert (rd / "releases" / "r1" / "agent.yaml").exists()
+
+
+def test_wrong_key_and_wrong_host_key_are_one_line(tmp_path, sshd, wheel, site, capsys):
+    from tests.tools.sshd import keygen
+    keygen(tmp_path / "other")
+    hosts = [{"name": "pi1", "host": "127.0.0.1", "index": 1, "remote_dir": str(site / "deploy3"),
+              "agent_config": agent_cfg(tmp_path, "pi1", id=1)}]
+    cfg = write_cfg(tmp_path / "d.yaml", sshd, site, hosts, 3000)
+    data = yaml.safe_load(cfg.read_text())
+    data["ssh"]["client_keys"] = [str(tmp_path / "other")]
+    cfg.write_text(yaml.safe_dump(data))
+    assert main(["--config", str(cfg), "--wheel", str(wheel)]) == 1
+    assert "permission denied" in capsys.readouterr().out
+    kh = tmp_path / "kh"
+    kh.write_text(f"[127.0.0.1]:{sshd.port} " + " ".join((tmp_path / "other.pub").read_text().split()[:2]) + "\n")
+    data["ssh"]["client_keys"] = [str(sshd.client_key)]
+    data["ssh"]["known_hosts"] = str(kh)
+    cfg.write_text(yaml.safe_dump(data))
+    assert main(["--config", str(cfg), "--wheel", str(wheel)]) == 1
+    assert "host key not verified" in capsys.readouterr().out
+
+
+def test_dry_run_prints_every_step_and_touches_nothing(tmp_path, capsys):
+    hosts = [{"name": "pi1", "host": "192.0.2.1", "index": 1, "agent_config": agent_cfg(tmp_path, "pi1", id=1)}]
+    cfg = tmp_path / "d.yaml"
+    cfg.write_text(yaml.safe_dump({"robot": "fpr1", "remote_dir": str(tmp_path / "never"), "hosts": hosts}))
+    assert main(["--config", str(cfg), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    for needle in ("build wheel", "connect: ssh 192.0.2.1:22", "-m venv", "pip install", "agent.yaml",
+                   "systemctl --user daemon-reload", "systemctl --user enable fpr-agent.service",
+                   "systemctl --user restart fpr-agent.service", "ExecStart=", "zenoh liveliness 'fpr/fpr1/agent/1/alive'",
+                   "DRY RUN - nothing was changed"):
+        assert needle in out, needle
+    assert not (tmp_path / "never").exists()
+
+
+@pytest.mark.parametrize("body,needle", [
+    (None, "cannot read"),
+    ("robot: x\nhosts: []\n", "field 'hosts' = []: at least one host is needed"),
+    ("robot: x\nhostz: []\n", "unknown field"),
+    ("robot: x\nhosts:\n  - {name: a, host: h, index: 1, agent_config: missing.yaml}\n", "a: agent config"),
+    ("robot: x\nservice: {manager: command}\nhosts:\n  - {name: a, host: h, index: 1, agent_config: a.yaml}\n",
+     "needs templates"),
+])
+def test_bad_deploy_config_is_one_line(tmp_path, capsys, body, needle):
+    (tmp_path / "a.yaml").write_text("id: 1\n")
+    cfg = tmp_path / "deploy.yaml"
+    if body is not None:
+        cfg.write_text(body)
+    assert main(["--config", str(cfg), "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "\n" not in err
+
+
+def test_unknown_host_selection(tmp_path, capsys):
+    (tmp_path / "a.yaml").write_text("id: 1\n")
+    cfg = tmp_path / "deploy.yaml"
+    cfg.write_text("robot: x\nhosts:\n  - {name: a, host: h, index: 1, agent_config: a.yaml}\n")
+    assert main(["--config", str(cfg), "--dry-run", "--hosts", "b"]) == 2
+    assert "unknown host 'b'" in capsys.readouterr().err

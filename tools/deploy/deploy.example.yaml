@@ -1,0 +1,22 @@
+# fpr-deploy configuration: one entry per Raspberry Pi (agent).
+robot: fpr1
+remote_dir: ~/fpr                 # releases/<id>/{venv,agent.yaml}, current -> releases/<id>
+python: python3                   # >= 3.11 on the Pi
+venv_args: [--system-site-packages]   # reuse Raspberry Pi OS numpy/opencv if installed
+pip_args: []
+keep_releases: 3
+ssh:
+  user: pi
+  client_keys: [~/.ssh/id_ed25519]
+  known_hosts: ~/.ssh/known_hosts
+service:
+  manager: systemctl-user         # systemctl-user | systemctl (sudo -n) | command (templates below)
+  # commands: {restart: "...{unit}...", is_active: "...", enable: "..."}
+liveliness:
+  kind: zenoh                     # zenoh | command | none
+  endpoint: tcp/{host}:7447
+  timeout_s: 20
+hosts:
+  - {name: pi1, host: 192.168.1.11, index: 1, agent_config: ../../config/agents/agent1.yaml}
+  - {name: pi2, host: 192.168.1.12, index: 2, agent_config: ../../config/agents/agent2.yaml}
+  - {name: pi3, host: 192.168.1.13, index: 3, agent_config: ../../config/agents/agent3.yaml}

@@ -1,0 +1,1 @@
+"""``fpr-wrench``: wrench-capability analysis from the command line (thin layer over ``onboard.wrench``)."""

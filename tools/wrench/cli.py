@@ -1,0 +1,266 @@
+"""``fpr-wrench``: available thrust/wrench sets, capacity margins, optimal legs.
+
+Examples::
+
+    fpr-wrench ats
+    fpr-wrench margin --legs 45 --rpy 10 25 0 --format json --model paper-literal
+    fpr-wrench sweep --rpy 0 0 0 --plot sweep.png
+    fpr-wrench map --max 90 --step 5 --workers 2 --format csv --output map.csv --plot map.png
+    fpr-wrench sets --legs 25 45 65 --rpy 10 25 0 --plot sets.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from onboard.configfile import ConfigError
+from onboard.model import RobotParams, load_robot, make_q
+from onboard.model.rotations import euler_zyx_to_quat, quat_to_euler_zyx
+from onboard.wrench import (
+    MODELS,
+    PRESETS,
+    OrientationMap,
+    WrenchInputError,
+    admissible_leg_range,
+    capacity_margin,
+    default_thrust_set,
+    leg_sweep,
+    orientation_map,
+    wrench_problem,
+    wrench_set,
+)
+from onboard.wrench.api import MARGIN_NAMES
+from tools.wrench.output import FORMATS, render
+
+log = logging.getLogger("fpr-wrench")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="fpr-wrench", description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n".join(__doc__.splitlines()[2:]),
+    )
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--config", default="config/robot.yaml", help="robot YAML (default: %(default)s)")
+    common.add_argument("--ats", type=int, choices=sorted(PRESETS), default=17, help="ATS preset, vertices (default 17)")
+    common.add_argument("--model", choices=MODELS, default="default", help="wrench model (default: Jᵀ, g(q))")
+    common.add_argument("--format", choices=FORMATS, default="table", help="output format (default: table)")
+    common.add_argument("--output", type=Path, help="write the table/CSV/JSON here instead of stdout")
+    common.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    sub.add_parser("ats", parents=[common], help="the discretised thrust set (thesis Table 5.1)")
+
+    def orientation(p: argparse.ArgumentParser) -> None:
+        g = p.add_mutually_exclusive_group()
+        g.add_argument("--rpy", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"), help="platform ZYX Euler [deg]")
+        g.add_argument("--quat", type=float, nargs=4, metavar=("W", "X", "Y", "Z"), help="platform quaternion")
+
+    pm = sub.add_parser("margin", parents=[common], help="ζ, ζ_f, ζ_τ of one configuration")
+    orientation(pm)
+    pm.add_argument("--legs", type=float, nargs="+", default=[45.0], help="leg angles [deg]: one for all, or n")
+
+    ps = sub.add_parser("sweep", parents=[common], help="margins over equal leg angles (paper Fig. 9)")
+    orientation(ps)
+    ps.add_argument("--step", type=float, default=1.0, help="leg-angle step [deg] (default 1)")
+    ps.add_argument("--threshold", type=float, default=0.0, help="margin required for the admissible range")
+    ps.add_argument("--which", choices=MARGIN_NAMES, default="zeta", help="margin for the range (default ζ)")
+    ps.add_argument("--plot", type=Path, help="PNG of the margins against the leg angle")
+
+    pp = sub.add_parser("map", parents=[common], help="optimal legs over roll/pitch (thesis Figs 5.13-5.14)")
+    pp.add_argument("--min", type=float, default=0.0, help="lowest roll and pitch [deg] (default 0)")
+    pp.add_argument("--max", type=float, default=90.0, help="highest roll and pitch [deg] (default 90)")
+    pp.add_argument("--step", type=float, default=5.0, help="roll/pitch step [deg] (default 5)")
+    pp.add_argument("--leg-step", type=float, default=1.0, help="leg-angle step [deg] (default 1)")
+    pp.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    pp.add_argument("--plot", type=Path, help="PNG of the maps")
+    pp.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    pt = sub.add_parser("sets", parents=[common], help="available force/moment sets (paper Figs 7-8)")
+    orientation(pt)
+    pt.add_argument("--legs", type=float, nargs="+", default=[25.0, 45.0, 65.0], help="equal leg angles [deg], one set each")
+    pt.add_argument("--static", action="store_true", help="static sets F_p^s, M_p^s (thesis Fig. 5.7) instead of projections")
+    pt.add_argument("--plot", type=Path, required=True, help="PNG file")
+    return ap
+
+
+def _quat(args: argparse.Namespace) -> np.ndarray:
+    if getattr(args, "quat", None):
+        return np.asarray(args.quat, dtype=float)
+    rpy = args.rpy if getattr(args, "rpy", None) else [0.0, 0.0, 0.0]
+    return euler_zyx_to_quat(*(math.radians(a) for a in rpy))
+
+
+def _orient_label(quat: np.ndarray) -> str:
+    r, p, y = np.degrees(quat_to_euler_zyx(quat)) + 0.0  # no "-0.0"
+    r, p, y = (round(float(a), 6) + 0.0 for a in (r, p, y))
+    return f"roll {r:.1f}°, pitch {p:.1f}°, yaw {y:.1f}°"
+
+
+def _legs(params: RobotParams, legs: list[float]) -> np.ndarray:
+    n = params.n
+    if len(legs) not in (1, n):
+        raise WrenchInputError(f"--legs needs 1 or n = {n} values, got {len(legs)}")
+    return np.radians(legs * n if len(legs) == 1 else legs)
+
+
+def cmd_ats(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
+    rows = []
+    for nv in sorted(PRESETS):
+        t = default_thrust_set(params, nv)
+        rows.append({
+            "vertices": t.n_vertices, "n_c": t.n_c, "n_s": t.n_s, "halfspaces": t.n_halfspaces,
+            "triangles": t.n_triangles, "coverage_pct": round(100 * t.coverage, 2),
+            "f_max_n": t.f_max, "gamma_max_deg": round(math.degrees(t.gamma), 3),
+        })
+    return rows
+
+
+def cmd_margin(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
+    quat = _quat(args)
+    th = _legs(params, args.legs)
+    m = capacity_margin(params, make_q(np.zeros(3), quat, th), args.ats, args.model)
+    row: dict[str, Any] = {"legs_deg": " ".join(f"{x:.2f}" for x in np.degrees(th)), "orientation": _orient_label(quat)}
+    row.update(m.as_dict())
+    return [row]
+
+
+def cmd_sweep(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
+    quat = _quat(args)
+    sw = leg_sweep(params, quat, args.step, args.ats, args.model)
+    rng = admissible_leg_range(params, quat, args.threshold, args.which, sweep=sw)
+    log.info(
+        "%s: admissible %s in [%s, %s] deg (%s > %g); optimum %s deg (%.3f)", _orient_label(quat), args.which,
+        rng.low_deg, rng.high_deg, args.which, args.threshold, rng.optimum_deg, rng.optimum_margin,
+    )
+    for k in MARGIN_NAMES:
+        th, v = sw.optimum(k)
+        log.info("optimum of %s: %.0f deg, %.3f", k, th, v)
+    if args.plot:
+        from tools.wrench.plots import plot_sweep
+
+        plot_sweep(args.plot, [sw], [_orient_label(quat)], f"{params.name}, {args.model} model, ATS {args.ats}")
+    return [
+        {"theta_deg": float(t), "zeta_n": float(a), "zeta_f_n": float(b), "zeta_tau_nm": float(c), "feasible": bool(f)}
+        for t, a, b, c, f in zip(sw.theta_deg, sw.zeta, sw.zeta_f, sw.zeta_tau, sw.feasible)
+    ]
+
+
+def _map_row(job: tuple[RobotParams, float, list[float], float, int, str]) -> OrientationMap:
+    params, roll, pitch, leg_step, ats, model = job
+    return orientation_map(params, [roll], pitch, leg_step, ats, model)
+
+
+def cmd_map(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
+    if not (math.isfinite(args.step) and args.step > 0 and args.max >= args.min):
+        raise WrenchInputError(f"--step {args.step} / --min {args.min} / --max {args.max}: need step > 0, max >= min")
+    if args.workers < 1:
+        raise WrenchInputError(f"--workers {args.workers}: must be >= 1")
+    grid = list(np.arange(args.min, args.max + 1e-9, args.step))
+    jobs = [(params, float(r), [float(p) for p in grid], args.leg_step, args.ats, args.model) for r in grid]
+    default_thrust_set(params, args.ats)  # validate limits before forking
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    rows_out: list[OrientationMap] = [None] * len(jobs)  # type: ignore[list-item]
+    cols = (TextColumn("orientations"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+    with Progress(*cols, disable=args.no_progress, transient=False) as prog:
+        task = prog.add_task("map", total=len(grid) ** 2)
+        if args.workers == 1:
+            for k, j in enumerate(jobs):
+                rows_out[k] = orientation_map(params, [j[1]], j[2], j[3], j[4], j[5], progress=lambda d: prog.advance(task, d))
+        else:
+            with ProcessPoolExecutor(max_workers=args.workers) as ex:
+                for k, om in enumerate(ex.map(_map_row, jobs)):
+                    rows_out[k] = om
+                    prog.advance(task, len(grid))
+    om = OrientationMap(
+        roll_deg=np.asarray(grid), pitch_deg=np.asarray(grid),
+        opt_theta_deg={k: np.vstack([o.opt_theta_deg[k] for o in rows_out]) for k in MARGIN_NAMES},
+        opt_margin={k: np.vstack([o.opt_margin[k] for o in rows_out]) for k in MARGIN_NAMES},
+        admissible_low_deg=np.vstack([o.admissible_low_deg for o in rows_out]),
+        admissible_high_deg=np.vstack([o.admissible_high_deg for o in rows_out]),
+    )
+    if args.plot:
+        from tools.wrench.plots import plot_map
+
+        plot_map(args.plot, om, f"{params.name}: optimal equal leg angles, {args.model} model, ATS {args.ats}")
+    out = []
+    for i, r in enumerate(om.roll_deg):
+        for j, p in enumerate(om.pitch_deg):
+            row: dict[str, Any] = {"roll_deg": float(r), "pitch_deg": float(p)}
+            for k in MARGIN_NAMES:
+                row[f"opt_theta_{k}_deg"] = float(om.opt_theta_deg[k][i, j])
+                row[f"max_{k}"] = float(om.opt_margin[k][i, j])
+            row["admissible_low_deg"] = float(om.admissible_low_deg[i, j])
+            row["admissible_high_deg"] = float(om.admissible_high_deg[i, j])
+            out.append(row)
+    return out
+
+
+def cmd_sets(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
+    from onboard.wrench.sets import force_projection, moment_projection, static_force_set, static_moment_set
+    from tools.wrench.plots import plot_sets
+
+    quat = _quat(args)
+    ats = default_thrust_set(params, args.ats)
+    labels, forces, moments, points, rows = [], [], [], [], []
+    for deg in args.legs:
+        q = make_q(np.zeros(3), quat, _legs(params, [deg]))
+        pb = wrench_problem(params, q, args.model)
+        ws = wrench_set(pb, ats)
+        if args.static:
+            F, M = static_force_set(ws), static_moment_set(ws)
+        else:
+            F = force_projection(pb, ats, ws) if ws.hrep is not None else None
+            M = moment_projection(pb, ats, ws) if ws.hrep is not None else None
+        if F is None or M is None:
+            log.warning("legs %.1f deg: gravity cannot be held, no set to draw", deg)
+            rows.append({"legs_deg": deg, "force_vertices": 0, "moment_vertices": 0})
+            continue
+        labels.append(f"θ = {deg:g}°")
+        forces.append(F)
+        moments.append(M)
+        points.append((pb.p[0:3], pb.p[3:6]))
+        rows.append({"legs_deg": deg, "force_vertices": int(F.shape[0]), "moment_vertices": int(M.shape[0])})
+    if not forces:
+        raise WrenchInputError("no configuration can hold gravity: nothing to plot")
+    kind = "static sets F_p^s, M_p^s" if args.static else "available sets (limb equilibrium)"
+    plot_sets(args.plot, labels, forces, moments, f"{params.name}: {kind}, {_orient_label(quat)}",
+              points if args.static else None)
+    return rows
+
+
+COMMANDS = {"ats": cmd_ats, "margin": cmd_margin, "sweep": cmd_sweep, "map": cmd_map, "sets": cmd_sets}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        params = load_robot(args.config)
+        rows = COMMANDS[args.cmd](params, args)
+        text = render(rows, args.format, title=f"{params.name}: {args.cmd}")
+    except (ConfigError, WrenchInputError, OSError) as exc:
+        print(f"fpr-wrench: {exc}", file=sys.stderr)
+        return 2
+    if args.output:
+        try:
+            args.output.write_text(text)
+        except OSError as exc:
+            print(f"fpr-wrench: cannot write {args.output}: {exc}", file=sys.stderr)
+            return 2
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -17,7 +17,7 @@ battery:                     # true f_max = a_f V + b_f (C.2), Table C.1
   cell_empty_v: 3.5
   capacity_mah: 4000
   internal_resistance_ohm: 0.03
-  power_coefficient: 3.5     # W / N^1.5
+  power_coefficient: 7.0     # W / N^1.5 per rotor (~150 W hover per quadrotor)
   initial_charge: 1.0
 autopilot:
   rate_hz: 250               # attitude + rate loops (3.39-3.40)

@@ -87,7 +87,7 @@ class BatteryConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     cell_empty_v: float = 3.5
     capacity_mah: float = 4000.0
     internal_resistance_ohm: float = 0.03
-    power_coefficient: float = 3.5  #: k_p [W / N^1.5]
+    power_coefficient: float = 7.0  #: k_p [W / N^1.5]
     initial_charge: float = 1.0  #: state of charge at start, 0..1
 
     def __post_init__(self) -> None:

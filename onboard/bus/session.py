@@ -1,0 +1,359 @@
+"""zenoh session wrapper: typed publishers, validating inboxes, presence.
+
+- :class:`BusConfig` (a config Struct): peer mode on loopback by default,
+  configurable listen/connect endpoints, multicast scouting off unless asked,
+  a short transport lease so a lost drone is noticed in ~1 s (zenoh's default
+  lease is 10 s), or a full zenoh JSON5 file for field deployments (TLS,
+  access control) under ``config/zenoh/``.
+- :class:`Bus`: opens the session; :meth:`Bus.publisher` gives a
+  :class:`TypedPublisher`; :meth:`Bus.inbox` a :class:`Inbox` that decodes and
+  validates on arrival (malformed, wrong type or version, duplicate or
+  out-of-order ``seq`` -> dropped and counted, never raised) and stamps each
+  sample with the *receiver's* clock at arrival; :meth:`Bus.presence` tracks
+  liveliness tokens.
+
+Callbacks run on zenoh threads; the control loop only reads snapshots
+(:meth:`Inbox.latest`, :meth:`Inbox.drain`), never blocks on the bus.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import Generic, Literal, TypeVar
+
+import msgspec
+import zenoh
+
+from onboard.bus.codec import Codec, DropCounter, WireFormat
+from onboard.bus.messages import BusMessage
+from onboard.configfile import FieldError
+
+__all__ = ["BusConfig", "Bus", "BusError", "TypedPublisher", "Inbox", "Received", "Presence"]
+
+log = logging.getLogger(__name__)
+
+M = TypeVar("M", bound=BusMessage)
+Clock = Callable[[], float]
+
+
+class BusError(RuntimeError):
+    """The zenoh session could not be opened or configured (one line)."""
+
+
+class BusConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    """Bus settings of one process (agent, GCS, simulator)."""
+
+    robot: str = "fpr"
+    mode: Literal["peer", "client", "router"] = "peer"
+    #: endpoints this process listens on (``tcp/127.0.0.1:0`` = any free port)
+    listen: list[str] = msgspec.field(default_factory=lambda: ["tcp/127.0.0.1:0"])
+    #: endpoints to connect to (peers, or a router); retried until they appear
+    connect: list[str] = []
+    #: multicast scouting finds peers without endpoints; off by default so that
+    #: parallel runs (tests, several SITLs) never cross-talk
+    multicast_scouting: bool = False
+    #: transport lease [ms]: a peer silent this long is declared gone and its
+    #: liveliness tokens vanish. zenoh's default (10000) is far too slow.
+    lease_ms: int = 1000
+    #: keep-alive messages per lease period
+    keep_alive: int = 4
+    #: zenoh JSON5 file used *instead of* the fields above (except ``robot``)
+    zenoh_config: str | None = None
+    wire: WireFormat = "msgpack"
+
+    def __post_init__(self) -> None:
+        from onboard.bus.keys import KeyError_, check_robot
+
+        try:
+            check_robot(self.robot)
+        except KeyError_ as exc:
+            raise FieldError("robot", self.robot, str(exc)) from None
+        if not 100 <= self.lease_ms <= 60000:
+            raise FieldError("lease_ms", self.lease_ms, "must be in 100..60000 ms")
+        if not 1 <= self.keep_alive <= 20:
+            raise FieldError("keep_alive", self.keep_alive, "must be in 1..20")
+        for name in ("listen", "connect"):
+            for ep in getattr(self, name):
+                if "/" not in ep:
+                    raise FieldError(name, ep, "endpoint must look like 'tcp/host:port'")
+        if self.zenoh_config is not None and not Path(self.zenoh_config).is_file():
+            raise FieldError("zenoh_config", self.zenoh_config, "file not found")
+
+    def to_zenoh(self) -> zenoh.Config:
+        """The zenoh Config this describes."""
+        if self.zenoh_config is not None:
+            try:
+                return zenoh.Config.from_file(self.zenoh_config)
+            except Exception as exc:  # zenoh raises ZError with a message
+                raise BusError(f"{self.zenoh_config}: invalid zenoh config: {exc}") from None
+        cfg = zenoh.Config()
+        try:
+            cfg.insert_json5("mode", json.dumps(self.mode))
+            cfg.insert_json5("listen/endpoints", json.dumps(self.listen))
+            cfg.insert_json5("connect/endpoints", json.dumps(self.connect))
+            cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+            cfg.insert_json5("transport/link/tx/lease", str(self.lease_ms))
+            cfg.insert_json5("transport/link/tx/keep_alive", str(self.keep_alive))
+        except Exception as exc:
+            raise BusError(f"invalid bus setting: {exc}") from None
+        return cfg
+
+
+class Received(msgspec.Struct, Generic[M]):
+    """A validated message and its arrival time on the receiver's clock."""
+
+    msg: M
+    key: str
+    t_rx: float
+
+
+class Inbox(Generic[M]):
+    """Validated arrivals on one key expression.
+
+    ``latest(key)`` keeps the newest message per concrete key (ζ of each peer,
+    teleop); ``drain()`` returns the queue of everything that arrived (commands).
+    A ``seq`` not larger than the last one on the same key is dropped as
+    ``duplicate`` unless the key was silent for ``restart_after_s`` (the sender
+    restarted and counts from 0 again).
+    """
+
+    def __init__(
+        self,
+        typ: type[M],
+        clock: Clock,
+        wire: WireFormat = "msgpack",
+        queue: int = 64,
+        restart_after_s: float = 1.0,
+        on_message: Callable[[Received[M]], None] | None = None,
+    ) -> None:
+        self.typ = typ
+        self.codec: Codec[M] = Codec(typ, wire)
+        self.drops = DropCounter()
+        self.received = 0
+        self._clock = clock
+        self._restart_after_s = restart_after_s
+        self._latest: dict[str, Received[M]] = {}
+        self._queue: deque[Received[M]] = deque(maxlen=queue)
+        self._lock = threading.Lock()
+        self._on_message = on_message
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        """zenoh callback: never raises."""
+        try:
+            t_rx = self._clock()
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            key = str(sample.key_expr)
+            self.feed(key, sample.payload.to_bytes(), t_rx)
+        except Exception:  # noqa: BLE001 - a callback must never raise into zenoh
+            self.drops["error"] += 1
+            log.exception("bus callback failed")
+
+    def feed(self, key: str, data: bytes, t_rx: float) -> Received[M] | None:
+        """Decode one payload that arrived on ``key`` at ``t_rx`` (receiver clock)."""
+        msg = self.codec.try_decode(data, self.drops)
+        if msg is None:
+            return None
+        rec = Received(msg, key, t_rx)
+        with self._lock:
+            last = self._latest.get(key)
+            if (
+                last is not None
+                and msg.seq <= last.msg.seq
+                and t_rx - last.t_rx < self._restart_after_s
+            ):
+                self.drops["duplicate"] += 1
+                return None
+            self._latest[key] = rec
+            self._queue.append(rec)
+            self.received += 1
+        if self._on_message is not None:
+            self._on_message(rec)
+        return rec
+
+    def latest(self, key: str) -> Received[M] | None:
+        return self._latest.get(key)
+
+    def latest_all(self) -> dict[str, Received[M]]:
+        with self._lock:
+            return dict(self._latest)
+
+    def fresh(self, key: str, now: float, max_age_s: float) -> M | None:
+        """Newest message on ``key`` if it arrived within ``max_age_s`` of ``now``."""
+        rec = self._latest.get(key)
+        if rec is None or now - rec.t_rx > max_age_s:
+            return None
+        return rec.msg
+
+    def drain(self) -> list[Received[M]]:
+        with self._lock:
+            out = list(self._queue)
+            self._queue.clear()
+        return out
+
+
+class TypedPublisher(Generic[M]):
+    """Publisher of one message type on one key; assigns ``seq`` if asked."""
+
+    def __init__(self, pub: zenoh.Publisher, typ: type[M], wire: WireFormat) -> None:
+        self._pub = pub
+        self.codec: Codec[M] = Codec(typ, wire)
+        self.key = str(pub.key_expr)
+        self.sent = 0
+        self.errors = 0
+
+    def put(self, msg: M) -> bool:
+        """Encode and publish; False (counted) if the session refused it."""
+        data = self.codec.encode(msg)
+        try:
+            self._pub.put(data)
+        except Exception:  # noqa: BLE001 - closed session etc.: never into the loop
+            self.errors += 1
+            return False
+        self.sent += 1
+        return True
+
+    def undeclare(self) -> None:
+        try:
+            self._pub.undeclare()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+class Presence:
+    """Set of live liveliness tokens under a key expression, with change events."""
+
+    def __init__(self, clock: Clock, on_change: Callable[[str, bool], None] | None = None) -> None:
+        self._alive: dict[str, float] = {}
+        self._lock = threading.Lock()
+        self._clock = clock
+        self._on_change = on_change
+        self.events: deque[tuple[float, str, bool]] = deque(maxlen=256)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            key, now = str(sample.key_expr), self._clock()
+            alive = sample.kind == zenoh.SampleKind.PUT
+            with self._lock:
+                if alive:
+                    self._alive[key] = now
+                else:
+                    self._alive.pop(key, None)
+                self.events.append((now, key, alive))
+            if self._on_change is not None:
+                self._on_change(key, alive)
+        except Exception:  # noqa: BLE001
+            log.exception("presence callback failed")
+
+    def alive(self) -> set[str]:
+        with self._lock:
+            return set(self._alive)
+
+    def is_alive(self, key: str) -> bool:
+        return key in self._alive
+
+
+class Bus:
+    """One zenoh session with typed helpers. Use as a context manager."""
+
+    def __init__(self, cfg: BusConfig | None = None, clock: Clock = time.monotonic) -> None:
+        self.cfg = cfg or BusConfig()
+        self.robot = self.cfg.robot
+        self.clock = clock
+        self._session: zenoh.Session | None = None
+        self._declared: list[object] = []
+        self._lock = threading.Lock()
+
+    # -- lifecycle ---------------------------------------------------------
+    def open(self) -> Bus:
+        if self._session is None:
+            zcfg = self.cfg.to_zenoh()
+            try:
+                self._session = zenoh.open(zcfg)
+            except Exception as exc:
+                raise BusError(f"cannot open zenoh session: {exc}") from None
+        return self
+
+    def close(self) -> None:
+        """Undeclare everything (tokens vanish at once for peers), close session."""
+        with self._lock:
+            declared, self._declared = self._declared, []
+            session, self._session = self._session, None
+        for obj in reversed(declared):
+            try:
+                obj.undeclare()  # type: ignore[attr-defined]
+            except Exception:  # noqa: BLE001
+                pass
+        if session is not None:
+            try:
+                session.close()
+            except Exception:  # noqa: BLE001
+                pass
+
+    def __enter__(self) -> Bus:
+        return self.open()
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    @property
+    def session(self) -> zenoh.Session:
+        if self._session is None:
+            raise BusError("bus is not open")
+        return self._session
+
+    @property
+    def is_open(self) -> bool:
+        return self._session is not None
+
+    def peers(self) -> list[str]:
+        """zids of the peers currently connected."""
+        return [str(z) for z in self.session.info.peers_zid()]
+
+    def _keep(self, obj: object) -> None:
+        with self._lock:
+            self._declared.append(obj)
+
+    # -- typed helpers -----------------------------------------------------
+    def publisher(self, key: str, typ: type[M], express: bool = True) -> TypedPublisher[M]:
+        """Publisher for ``typ`` on ``key`` (express: no batching, lowest latency)."""
+        pub = self.session.declare_publisher(
+            key, express=express, congestion_control=zenoh.CongestionControl.DROP
+        )
+        tp = TypedPublisher(pub, typ, self.cfg.wire)
+        self._keep(tp)
+        return tp
+
+    def inbox(
+        self,
+        key_expr: str,
+        typ: type[M],
+        on_message: Callable[[Received[M]], None] | None = None,
+        **kw: float | int,
+    ) -> Inbox[M]:
+        """Subscribe ``key_expr``, validating arrivals as ``typ``."""
+        box: Inbox[M] = Inbox(typ, self.clock, self.cfg.wire, on_message=on_message, **kw)  # type: ignore[arg-type]
+        sub = self.session.declare_subscriber(key_expr, box._on_sample)
+        self._keep(sub)
+        return box
+
+    def token(self, key: str) -> zenoh.LivelinessToken:
+        """Declare a liveliness token (presence); it vanishes when we close or die."""
+        tok = self.session.liveliness().declare_token(key)
+        self._keep(tok)
+        return tok
+
+    def presence(
+        self, key_expr: str, on_change: Callable[[str, bool], None] | None = None
+    ) -> Presence:
+        """Track liveliness tokens matching ``key_expr`` (existing ones included)."""
+        pres = Presence(self.clock, on_change)
+        sub = self.session.liveliness().declare_subscriber(key_expr, pres._on_sample, history=True)
+        self._keep(sub)
+        return pres

@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from onboard.model.params import RobotParams
 from onboard.model.rotations import quat_normalized
 from onboard.wrench.errors import WrenchInputError
-from onboard.wrench.margins import Margins, margins_of, wrench_set
+from onboard.wrench.margins import Margins, fast_margins
 from onboard.wrench.models import MODELS, wrench_problem
 from onboard.wrench.thrust_set import ThrustSet, preset_thrust_set
 
@@ -99,7 +99,7 @@ def capacity_margin(
     _check_model(model)
     t = _resolve_ats(params, ats)
     qa = _checked_q(params, q)
-    return margins_of(wrench_set(wrench_problem(params, qa, model), t))
+    return fast_margins(wrench_problem(params, qa, model), t)
 
 
 @dataclass(frozen=True)
@@ -166,7 +166,7 @@ def leg_sweep(
     feas = np.empty(th.shape[0], dtype=bool)
     for k, a in enumerate(np.radians(th)):
         q[7:] = a
-        m = margins_of(wrench_set(wrench_problem(params, q, model), t))
+        m = fast_margins(wrench_problem(params, q, model), t)
         out[k] = (m.zeta, m.zeta_f, m.zeta_tau)
         feas[k] = m.feasible
     return LegSweep(th, out[:, 0], out[:, 1], out[:, 2], feas)

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from onboard.wrench.models import WrenchProblem
-from onboard.wrench.polytope import HRep, Polygon, slice_thrust_set, wrench_hrep
+from onboard.wrench.polytope import HRep, Polygon, plane_basis, slice_thrust_set, wrench_hrep
 from onboard.wrench.thrust_set import ThrustSet
 
 Array = NDArray[np.float64]
@@ -110,8 +110,84 @@ def margins_of(ws: WrenchSet) -> Margins:
         )
     if not ws.hrep.full_dim:
         return Margins(0.0, 0.0, 0.0, False, "a limb is at its thrust limit (flat wrench set): zero margin")
-    z, zf, zt = margins_from_hrep(ws.hrep, pb.p, pb.r_p)
+    return _judge(*margins_from_hrep(ws.hrep, pb.p, pb.r_p))
+
+
+def _judge(z: float, zf: float, zt: float) -> Margins:
     if z > 0 and zf > 0 and zt > 0:
         return Margins(z, zf, zt, True, "")
-    z, zf, zt = min(z, 0.0), min(zf, 0.0), min(zt, 0.0)
-    return Margins(z, zf, zt, False, "gravity wrench is outside the available wrench set (margins are violations)")
+    return Margins(
+        min(z, 0.0), min(zf, 0.0), min(zt, 0.0), False,
+        "gravity wrench is outside the available wrench set (margins are violations)",
+    )
+
+
+def fast_margins(problem: WrenchProblem, ats: ThrustSet) -> Margins:
+    """Same result as ``margins_of(wrench_set(problem, ats))`` with less overhead.
+
+    ``n = 3`` and generic slices (no ATS vertex on a limb-equilibrium plane,
+    three proper polygons, invertible ``G``): the facets are the polygon edges
+    mapped by ``G⁻ᵀ`` (eq. 39). Anything else falls back to the general path.
+    """
+    n = problem.A.shape[0]
+    if n != 3:
+        return margins_of(wrench_set(problem, ats))
+    V = ats.vertices
+    e0, e1 = ats.edges[:, 0], ats.edges[:, 1]
+    U = problem.u
+    un = np.sqrt(np.einsum("ij,ij->i", U, U))
+    S = (V @ U.T - problem.c) / un  # (nv, 3) signed distances [N]
+    if np.any(np.abs(S) <= 1e-9 * ats.f_max):
+        return margins_of(wrench_set(problem, ats))
+    G = np.empty((6, 6))
+    c0 = np.zeros(6)
+    zs, nus, offs = [], [], []
+    for i in range(3):
+        s = S[:, i]
+        sa, sb = s[e0], s[e1]
+        cr = (sa > 0) != (sb > 0)
+        m = int(np.count_nonzero(cr))
+        if m < 3:
+            return margins_of(wrench_set(problem, ats))
+        sa, sb = sa[cr], sb[cr]
+        Va = V[e0[cr]]
+        pts = Va + (sa / (sa - sb))[:, None] * (V[e1[cr]] - Va)
+        B = plane_basis(U[i])
+        z = pts @ B
+        zc = z - z.mean(axis=0)
+        z = z[np.argsort(np.arctan2(zc[:, 1], zc[:, 0]))]
+        zn = z[np.r_[1:m, 0]]
+        area2 = float(np.sum(z[:, 0] * zn[:, 1] - zn[:, 0] * z[:, 1]))
+        if area2 <= 1e-10 * ats.f_max**2:
+            return margins_of(wrench_set(problem, ats))
+        t = zn - z
+        nu = np.empty((m, 2))
+        nu[:, 0] = t[:, 1]
+        nu[:, 1] = -t[:, 0]
+        offs.append(np.einsum("ij,ij->i", nu, z))
+        nus.append(nu)
+        Ai = problem.A[i]
+        G[:, 2 * i : 2 * i + 2] = Ai @ B
+        c0 += Ai @ (U[i] * (problem.c[i] / (un[i] * un[i])))
+        zs.append(m)
+    Etot = sum(zs)
+    Z = np.zeros((6, Etot))
+    col = 0
+    for i, nu in enumerate(nus):
+        Z[2 * i : 2 * i + 2, col : col + zs[i]] = nu.T
+        col += zs[i]
+    cn = np.sqrt(np.einsum("ij,ij->j", G, G))
+    if abs(np.linalg.det(G)) <= 1e-12 * float(np.prod(cn)):
+        return margins_of(wrench_set(problem, ats))
+    a = np.linalg.solve(G.T, Z).T
+    b = np.concatenate(offs) + a @ c0
+    slack = b - a @ problem.p
+    nf = np.sqrt(np.einsum("ij,ij->i", a[:, 0:3], a[:, 0:3]))
+    nm = np.sqrt(np.einsum("ij,ij->i", a[:, 3:6], a[:, 3:6]))
+    r = problem.r_p
+    z_ = float(np.min(slack / np.sqrt(nf * nf + r * r * nm * nm)))
+    eps = 1e-9 * np.sqrt(nf * nf + nm * nm)
+    mf, mm = nf > eps, nm > eps
+    zf = float(np.min(slack[mf] / nf[mf])) if mf.any() else math.inf
+    zt = float(np.min(slack[mm] / nm[mm])) if mm.any() else math.inf
+    return _judge(z_, zf, zt)

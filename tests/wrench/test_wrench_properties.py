@@ -78,3 +78,18 @@ def test_scaled_thrust_set_scales_the_wrench_set(thesis_params, k, r, legs) -> N
     assert np.allclose(wk.hrep.b, k * w1.hrep.b, rtol=1e-9, atol=1e-9)
     for P1, Pk in zip(w1.polygons, wk.polygons):
         assert np.allclose(Pk.points, k * P1.points, atol=1e-9)
+
+
+@SETTINGS
+@given(r=st.floats(-60, 60), p=st.floats(-60, 60), y=st.floats(-180, 180),
+       legs=st.lists(st.floats(2.0, 88.0), min_size=3, max_size=3), model=st.sampled_from(["default", "paper-literal"]))
+def test_fast_path_equals_general_path(thesis_params, r, p, y, legs, model) -> None:
+    from onboard.wrench.margins import fast_margins, margins_of
+
+    q = make_q([0, 0, 0], euler_zyx_to_quat(*np.radians([r, p, y])), np.radians(legs))
+    pb = wrench_problem(thesis_params, q, model)
+    ats = default_thrust_set(thesis_params)
+    a, b = fast_margins(pb, ats), margins_of(wrench_set(pb, ats))
+    assert a.feasible == b.feasible and a.reason == b.reason
+    for x, z in ((a.zeta, b.zeta), (a.zeta_f, b.zeta_f), (a.zeta_tau, b.zeta_tau)):
+        assert x == z or math.isclose(x, z, rel_tol=1e-9, abs_tol=1e-9)

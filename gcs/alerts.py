@@ -49,6 +49,7 @@ class AlertLog:
 
     def __init__(self, maxlen: int = 500) -> None:
         self._alerts: deque[Alert] = deque(maxlen=maxlen)
+        self.total = 0  # alerts raised so far (monotonic, unlike len())
         self._active: dict[str, Alert] = {}
         self._lock = threading.Lock()
         self._listeners: list[Callable[[Alert], None]] = []
@@ -64,6 +65,7 @@ class AlertLog:
             if alert.key:
                 self._active[alert.key] = alert
             self._alerts.append(alert)
+            self.total += 1
         level = {Severity.INFO: logging.INFO, Severity.WARNING: logging.WARNING}.get(
             alert.severity, logging.ERROR
         )
@@ -82,6 +84,12 @@ class AlertLog:
     def active(self) -> list[Alert]:
         with self._lock:
             return list(self._active.values())
+
+    def since(self, total: int) -> tuple[list[Alert], int]:
+        """Alerts raised after the first ``total`` ones (those still kept), and the new total."""
+        with self._lock:
+            k = min(self.total - total, len(self._alerts))
+            return (list(self._alerts)[len(self._alerts) - k:] if k > 0 else []), self.total
 
     def recent(self, n: int = 20) -> list[Alert]:
         with self._lock:

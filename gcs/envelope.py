@@ -9,7 +9,7 @@ threshold.
 
 The margin itself is a function passed in (``MarginFn``), so this module
 does not depend on how it is computed; :func:`wrench_margin_fn` builds it
-from ``onboard.wrench`` when that package provides ``capacity_margin``.
+from ``onboard.wrench.capacity_margin`` (ζ, paper eq. 46 / thesis 5.29).
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ class Envelope:
     lower the margin further.
     """
 
-    def __init__(self, margin_fn: MarginFn, threshold: float, iterations: int = 16, enabled: bool = True) -> None:
+    def __init__(self, margin_fn: MarginFn, threshold: float, iterations: int = 10, enabled: bool = True) -> None:
         if not math.isfinite(threshold):
             raise ValueError(f"envelope threshold must be finite, got {threshold!r}")
         self.margin_fn = margin_fn
@@ -99,19 +99,22 @@ def platform_quat(roll: float, pitch: float) -> NDArray[np.float64]:
     return np.array([cp * cr, cp * sr, sp * cr, -sp * sr])
 
 
-def wrench_margin_fn(params: object) -> MarginFn:
-    """Margin from ``onboard.wrench.capacity_margin(params, q)`` (the wrench issue).
+def wrench_margin_fn(params: object, which: str = "zeta") -> MarginFn:
+    """Margin ``which`` (ζ [N] by default) from ``onboard.wrench.capacity_margin(params, q)``.
 
-    Raises ImportError with a clear message when that function is not there yet.
+    The platform position does not enter the margin; yaw is 0 (the margin of
+    the flat-frame configuration, thesis 4.3.1). An input the wrench package
+    refuses (e.g. a leg angle outside (0, 90)°) counts as inadmissible.
     """
-    try:
-        from onboard.wrench import capacity_margin  # type: ignore[attr-defined]
-    except ImportError as exc:
-        raise ImportError(f"onboard.wrench.capacity_margin is not available: {exc}") from None
     from onboard.model import make_q
+    from onboard.wrench import WrenchInputError, capacity_margin
 
     def fn(roll: float, pitch: float, theta: NDArray[np.float64]) -> float:
         q = make_q(np.zeros(3), platform_quat(roll, pitch), theta)
-        return float(capacity_margin(params, q))
+        try:
+            m = capacity_margin(params, q)  # type: ignore[arg-type]
+        except WrenchInputError:
+            return -math.inf
+        return float(getattr(m, which))
 
     return fn

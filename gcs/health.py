@@ -109,7 +109,12 @@ class HealthModel:
         else:
             a.link = "up"
         if a.link in ("down", "stale"):
-            why = "left the bus (liveliness lost)" if a.link == "down" else f"no telemetry for {age:.1f} s"
+            if a.link == "down":
+                why = "left the bus (liveliness lost)"
+            elif t is None:
+                why = "present but no telemetry yet"
+            else:
+                why = f"no telemetry for {age:.1f} s"
             out.append(("link", why, Severity.CRITICAL))
         if a.link == "absent":
             out.append(("link", "not present on the bus", Severity.WARNING))

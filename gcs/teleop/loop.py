@@ -54,10 +54,16 @@ class TeleopLoop:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
+    def source_time(self) -> float:
+        """The time the source sees now (seconds since the first tick)."""
+        return self.clock() - self._t0 if self._t0 is not None else 0.0
+
     def tick(self, t: float) -> Teleop:
         if self._t0 is None:
             self._t0 = t
-        dt = self.period if self._t_prev is None else max(t - self._t_prev, 1e-4)
+        # fixed-rate digital filter: the nominal period is the step (late ticks are counted
+        # as overruns, not folded into the filter), so its discretization is computed once
+        dt = self.period
         self._t_prev = t
         inp = self.source.poll(t - self._t0)
         msg = self.shaper.step(inp, dt, stamp_s=t)

@@ -54,6 +54,8 @@ class TeleopShaper:
         self._target = init.copy()
         self._val_lim = RateLimiter([a.rate_limit for a in va], init)
         self._val_lp = LowPassDerivative([a.cutoff_hz for a in va], [a.damping for a in va], init)
+        for lp in (self._rate_lp, self._val_lp):  # discretize once, at the publish period
+            lp._discretize(1.0 / c.rate_hz)
         self._stick = np.zeros(4)
         self._since_fresh = 0.0
         self.controller = c.controller

@@ -216,3 +216,29 @@ def test_chord_decoder_kill_never_sends_arm_or_land() -> None:
     d = ChordDecoder({"arm": [7], "land": [6], "kill": [6, 7], "offboard": [7, 5]})
     seq = [[7], [6, 7], [6], [], [7], [], [6], [], [7], [7, 5], [7], []]
     assert [d.update(s) for s in seq] == [[], ["kill"], [], [], [], ["arm"], [], ["land"], [], ["offboard"], [], []]
+
+
+def test_envelope_with_real_capacity_margin_stops_leg_sweep() -> None:
+    """The paper-5.1 situation with the real ζ (onboard.wrench): sweeping the
+    legs wide drives ζ towards 0; with the envelope the command stops at the threshold."""
+    from pathlib import Path
+
+    from onboard.model import load_robot
+
+    from gcs.envelope import wrench_margin_fn
+    from gcs.teleop import ValueAxis
+
+    params = load_robot(Path(__file__).resolve().parents[2] / "config" / "robot.yaml")
+    fn = wrench_margin_fn(params)
+    thr = 2.0
+    cfg = TeleopConfig(theta=ValueAxis(initial=40.0, min=2.0, max=85.0, step=5.0, rate_limit=20.0))
+    sh = TeleopShaper(cfg, envelope=Envelope(fn, threshold=thr))
+    sweep = [OperatorInput(nudges={"theta": -1} if k % 5 == 0 else {}) for k in range(200)]
+    margins = []
+    for k, inp in enumerate(sweep):
+        m = sh.step(inp, DT, k * DT)
+        if k % 10 == 0:
+            margins.append(fn(m.roll_rad, m.pitch_rad, np.array(m.theta_rad)))
+    assert fn(0, 0, np.radians([5.0] * 3)) < thr  # the sweep's end would be below threshold
+    assert min(margins) >= thr - 0.05
+    assert math.degrees(m.theta_rad[0]) > 5.0

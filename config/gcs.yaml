@@ -1,0 +1,90 @@
+# Ground station (fpr-gcs). Every field is optional; these are the defaults.
+robot: fpr
+agents: [0, 1, 2]            # 0-based leg indices expected in the fleet
+
+zenoh:
+  config_file: ""            # a zenoh JSON5 config (TLS, ACL) for the field; empty = the endpoints below
+  listen: ["tcp/127.0.0.1:7447"]
+  connect: []
+  wire: msgpack              # must match the agents (onboard.bus.codec)
+
+teleop:                      # thesis 4.3.1: chi^d, chi_dot^d from a low-pass filter with derivative
+  rate_hz: 50
+  n_legs: 3
+  input_timeout_s: 0.5       # no fresh input -> velocity sticks to zero (values held)
+  # rate sticks: dead zone -> expo -> x max -> rate limit -> 2nd-order low-pass (cutoff, damping)
+  vx:       {max: 0.5, dead_zone: 0.05, expo: 0.3, rate_limit: 2.0, cutoff_hz: 2.0, damping: 1.0}
+  vy:       {max: 0.5, dead_zone: 0.05, expo: 0.3, rate_limit: 2.0, cutoff_hz: 2.0, damping: 1.0}
+  vz:       {max: 0.3, dead_zone: 0.05, expo: 0.3, rate_limit: 2.0, cutoff_hz: 2.0, damping: 1.0}
+  yaw_rate: {max: 0.5, dead_zone: 0.05, expo: 0.3, rate_limit: 2.0, cutoff_hz: 2.0, damping: 1.0}
+  # value setpoints (degrees; force in N along +z of F_Fp), set by buttons (step per press)
+  roll:  {initial: 0.0,  min: -20.0, max: 20.0, step: 2.0, rate_limit: 10.0, cutoff_hz: 1.0}
+  pitch: {initial: 0.0,  min: -20.0, max: 20.0, step: 2.0, rate_limit: 10.0, cutoff_hz: 1.0}
+  theta: {initial: 50.0, min: 20.0,  max: 80.0, step: 2.0, rate_limit: 10.0, cutoff_hz: 1.0}
+  force: {initial: 0.0,  min: 0.0,   max: 10.0, step: 0.5, rate_limit: 2.0,  cutoff_hz: 1.0}
+  controller: motion         # motion | impedance
+  comm_mode: auto            # auto | C | NC
+
+gamepad:                     # SDL joystick indices (Xbox-style pad, mode 2; thesis Fig. 4.5 layout)
+  joystick_index: 0
+  axes:
+    vx:       {index: 4, invert: true}   # right stick up = forward
+    vy:       {index: 3, invert: true}   # right stick left = +y
+    vz:       {index: 1, invert: true}   # left stick up = climb
+    yaw_rate: {index: 0, invert: true}   # left stick left = +yaw rate
+  nudges:                    # one step per press, repeated every repeat_s while held
+    theta+: {buttons: [3]}   # Y
+    theta-: {buttons: [0]}   # A
+    roll+:  {buttons: [1]}   # B
+    roll-:  {buttons: [2]}   # X
+    pitch+: {buttons: [5]}   # RB
+    pitch-: {buttons: [4]}   # LB
+    force+: {buttons: [9]}
+    force-: {buttons: [8]}
+  events:                    # chords win: back+start sends kill only
+    arm:      {buttons: [7]}        # start
+    offboard: {buttons: [7, 5]}     # start + RB
+    land:     {buttons: [6]}        # back
+    disarm:   {buttons: [6, 4]}     # back + LB
+    kill:     {buttons: [6, 7]}     # back + start
+    toggle_controller: {buttons: [10]}
+    reset_values:      {buttons: [11]}
+  repeat_s: 0.25
+
+keyboard:                    # fallback (operator UI focused); a press holds an axis for hold_s
+  axes: {vx: [s, w], vy: [d, a], vz: [f, r], yaw_rate: [e, q]}
+  nudges: {theta+: t, theta-: g, roll+: l, roll-: j, pitch+: i, pitch-: k, force+: y, force-: h}
+  events: {arm: ctrl+a, offboard: ctrl+o, land: ctrl+l, disarm: ctrl+d, kill: ctrl+k,
+           toggle_controller: ctrl+t, reset_values: ctrl+r}
+  hold_s: 0.3
+
+record: true
+recorder:
+  directory: logs
+  prefix: fpr
+  compression: zstd          # zstd | lz4 | none
+  chunk_size_bytes: 1048576
+  flush_interval_s: 0.5      # a kill -9 loses at most this much
+  rotate_size_bytes: 536870912
+  rotate_interval_s: 3600
+  queue_size: 200000
+  fsync: false               # true also survives power loss (slower)
+
+health:
+  link_timeout_s: 1.0
+  battery_min_v: 14.0
+  f_max_min_n: 5.0
+  detection_rate_min_hz: 10.0
+  marker_age_max_s: 0.5
+  loop_jitter_max_s: 0.005
+  loop_rate_min_hz: 45.0
+
+envelope:                    # clamp roll/pitch/leg angle where the capacity margin < threshold
+  enabled: true
+  threshold: 1.0             # N (margin zeta, onboard.wrench.capacity_margin)
+  margin: zeta               # zeta | zeta_f | zeta_tau
+  robot: config/robot.yaml
+
+fleet:
+  timeout_s: 2.0
+  resend_s: 0.25

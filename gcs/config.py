@@ -1,0 +1,82 @@
+"""Ground-station configuration: ``config/gcs.yaml`` as one typed Struct."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import msgspec
+
+from onboard.configfile import FieldError, check_finite, load
+
+from .health import HealthBounds
+from .recorder import RecorderConfig
+from .teleop.config import GamepadMapping, KeyboardMapping, TeleopConfig
+
+__all__ = ["ZenohSettings", "EnvelopeSettings", "FleetSettings", "GcsConfig", "load_gcs_config"]
+
+
+class _S(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    pass
+
+
+class ZenohSettings(_S):
+    """Either a zenoh config file, or explicit endpoints (peer mode, loopback default)."""
+
+    config_file: str = ""
+    listen: list[str] = msgspec.field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    connect: list[str] = []
+    wire: str = "msgpack"
+
+    def __post_init__(self) -> None:
+        if self.wire not in ("msgpack", "json"):
+            raise FieldError("wire", self.wire, "must be 'msgpack' or 'json'")
+
+
+class EnvelopeSettings(_S):
+    enabled: bool = True
+    #: capacity margin ζ threshold [N] (onboard.wrench.capacity_margin; paper 5.1: crash at 0)
+    threshold: float = 1.0
+    margin: str = "zeta"  # zeta | zeta_f | zeta_tau
+    robot: str = "config/robot.yaml"
+
+    def __post_init__(self) -> None:
+        check_finite("threshold", self.threshold)
+        if self.margin not in ("zeta", "zeta_f", "zeta_tau"):
+            raise FieldError("margin", self.margin, "must be zeta, zeta_f or zeta_tau")
+
+
+class FleetSettings(_S):
+    timeout_s: float = 2.0
+    resend_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        for f in ("timeout_s", "resend_s"):
+            v = getattr(self, f)
+            check_finite(f, v)
+            if v <= 0:
+                raise FieldError(f, v, "must be > 0")
+
+
+class GcsConfig(_S):
+    robot: str = "fpr"
+    #: agent indices expected in the fleet (0-based leg index)
+    agents: list[int] = msgspec.field(default_factory=lambda: [0, 1, 2])
+    zenoh: ZenohSettings = ZenohSettings()
+    teleop: TeleopConfig = TeleopConfig()
+    gamepad: GamepadMapping = msgspec.field(default_factory=GamepadMapping)
+    keyboard: KeyboardMapping = msgspec.field(default_factory=KeyboardMapping)
+    recorder: RecorderConfig = RecorderConfig()
+    record: bool = True
+    health: HealthBounds = HealthBounds()
+    envelope: EnvelopeSettings = EnvelopeSettings()
+    fleet: FleetSettings = FleetSettings()
+
+    def __post_init__(self) -> None:
+        if len(set(self.agents)) != len(self.agents) or any(a < 0 for a in self.agents):
+            raise FieldError("agents", self.agents, "must be distinct indices >= 0")
+        if len(self.agents) != self.teleop.n_legs:
+            raise FieldError("teleop.n_legs", self.teleop.n_legs, f"must equal the number of agents ({len(self.agents)})")
+
+
+def load_gcs_config(path: str | Path) -> GcsConfig:
+    return load(path, GcsConfig)

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from onboard.estimation.camera import Frame
 from onboard.estimation.config import CameraConfig, MarkerConfig
-from onboard.estimation.transforms import hom, platform_T_body, pose_to_vec
+from onboard.estimation.transforms import hom, inv, platform_T_body, pose_to_vec
 
 Array = NDArray[np.float64]
 
@@ -72,6 +72,16 @@ class MarkerPose:
     reproj_err_px: float
     area_px: float
     ambiguity: float  #: reprojection error of the best / the other IPPE solution (0 good .. 1 ambiguous)
+    T_cam_marker_alt: Array | None = None  #: the other IPPE solution (planar pose ambiguity), if any
+
+    def closest_to(self, R_prior: Array) -> "MarkerPose":
+        """This pose or its IPPE alternative, whichever rotation is closer to ``R_prior``."""
+        if self.T_cam_marker_alt is None:
+            return self
+        if np.trace(R_prior.T @ self.T_cam_marker_alt[:3, :3]) > np.trace(R_prior.T @ self.T_cam_marker[:3, :3]):
+            return MarkerPose(self.marker_id, self.corners_px, self.T_cam_marker_alt, self.reproj_err_px,
+                              self.area_px, 1.0 / max(self.ambiguity, 1e-12), self.T_cam_marker)  # fmt: skip
+        return self
 
 
 @dataclass(frozen=True, slots=True)
@@ -233,6 +243,7 @@ class MarkerDetector:
         max_reproj_px: float = 3.0,
         min_area_px: float = 64.0,
         refine: str = "ecc",
+        ambiguity_limit: float = 0.5,
     ) -> None:
         if refine not in REFINE_METHODS:
             raise ValueError(f"refine = {refine!r}: must be one of {', '.join(REFINE_METHODS)}")
@@ -251,6 +262,8 @@ class MarkerDetector:
         self.min_area_px = min_area_px
         self.drops: Counter[str] = Counter()
         self.refine_fallbacks = 0
+        self.prior_choices = 0
+        self.ambiguity_limit = ambiguity_limit
         self.frames = 0
         self.detections = 0
 
@@ -323,7 +336,13 @@ class MarkerDetector:
         T = hom(R, np.asarray(tvecs[k], float).ravel())
         if not np.all(np.isfinite(T)) or T[2, 3] <= 0:
             return None
-        return MarkerPose(int(marker_id), corners.reshape(4, 2), T, float(e[k]), _quad_area(corners.reshape(4, 2)), amb)
+        T_alt = None
+        if n > 1:
+            R2, _ = cv2.Rodrigues(rvecs[1 - k])
+            T_alt = hom(R2, np.asarray(tvecs[1 - k], float).ravel())
+            if not np.all(np.isfinite(T_alt)):
+                T_alt = None
+        return MarkerPose(int(marker_id), corners.reshape(4, 2), T, float(e[k]), _quad_area(corners.reshape(4, 2)), amb, T_alt)
 
     def detect_all(self, image: np.ndarray, size_m: float | None = None) -> list[MarkerPose]:
         """Poses of every marker of the dictionary in ``image`` (all of the same size)."""
@@ -339,8 +358,14 @@ class MarkerDetector:
                     out.append(p)
         return out
 
-    def detect(self, frame: Frame) -> MarkerDetection | None:
-        """The configured marker in ``frame`` as ``ᵖT_bᵢ``, or ``None`` (reason counted)."""
+    def detect(self, frame: Frame, prior_T_platform_body: Array | None = None) -> MarkerDetection | None:
+        """The configured marker in ``frame`` as ``ᵖT_bᵢ``, or ``None`` (reason counted).
+
+        ``prior_T_platform_body`` (e.g. the EKF's prediction) resolves the
+        planar IPPE ambiguity: when the two solutions' reprojection errors are
+        within ``ambiguity_limit`` of each other, the one whose rotation is
+        closer to the prior is used (counted in ``prior_choices``).
+        """
         self.frames += 1
         if not isinstance(frame, Frame):
             self.drops["not_a_frame"] += 1
@@ -373,6 +398,12 @@ class MarkerDetector:
         if pose.reproj_err_px > self.max_reproj_px:
             self.drops["bad_reprojection"] += 1
             return None
+        if prior_T_platform_body is not None and pose.ambiguity > self.ambiguity_limit:
+            R_prior = (inv(self._body_T_cam) @ inv(prior_T_platform_body) @ self._platform_T_marker)[:3, :3]
+            chosen = pose.closest_to(R_prior)
+            if chosen is not pose:
+                self.prior_choices += 1
+                pose = chosen
         T_pb = platform_T_body(pose.T_cam_marker, self._body_T_cam, self._platform_T_marker)  # (4.2)
         self.detections += 1
         return MarkerDetection(frame.stamp_s, frame.seq, pose, T_pb, pose_to_vec(T_pb))

@@ -1,0 +1,80 @@
+"""One agent's estimation pipeline: frames + gyro in, ζᵢ and robot state out.
+
+:class:`AgentEstimator` wires :class:`MarkerDetector` (4.2), the
+:class:`RelativePoseEKF` (4.4–4.16) and the reconstruction (4.17–4.25) the
+way the agent loop uses them.  Pure: no devices, no clock — the agent calls
+
+* :meth:`on_gyro` at the control rate with the autopilot's body rate,
+* :meth:`on_frame` whenever the camera delivers a frame (capture stamp),
+* :meth:`agent_state` / :meth:`robot_state` to get ζᵢ and the robot state.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from onboard.estimation.aruco import MarkerDetection, MarkerDetector
+from onboard.estimation.camera import Frame
+from onboard.estimation.config import EstimationConfig
+from onboard.estimation.ekf import EkfOutput, RelativePoseEKF
+from onboard.estimation.reconstruct import AgentState, RobotState, Zeta, reconstruct_agent, robot_state
+from onboard.model.geometry import joint_positions
+from onboard.model.params import RobotParams
+
+Array = NDArray[np.float64]
+
+__all__ = ["AgentEstimator"]
+
+
+class AgentEstimator:
+    """Detector + EKF + reconstruction of agent ``agent`` (0-based leg index)."""
+
+    def __init__(self, params: RobotParams, agent: int, cfg: EstimationConfig | None = None) -> None:
+        if not 0 <= agent < params.n:
+            raise ValueError(f"agent = {agent}: must be in 0..{params.n - 1}")
+        self.params = params
+        self.agent = agent
+        self.cfg = cfg or EstimationConfig()
+        self.detector = MarkerDetector(self.cfg.camera, self.cfg.marker)
+        self._anchors = joint_positions(params)
+        self.ekf = RelativePoseEKF(self.cfg.ekf, self._anchors[agent], params.l)
+        self.results: Counter[str] = Counter()
+        self.last_detection: MarkerDetection | None = None
+
+    def on_gyro(self, t_s: float, gyro_rad_s: ArrayLike) -> bool:
+        """EKF prediction with the body rate ``ᵇⁱωᵢ`` [rad/s] (4.10–4.13)."""
+        return self.ekf.predict(t_s, gyro_rad_s)
+
+    def on_frame(self, frame: Frame) -> str:
+        """Detect, chain (4.2) and correct the EKF; returns what happened (counted in ``results``)."""
+        prior = self.ekf.output().T if self.ekf.initialized else None
+        det = self.detector.detect(frame, prior)
+        if det is None:
+            self.results["no_detection"] += 1
+            return "no_detection"
+        self.last_detection = det
+        res = self.ekf.correct(det.stamp_s, det.z)
+        self.results[res] += 1
+        return res
+
+    def output(self, t_s: float | None = None) -> EkfOutput:
+        return self.ekf.output(t_s)
+
+    def agent_state(
+        self, t_s: float, roll_rad: float, pitch_rad: float, v_body_mps: ArrayLike, thrust_n: float = 0.0
+    ) -> AgentState | None:
+        """θᵢ, platform roll/pitch, ᶠᵖT_bᵢ, ᶠᵖvᵢ and ζᵢ (4.17–4.23, 4.36); ``None`` before the EKF is initialised."""
+        out = self.ekf.output(t_s)
+        if not out.initialized:
+            return None
+        return reconstruct_agent(
+            self.params, self.agent, out.T, roll_rad, pitch_rad, v_body_mps, t_s, thrust_n, not out.stale, self._anchors
+        )
+
+    def robot_state(self, own: AgentState, peers: Sequence[Zeta | None]) -> RobotState:
+        """Robot state (4.24, 2.21, 4.25) from the own state and the peers' ζⱼ."""
+        return robot_state(self.params, own, peers)

@@ -189,3 +189,14 @@ def test_px4_attitude_conversion():
     # FRD nose north, rolled right: body FLU x = ENU +y (north), body z tilts toward east (+x ENU)
     assert np.allclose(R[:, 0], [0, 1, 0], atol=1e-12)
     assert R[0, 2] == pytest.approx(np.sin(a)) and R[2, 2] == pytest.approx(np.cos(a))
+
+
+def test_confidence_intervals_cover_the_truth_most_of_the_time():
+    """95 % intervals (AR(1)-corrected) on independent flights: most contain a_f."""
+    truth = SyntheticTruth(v_end=11.95)
+    hits = 0
+    for seed in range(20, 26):
+        res = calibrate(simulate_hover_flight(truth, hover_s=40.0, seed=seed))
+        hits += res.fit.a_ci[0] < truth.a_f < res.fit.a_ci[1]
+        assert res.fit.n_eff < res.fit.n   # the bins are correlated, and that is accounted for
+    assert hits >= 4

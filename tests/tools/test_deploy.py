@@ -26,7 +26,8 @@ from .sshd import free_port, sshd_available, start_sshd
 
 HERE = Path(__file__).resolve().parent
 
-pytestmark = pytest.mark.skipif(sshd_available() is not None, reason=str(sshd_available()))
+pytestmark = [pytest.mark.skipif(sshd_available() is not None, reason=str(sshd_available())),
+              pytest.mark.filterwarnings("ignore:.*DSA.*:DeprecationWarning")]
 
 
 @pytest.fixture(scope="module")

@@ -66,7 +66,8 @@ class CalibrationResult:
         lines = [
             f"a_f = {f.a:.4f} N/V  [{f.a_ci[0]:.4f}, {f.a_ci[1]:.4f}] ({f.confidence:.0%})",
             f"b_f = {f.b:.4f} N    [{f.b_ci[0]:.4f}, {f.b_ci[1]:.4f}]",
-            f"R^2 = {f.r2:.4f}, residual std {f.residual_std:.4f} N, {f.n} bins",
+            f"R^2 = {f.r2:.4f}, residual std {f.residual_std:.4f} N, {f.n} bins "
+            f"(residual autocorrelation {f.rho:.2f}, {f.n_eff:.0f} effective)",
             f"method {self.method} {METHODS[self.method]}, mass {self.mass:g} kg, "
             f"hover used {self.used_s:.1f} s in {len(self.segments)} segment(s), "
             f"V {self.voltage_span[0]:.3f}..{self.voltage_span[1]:.3f} V",

@@ -1,9 +1,10 @@
-"""Synthetic hover flights with a known f_max(t) = a_f V(t) + b_f (for tests and demos).
+"""Synthetic calibration flights with a known f_max(t) = a_f V(t) + b_f.
 
-A point-mass quadrotor (independent of the observer's equations: drag, motor
-lag, attitude tracking lag, ground contact, sensor noise) flown by the PD hold
-of :mod:`.controller`: idle on the ground, take off, hover, land.  The battery
-voltage falls linearly with noise; the produced thrust is u_f · f_max(V).
+:class:`PointMassQuad` is a :class:`.flight.HoverVehicle` whose physics is
+independent of the observer's equations (drag and gusts, motor lag, attitude
+tracking lag, ground contact, sensor noise); the battery voltage falls
+linearly (with noise) and the produced thrust is u_f · f_max(V).  Flown by
+:func:`.flight.fly_calibration` (PD hold, no integral term).
 """
 
 from __future__ import annotations
@@ -12,10 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controller import PDGains, pd_hover_setpoint
+from .controller import PDGains
+from .flight import FlightProfile, VehicleSample, fly_calibration
 from .hoverlog import HoverLog
 
-__all__ = ["SyntheticTruth", "simulate_hover_flight"]
+__all__ = ["SyntheticTruth", "PointMassQuad", "simulate_hover_flight"]
 
 G = 9.81
 
@@ -36,70 +38,70 @@ def _quat_to_rot(q: np.ndarray) -> np.ndarray:
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
+class PointMassQuad:
+    """Simulated quadrotor for calibration flights (integrates at ``physics_hz``)."""
+
+    def __init__(self, truth: SyntheticTruth, discharge_s: float, t_discharge0: float = 5.0,
+                 seed: int = 0, acc_noise: float = 0.3, vel_noise: float = 0.01,
+                 volt_noise: float = 0.01, gust: float = 0.05, physics_hz: float = 200.0) -> None:
+        self.truth, self.rng = truth, np.random.default_rng(seed)
+        self.discharge_s, self.t_dis0 = discharge_s, t_discharge0
+        self.noise = (acc_noise, vel_noise, volt_noise)
+        self.gust, self.h = gust, 1.0 / physics_hz
+        self.t = 0.0
+        self.p, self.v, self.wind = np.zeros(3), np.zeros(3), np.zeros(3)
+        self.q = np.array([1.0, 0.0, 0.0, 0.0])
+        self.thrust, self.u, self.q_des = 0.0, 0.0, self.q.copy()
+        self.spec_z = G
+
+    def voltage(self, t: float) -> float:
+        tr = self.truth
+        s = min(max((t - self.t_dis0) / self.discharge_s, 0.0), 1.0)
+        return tr.v_start + (tr.v_end - tr.v_start) * s
+
+    def f_max(self, t: float) -> float:
+        return self.truth.a_f * self.voltage(t) + self.truth.b_f
+
+    def sample(self) -> VehicleSample:
+        an, vn, un = self.noise
+        return VehicleSample(self.t, self.p.copy(), self.v + self.rng.normal(0, vn, 3), self.q.copy(),
+                             self.spec_z + self.rng.normal(0, an), self.voltage(self.t) + self.rng.normal(0, un))
+
+    def command(self, u_f: float, quat: np.ndarray) -> None:
+        self.u, self.q_des = float(u_f), np.asarray(quat, dtype=float)
+
+    def wait(self, dt: float) -> None:
+        m, h = self.truth.mass, self.h
+        for _ in range(max(1, int(round(dt / h)))):
+            q = self.q
+            q = q + (h / 0.05) * (self.q_des * np.sign(self.q_des @ q) - q) + self.rng.normal(0, 2e-4, 4)
+            self.q = q / np.linalg.norm(q)
+            self.thrust += (h / 0.03) * (self.u * self.f_max(self.t) - self.thrust)
+            R = _quat_to_rot(self.q)
+            self.wind += h * (-self.wind / 2.0) + self.rng.normal(0, self.gust * np.sqrt(h), 3)
+            f = R[:, 2] * self.thrust - 0.15 * (self.v - self.wind) + np.array([0.0, 0.0, -m * G])
+            acc = f / m
+            if self.p[2] <= 0.0 and acc[2] <= 0.0:     # resting on the ground
+                acc = np.zeros(3)
+                self.v[:] = 0.0
+            else:
+                self.v = self.v + acc * h
+                self.p = self.p + self.v * h
+                if self.p[2] < 0.0:
+                    self.p[2], self.v[:] = 0.0, 0.0
+            self.spec_z = float((R.T @ (acc + np.array([0.0, 0.0, G])))[2])
+            self.t += h
+
+
 def simulate_hover_flight(truth: SyntheticTruth = SyntheticTruth(), hover_s: float = 120.0,
-                          rate_hz: float = 200.0, seed: int = 0, altitude: float = 1.5,
-                          acc_noise: float = 0.3, vel_noise: float = 0.01,
-                          volt_noise: float = 0.01, f_max_nominal: float | None = None,
-                          gains: PDGains = PDGains(), gust: float = 0.05) -> HoverLog:
-    """Simulate ground idle (2 s), take-off (3 s), hover (``hover_s``), landing (3 s)."""
-    rng = np.random.default_rng(seed)
-    dt = 1.0 / rate_hz
-    phases = (2.0, 3.0, hover_s, 3.0, 1.0)
-    total = sum(phases)
-    n = int(round(total * rate_hz))
-    t = np.arange(n) * dt
-    m = truth.mass
+                          rate_hz: float = 100.0, seed: int = 0, altitude: float = 1.5,
+                          f_max_nominal: float | None = None, gains: PDGains = PDGains(),
+                          **vehicle_options) -> HoverLog:
+    """Idle 2 s, take off 3 s, hover ``hover_s`` (battery discharging), land 3 s."""
+    prof = FlightProfile(hover_s=hover_s, altitude=altitude)
+    quad = PointMassQuad(truth, discharge_s=hover_s, t_discharge0=prof.idle_s + prof.takeoff_s,
+                         seed=seed, **vehicle_options)
     f_nom = f_max_nominal or (truth.a_f * truth.v_start + truth.b_f)
-    p = np.zeros(3)
-    v = np.zeros(3)
-    q = np.array([1.0, 0.0, 0.0, 0.0])
-    thrust = 0.0
-    tau_motor, tau_att, drag = 0.03, 0.05, 0.15
-    out_u, out_acc, out_q, out_v, out_V, out_z = (np.empty(n) for _ in range(6))
-    out_q, out_v = np.empty((n, 4)), np.empty((n, 3))
-    wind = np.zeros(3)
-    t1, t2, t3 = phases[0], phases[0] + phases[1], phases[0] + phases[1] + phases[2]
-    for k in range(n):
-        tk = t[k]
-        V = truth.v_start + (truth.v_end - truth.v_start) * min(max((tk - t2) / hover_s, 0.0), 1.0)
-        f_max = truth.a_f * V + truth.b_f
-        if tk < t1:
-            z_ref, active = 0.0, False
-        elif tk < t2:
-            z_ref, active = altitude * (tk - t1) / phases[1], True
-        elif tk < t3:
-            z_ref, active = altitude, True
-        else:
-            z_ref, active = max(altitude * (1 - (tk - t3) / phases[3]), -0.2), tk < t3 + phases[3]
-        R = _quat_to_rot(q)
-        if active:
-            sp = pd_hover_setpoint(p, v, np.array([0.0, 0.0, z_ref]), 0.0, m, f_nom, gains, R[:, 2])
-            u, q_des = sp.u_f, sp.quat
-        else:
-            u, q_des = 0.0, np.array([1.0, 0.0, 0.0, 0.0])
-        # attitude tracks the setpoint with a lag, plus small jitter
-        q = q + (dt / tau_att) * (q_des * np.sign(q_des @ q) - q) + rng.normal(0, 2e-4, 4)
-        q /= np.linalg.norm(q)
-        thrust += (dt / tau_motor) * (u * f_max - thrust)
-        R = _quat_to_rot(q)
-        wind += dt * (-wind / 2.0) + rng.normal(0, gust * np.sqrt(dt), 3)
-        f_world = R[:, 2] * thrust - drag * (v - wind) + np.array([0.0, 0.0, -m * G])
-        acc = f_world / m
-        on_ground = p[2] <= 0.0 and acc[2] <= 0.0
-        if on_ground:
-            acc = np.zeros(3)
-            v = np.zeros(3)
-        else:
-            v = v + acc * dt
-            p = p + v * dt
-            if p[2] < 0.0:
-                p[2], v[:] = 0.0, 0.0
-        spec = R.T @ (acc + np.array([0.0, 0.0, G]))   # accelerometer: specific force, body
-        out_u[k] = u
-        out_acc[k] = spec[2] + rng.normal(0, acc_noise)
-        out_q[k] = q
-        out_v[k] = v + rng.normal(0, vel_noise, 3)
-        out_V[k] = V + rng.normal(0, volt_noise)
-        out_z[k] = p[2] + rng.normal(0, 0.005)
-    return HoverLog(t=t, u_f=out_u, acc_z=out_acc, quat=out_q, v_world=out_v, voltage=out_V,
-                    z=out_z, mass=m, source=f"<synthetic seed {seed}>")
+    log = fly_calibration(quad, truth.mass, f_nom, prof, rate_hz, gains)
+    log.source = f"<synthetic seed {seed}>"
+    return log

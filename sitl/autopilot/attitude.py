@@ -21,7 +21,8 @@ def rate_setpoint(q: ArrayLike, q_d: ArrayLike, tau: ArrayLike, rate_max: ArrayL
     qe = quat_mul(quat_conj(np.asarray(q, float)), np.asarray(q_d, float))
     s = 1.0 if qe[0] >= 0.0 else -1.0  # sgn with sgn(0) = 1: no unwinding (3.29)
     w = 2.0 * s * qe[1:4] / np.asarray(tau, float)
-    return np.clip(w, -np.asarray(rate_max, float), np.asarray(rate_max, float))
+    rm = np.asarray(rate_max, float)
+    return np.minimum(np.maximum(w, -rm), rm)
 
 
 @dataclass
@@ -45,5 +46,5 @@ class RatePID:
         d_err = np.zeros(3) if self._prev_err is None else (err - self._prev_err) / dt
         self._prev_err = err
         if integrate:
-            self.integral = np.clip(self.integral + self.ki * err * dt, -self.limit, self.limit)
+            self.integral = np.minimum(np.maximum(self.integral + self.ki * err * dt, -self.limit), self.limit)
         return self.kp * err + self.kd * d_err + self.integral

@@ -122,6 +122,7 @@ class Autopilot:
         self._hover_thrust = 0.4
         self._saturated = False
         self._last_usec: int | None = None
+        self._gains_version = -1
 
     # -- commander ----------------------------------------------------------
     def custom_mode(self) -> int:
@@ -278,22 +279,29 @@ class Autopilot:
             q_d = level_with_yaw(est.quat)
             thrust = IDLE_THRUST
 
-        g = self.cfg.autopilot.gains
-        tau = np.array([1.0 / self.params.value(k) for k in ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")])
+        if self._gains_version != self.params.version:
+            self._refresh_gains()
         if rates_sp is None:
-            rates_sp = rate_setpoint(est.quat, q_d, tau, g.rate_max)
+            rates_sp = rate_setpoint(est.quat, q_d, self._tau, self._rate_max)
         self.attitude_target = q_d
         self.rate_target = rates_sp
-        p = self.params
-        self.pid.kp = np.array([p.value("MC_ROLLRATE_P"), p.value("MC_PITCHRATE_P"), p.value("MC_YAWRATE_P")])
-        self.pid.ki = np.array([p.value("MC_ROLLRATE_I"), p.value("MC_PITCHRATE_I"), p.value("MC_YAWRATE_I")])
-        self.pid.kd = np.array([p.value("MC_ROLLRATE_D"), p.value("MC_PITCHRATE_D"), p.value("MC_YAWRATE_D")])
         torque = self.pid.update(rates_sp, est.omega_rad_s, dt, integrate=(thrust > 0.15 and not self._saturated))
         scale = self._battery_scale()
         self.thrust_u = min(1.0, thrust * scale)
         u, self._saturated = self.mixer.mix(self.thrust_u, torque * scale)
         self.controls = u
         return HilActuatorControls(self.now_usec, u.copy(), True)
+
+    def _refresh_gains(self) -> None:
+        """Attitude/rate gains from the PX4-named parameters (MC_*_P = 1/τ, MC_*RATE_*)."""
+        p = self.params
+        self._tau = np.array([1.0 / max(1e-6, p.value(k)) for k in ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")])
+        self._rate_max = np.array(self.cfg.autopilot.gains.rate_max)
+        axes = ("ROLL", "PITCH", "YAW")
+        self.pid.kp = np.array([p.value(f"MC_{a}RATE_P") for a in axes])
+        self.pid.ki = np.array([p.value(f"MC_{a}RATE_I") for a in axes])
+        self.pid.kd = np.array([p.value(f"MC_{a}RATE_D") for a in axes])
+        self._gains_version = p.version
 
     def _battery_scale(self) -> float:
         """PX4's battery thrust scaling (MC_BAT_SCALE_EN): V_charged / V_cell, 1..1.3."""

@@ -53,17 +53,16 @@ class Estimator:
     _last_usec: int | None = None
     last: Estimate | None = None
 
-    def _ou(self, e: Array, sigma: float, a: float) -> Array:
-        return a * e + math.sqrt(max(0.0, 1.0 - a * a)) * self.rng.normal(0.0, sigma, 3)
-
     def update(self, s: HilSensor, x: HilState) -> Estimate:
         dt = 0.0 if self._last_usec is None else max(0.0, (s.time_usec - self._last_usec) * 1e-6)
         self._last_usec = s.time_usec
         a = math.exp(-dt / self.corr_time_s)
+        b = math.sqrt(max(0.0, 1.0 - a * a))
         nz = self.noise
-        self._e_att = self._ou(self._e_att, math.radians(nz.attitude_deg), a)
-        self._e_vel = self._ou(self._e_vel, nz.velocity_m_s, a)
-        self._e_pos = self._ou(self._e_pos, nz.position_m, a)
+        w = self.rng.standard_normal(9)
+        self._e_att = a * self._e_att + (b * math.radians(nz.attitude_deg)) * w[0:3]
+        self._e_vel = a * self._e_vel + (b * nz.velocity_m_s) * w[3:6]
+        self._e_pos = a * self._e_pos + (b * nz.position_m) * w[6:9]
         kb = 1.0 - math.exp(-dt / self.bias_time_s)
         self._bias = self._bias + kb * ((s.gyro_rad_s - x.omega_rad_s) - self._bias)
         ang = float(np.linalg.norm(self._e_att))

@@ -32,21 +32,23 @@ class QuadMixer:
         desaturation); at low thrust the torques are scaled down instead
         (airmode off); a torque spread wider than the range is scaled into it.
         """
-        t = float(np.clip(thrust_u, 0.0, 1.0))
+        t = min(1.0, max(0.0, float(thrust_u)))
         delta = (self._Binv[:, 1:] @ torque_nm) * (4.0 / self.thrust_nominal_n)
         sat = False
-        span = float(delta.max() - delta.min())
+        dmax, dmin = float(delta.max()), float(delta.min())
+        span = dmax - dmin
         if span > 1.0:
             delta = delta / span
+            dmax, dmin = dmax / span, dmin / span
             sat = True
-        lo, hi = -float(delta.min()), 1.0 - float(delta.max())  # lo >= 0: Σ delta = 0
+        lo, hi = -dmin, 1.0 - dmax  # lo >= 0: Σ delta = 0
         if t < lo:
             delta = delta * (t / lo) if lo > 0 else delta
             sat = True
         elif t > hi:
             t = hi
             sat = True
-        return np.clip(t + delta, 0.0, 1.0), sat
+        return np.minimum(np.maximum(t + delta, 0.0), 1.0), sat
 
     def wrench(self, u: Array) -> Array:
         """``[f_t, m_x, m_y, m_z]`` produced by outputs ``u`` at the nominal thrust."""

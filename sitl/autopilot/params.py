@@ -52,6 +52,7 @@ class ParamTable:
             ("BAT1_V_EMPTY", bat.cell_empty_v, REAL32),
         ]
         self._p = {n: Param(n, v, t) for n, v, t in items}
+        self.version = 0  #: incremented on every set (lets users cache derived gains)
         self.names = [n for n, _, _ in items]
 
     def __contains__(self, name: str) -> bool:
@@ -72,6 +73,7 @@ class ParamTable:
     def set(self, name: str, value: float) -> Param:
         p = self._p[name]
         p.value = int(round(value)) if p.type == INT32 else float(value)
+        self.version += 1
         return p
 
     def __len__(self) -> int:

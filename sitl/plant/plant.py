@@ -185,10 +185,11 @@ class Plant:
         R = quat_to_rot(sd[self._s_quat[i]])
         alt = float(sd[self._s_pos[i]][2])
         p_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+        w = self.rng.standard_normal(6)
         return HilSensor(
             time_usec=self.time_usec,
-            acc_m_s2=sd[self._s_acc[i]] + self.rng.normal(0.0, nz.accel_m_s2, 3),
-            gyro_rad_s=sd[self._s_gyro[i]] + self._gyro_bias[i] + self.rng.normal(0.0, nz.gyro_rad_s, 3),
+            acc_m_s2=sd[self._s_acc[i]] + nz.accel_m_s2 * w[0:3],
+            gyro_rad_s=sd[self._s_gyro[i]] + self._gyro_bias[i] + nz.gyro_rad_s * w[3:6],
             mag_gauss=R.T @ EARTH_FIELD_ENU_GAUSS,
             abs_pressure_hpa=p_hpa,
             diff_pressure_hpa=0.0,
@@ -203,9 +204,10 @@ class Plant:
     def set_actuators(self, i: int, ctl: HilActuatorControls) -> None:
         """Motor outputs of quadrotor ``i``: rotor j's commanded thrust is
         ``u_j f_max(V) / 4`` (ESC with thrust linearisation; C.1–C.2)."""
-        u = np.clip(np.nan_to_num(np.asarray(ctl.controls, float), nan=0.0), 0.0, 1.0)
-        if not ctl.armed:
-            u = np.zeros(4)
+        u = np.asarray(ctl.controls, float)
+        if not ctl.armed or u.shape != (4,) or not np.isfinite(u).all():
+            u = np.zeros(4)  # a bad output stops the rotors (counted by the caller's failsafes)
+        u = np.minimum(np.maximum(u, 0.0), 1.0)
         self._u[i] = u
         self._armed[i] = bool(ctl.armed)
 

@@ -1,0 +1,149 @@
+"""``fpr-sitl``: the FPR simulator (MuJoCo plant + PX4-like autopilots).
+
+Subcommands::
+
+    fpr-sitl lockstep --duration 12 --theta 45     # hover scenario, deterministic, fast
+    fpr-sitl realtime --duration 600               # autopilots on UDP 14580+i → 14540+i for fpr-agent
+    fpr-sitl scenario config/scenarios/hover-45.yaml
+
+``--autopilot builtin`` is the only autopilot so far; ``px4-sitl`` and
+``px4-hil:<port>`` (PX4's simulator MAVLink API, hardware-in-the-loop issue)
+are refused with a clear message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import time
+
+import msgspec
+
+from onboard.configfile import ConfigError
+from onboard.model import FPRModel, load_robot
+from sitl.autopilot.autopilot import Autopilot
+from sitl.autopilot.mavlink_endpoint import MavlinkEndpoint
+from sitl.config import SitlConfig, load_sitl_config
+from sitl.lockstep import Simulation, run_realtime
+from sitl.plant.plant import Plant
+
+log = logging.getLogger("fpr-sitl")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="fpr-sitl", description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", default="config/robot.yaml", help="robot YAML (default: %(default)s)")
+    ap.add_argument("--sitl", default="config/sitl.yaml", help="simulator YAML (default: %(default)s)")
+    ap.add_argument("--autopilot", default="builtin", help="builtin (default); px4-sitl / px4-hil:PORT not yet")
+    ap.add_argument("--joint-offset", action="store_true", help="model the spherical-joint offset d, beta (2.3.3)")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    lk = sub.add_parser("lockstep", help="fly the hover scenario in lockstep and print the errors")
+    lk.add_argument("--duration", type=float, default=12.0, help="simulated seconds (default: %(default)s)")
+    lk.add_argument("--theta", type=float, default=45.0, help="leg angle to hold [deg]")
+    lk.add_argument("--climb", type=float, default=0.6, help="climb above the take-off height [m]")
+    lk.add_argument("--json", action="store_true", help="print JSON")
+    rt = sub.add_parser("realtime", help="run plant + autopilots on the wall clock, MAVLink on UDP")
+    rt.add_argument("--duration", type=float, default=3600.0, help="seconds to run (default: %(default)s)")
+    rt.add_argument("--speed", type=float, default=1.0, help="x real time (default: %(default)s)")
+    rt.add_argument("--theta", type=float, default=45.0, help="initial leg angle on the ground [deg]")
+    sc = sub.add_parser("scenario", help="run a YAML scenario with pass/fail criteria")
+    sc.add_argument("file", help="scenario YAML (config/scenarios/*.yaml)")
+    sc.add_argument("--json", action="store_true", help="print JSON")
+    return ap
+
+
+def _load(args: argparse.Namespace) -> tuple[FPRModel, SitlConfig]:
+    if args.autopilot != "builtin":
+        raise ConfigError(
+            f"--autopilot {args.autopilot!r}: only 'builtin' is implemented (PX4 SITL/HIL is the hardware-in-the-loop issue)"
+        )
+    params = load_robot(args.robot)
+    cfg = load_sitl_config(args.sitl)
+    if args.joint_offset:
+        cfg = msgspec.structs.replace(cfg, physics=msgspec.structs.replace(cfg.physics, joint_offset=True))
+    return FPRModel(params), cfg
+
+
+def _build(model: FPRModel, cfg: SitlConfig) -> tuple[Plant, list[Autopilot], Simulation]:
+    plant = Plant(model.params, cfg)
+    aps = [Autopilot(i, model.params, cfg) for i in range(model.n)]
+    return plant, aps, Simulation(plant, aps, cfg.autopilot.rate_hz)
+
+
+def cmd_lockstep(args: argparse.Namespace) -> int:
+    from sitl.scenarios.hover import fly_hover
+
+    model, cfg = _load(args)
+    plant, aps, sim = _build(model, cfg)
+    plant.reset_flat(args.theta)
+    t0 = time.perf_counter()
+    res = fly_hover(sim, aps, model, duration_s=args.duration, theta_deg=args.theta, climb_m=args.climb)
+    wall = time.perf_counter() - t0
+    err = res.rmse(t0=min(args.duration - 1.0, 6.0))
+    out = {"armed": res.armed_ok, "rmse": err, "sim_s": args.duration, "wall_s": wall, "real_time_factor": args.duration / wall}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(
+            f"hover theta={args.theta:.0f} deg: roll {err['roll_deg']:.2f} deg, pitch {err['pitch_deg']:.2f} deg, "
+            f"mean leg {err['mean_theta_deg']:.2f} deg, position {100 * err['position_m']:.1f} cm RMSE; "
+            f"{args.duration:.0f} s simulated in {wall:.1f} s ({args.duration / wall:.1f}x real time)"
+        )
+    return 0 if res.armed_ok else 1
+
+
+def cmd_realtime(args: argparse.Namespace) -> int:
+    model, cfg = _load(args)
+    plant, aps, sim = _build(model, cfg)
+    plant.reset_flat(args.theta)
+    eps = [MavlinkEndpoint(a) for a in aps]
+    sim.every(1.0 / cfg.autopilot.rate_hz, lambda s: [e.poll(s.plant.time_usec) for e in eps])
+    for e in eps:
+        log.info("autopilot %d: sysid %d, UDP 127.0.0.1:%d -> %s:%d", e.ap.index, e.ap.sysid, e.local_port, *e.remote)
+    stopping = {"flag": False}
+
+    def _stop(*_: object) -> None:
+        stopping["flag"] = True
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    try:
+        rtf = run_realtime(sim, args.duration, lambda: stopping["flag"], speed=args.speed)
+    finally:
+        for e in eps:
+            e.close()
+    log.info("stopped at t = %.1f s (%.2fx real time)", sim.time_s, rtf)
+    return 0
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    from sitl.scenarios.runner import load_scenario, run_scenario
+
+    model, cfg = _load(args)
+    sc = load_scenario(args.file)
+    result = run_scenario(sc, model, cfg)
+    if args.json:
+        print(json.dumps(msgspec.to_builtins(result)))
+    else:
+        for c in result.criteria:
+            print(f"{'PASS' if c.passed else 'FAIL'} {c.name}: {c.value:.4g} (limit {c.limit:.4g})")
+        print(f"{sc.name}: {'PASSED' if result.passed else 'FAILED'}")
+    return 0 if result.passed else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return {"lockstep": cmd_lockstep, "realtime": cmd_realtime, "scenario": cmd_scenario}[args.cmd](args)
+    except (ConfigError, OSError, ValueError) as exc:
+        print(f"fpr-sitl: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,53 @@
+"""Benchmarks of the simulator (run with --benchmark-enable).
+
+Target (issue 7): lockstep with 3 quadrotors, cameras off, >= 5x real time.
+One benchmark round = 1 s of simulated flight (250 autopilot steps, 1000
+physics steps) of the FPR hovering in OFFBOARD; the real-time factor is
+1 s / mean round time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sitl.autopilot.autopilot import MainMode
+from sitl.lockstep import Simulation
+from tests.sitl.helpers import make_rig
+
+
+@pytest.fixture(scope="module")
+def hovering():
+    """The FPR in the air, all autopilots in OFFBOARD with a fixed setpoint."""
+    rig = make_rig()
+    from sitl.scenarios.hover import fly_hover
+
+    fly_hover(rig.sim, rig.autopilots, rig.model, duration_s=5.0)
+    sps = [(a.setpoint.quat, a.setpoint.thrust) for a in rig.autopilots]
+
+    def keep(_: Simulation) -> None:  # a steady setpoint stream, no controller cost
+        for a, (q, t) in zip(rig.autopilots, sps):
+            a.offboard_attitude(q, t)
+
+    rig.sim.every(0.02, keep)
+    return rig
+
+
+def test_bench_lockstep_1s_3_quadrotors(benchmark, hovering) -> None:
+    """Plant (MuJoCo, 1 kHz) + 3 autopilots (250 Hz), cameras off, 1 s simulated."""
+    sim = hovering.sim
+    benchmark.pedantic(sim.run, args=(1.0,), rounds=5, iterations=1, warmup_rounds=1)
+    assert all(a.main_mode == MainMode.OFFBOARD for a in hovering.autopilots)
+
+
+def test_bench_plant_only_1s(benchmark) -> None:
+    """Physics alone: 1000 MuJoCo steps of the free-flying FPR in chunks of 4 (+ forward)."""
+    rig = make_rig()
+    pl = rig.plant
+    pl.set_fpr_state(np.r_[0, 0, 50.0, 1, 0, 0, 0, np.full(3, 0.8)])
+
+    def run() -> None:
+        for _ in range(250):
+            pl.step(4)
+
+    benchmark.pedantic(run, rounds=5, iterations=1)

@@ -27,7 +27,7 @@ from .sshd import free_port, sshd_available, start_sshd
 HERE = Path(__file__).resolve().parent
 
 pytestmark = [pytest.mark.skipif(sshd_available() is not None, reason=str(sshd_available())),
-              pytest.mark.filterwarnings("ignore:.*DSA.*:DeprecationWarning")]
+              pytest.mark.filterwarnings("ignore:DSA is deprecated")]
 
 
 @pytest.fixture(scope="module")

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from onboard.model.params import RobotParams
 from onboard.model.rotations import quat_normalized
+from onboard.wrench.batch import batch_margins
 from onboard.wrench.errors import WrenchInputError
 from onboard.wrench.margins import Margins, fast_margins
 from onboard.wrench.models import MODELS, wrench_problem
@@ -162,13 +163,13 @@ def leg_sweep(
     n = params.n
     q = np.zeros(7 + n)
     q[3:7] = qp
-    out = np.empty((th.shape[0], 3))
-    feas = np.empty(th.shape[0], dtype=bool)
-    for k, a in enumerate(np.radians(th)):
+    problems = []
+    for a in np.radians(th):
         q[7:] = a
-        m = fast_margins(wrench_problem(params, q, model), t)
-        out[k] = (m.zeta, m.zeta_f, m.zeta_tau)
-        feas[k] = m.feasible
+        problems.append(wrench_problem(params, q, model))
+    ms = batch_margins(problems, t)
+    out = np.array([(m.zeta, m.zeta_f, m.zeta_tau) for m in ms], dtype=float).reshape(-1, 3)
+    feas = np.array([m.feasible for m in ms], dtype=bool)
     return LegSweep(th, out[:, 0], out[:, 1], out[:, 2], feas)
 
 

@@ -93,3 +93,17 @@ def test_fast_path_equals_general_path(thesis_params, r, p, y, legs, model) -> N
     assert a.feasible == b.feasible and a.reason == b.reason
     for x, z in ((a.zeta, b.zeta), (a.zeta_f, b.zeta_f), (a.zeta_tau, b.zeta_tau)):
         assert x == z or math.isclose(x, z, rel_tol=1e-9, abs_tol=1e-9)
+
+
+@settings(max_examples=15, deadline=None)
+@given(r=st.floats(-70, 70), p=st.floats(-70, 70), y=st.floats(-180, 180), model=st.sampled_from(["default", "paper-literal"]))
+def test_batched_sweep_equals_one_by_one(thesis_params, r, p, y, model) -> None:
+    from onboard.wrench import leg_sweep
+
+    quat = euler_zyx_to_quat(*np.radians([r, p, y]))
+    sw = leg_sweep(thesis_params, quat, step_deg=4.0, model=model)
+    for k, th in enumerate(sw.theta_deg):
+        m = capacity_margin(thesis_params, make_q([0, 0, 0], quat, [math.radians(th)] * 3), model=model)
+        assert m.feasible == sw.feasible[k]
+        for x, z in ((m.zeta, sw.zeta[k]), (m.zeta_f, sw.zeta_f[k]), (m.zeta_tau, sw.zeta_tau[k])):
+            assert x == z or math.isclose(x, z, rel_tol=1e-9, abs_tol=1e-9)

@@ -141,6 +141,7 @@ class EkfConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     is below the χ²(6) quantile ``chi2_prob`` AND it is within ``gate_pos_m``
     / ``gate_rot_deg`` of the prediction (thesis 10 cm / 10°, Table 4.8).
     ``max_dt_s``: longest single prediction step (longer gaps are sub-stepped);
+    ``max_gyro_rad_s``: gyro samples beyond it (IMU range, 2000°/s) are dropped;
     ``history_s``: how far back a delayed detection is still applied at its
     capture stamp; ``leg_constraint_sigma_m``: std of the leg-length/plane
     pseudo-measurement (0 disables it; only used when the EKF is given the
@@ -160,11 +161,12 @@ class EkfConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     history_s: float = 0.5
     reset_after_rejects: int = 10
     max_dt_s: float = 0.02
+    max_gyro_rad_s: float = 35.0
     leg_constraint_sigma_m: float = 0.01
 
     def __post_init__(self) -> None:
         for name in ("q_pos", "q_quat", "r_pos_m", "r_quat", "p0_pos_m", "p0_quat",
-                     "gate_pos_m", "gate_rot_deg", "stale_after_s", "max_dt_s"):  # fmt: skip
+                     "gate_pos_m", "gate_rot_deg", "stale_after_s", "max_dt_s", "max_gyro_rad_s"):  # fmt: skip
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise FieldError(name, v, "must be finite and > 0")

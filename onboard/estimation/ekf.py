@@ -184,6 +184,9 @@ class RelativePoseEKF:
         if not np.all(np.isfinite(w)):
             self.drops["gyro_nonfinite"] += 1
             return False
+        if float(w @ w) > self.cfg.max_gyro_rad_s**2:
+            self.drops["gyro_out_of_range"] += 1
+            return False
         if t_s < self.t:
             self.drops["time_backwards"] += 1
             return False

@@ -38,3 +38,14 @@ mavlink:
   remote_port_base: 14540    # PX4 offboard port: agent i listens on 14540 + i
   local_port_base: 14580     # autopilot i binds 14580 + i (PX4 SITL's -u port)
   sysid_base: 1
+cameras:                     # synthetic onboard cameras (sitl/camera.py)
+  enabled: false             # lockstep tests and benchmarks run with cameras off
+  rate_hz: 20
+  latency_s: 0.03
+  noise_std: 2.0             # gray levels
+  exposure_s: 0.008          # motion blur
+  dropout_prob: 0.02
+  lighting_gain_std: 0.08
+  lighting_time_s: 3.0
+  occlusions: []             # e.g. [{start_s: 10, end_s: 12, agents: [0]}]
+  seed: 7

@@ -22,6 +22,8 @@ __all__ = [
     "NoiseConfig",
     "AutopilotConfig",
     "MavlinkConfig",
+    "OcclusionWindow",
+    "CameraSimConfig",
     "SitlConfig",
     "load_sitl_config",
 ]
@@ -186,6 +188,44 @@ class MavlinkConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
             raise FieldError("sysid_base", self.sysid_base, "must be in 1..240")
 
 
+class OcclusionWindow(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """The marker hidden from the listed agents (all if empty) for ``[start_s, end_s)``."""
+
+    start_s: float
+    end_s: float
+    agents: list[int] = msgspec.field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        check_finite("start_s", self.start_s)
+        check_finite("end_s", self.end_s)
+        if self.end_s <= self.start_s:
+            raise FieldError("end_s", self.end_s, "must be after start_s")
+
+
+class CameraSimConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """Synthetic onboard cameras (frames of the marker from the true poses)."""
+
+    enabled: bool = False
+    rate_hz: float = 20.0  #: frame rate (thesis: 20 Hz control, 10 iterations = 0.5 s)
+    latency_s: float = 0.03  #: capture → delivery to the agent
+    noise_std: float = 2.0  #: Gaussian sensor noise [gray levels]
+    exposure_s: float = 0.008  #: motion blur = image-plane speed x exposure
+    dropout_prob: float = 0.02  #: a frame is lost
+    lighting_gain_std: float = 0.08  #: slowly varying gain around 1 (lighting changes)
+    lighting_time_s: float = 3.0  #: correlation time of the lighting
+    occlusions: list[OcclusionWindow] = msgspec.field(default_factory=list)
+    seed: int = 7
+
+    def __post_init__(self) -> None:
+        _pos("rate_hz", self.rate_hz)
+        for name in ("latency_s", "noise_std", "exposure_s", "lighting_gain_std"):
+            _nonneg(name, getattr(self, name))
+        _pos("lighting_time_s", self.lighting_time_s)
+        check_finite("dropout_prob", self.dropout_prob)
+        if not 0.0 <= self.dropout_prob <= 1.0:
+            raise FieldError("dropout_prob", self.dropout_prob, "must be in [0, 1]")
+
+
 class SitlConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     """Top level of ``config/sitl.yaml``."""
 
@@ -195,6 +235,7 @@ class SitlConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     autopilot: AutopilotConfig = msgspec.field(default_factory=AutopilotConfig)
     noise: NoiseConfig = msgspec.field(default_factory=NoiseConfig)
     mavlink: MavlinkConfig = msgspec.field(default_factory=MavlinkConfig)
+    cameras: CameraSimConfig = msgspec.field(default_factory=CameraSimConfig)
 
     def __post_init__(self) -> None:
         ratio = self.autopilot.rate_hz * self.physics.timestep

@@ -51,3 +51,19 @@ def test_bench_plant_only_1s(benchmark) -> None:
             pl.step(4)
 
     benchmark.pedantic(run, rounds=5, iterations=1)
+
+
+def test_bench_lockstep_1s_cameras_on(benchmark) -> None:
+    """As above plus 3 synthetic cameras at 20 Hz (640x480, noise, blur, lighting); target >= 1x."""
+    from onboard.estimation.config import CameraConfig, MarkerConfig
+    from sitl.camera import attach_cameras
+    from sitl.config import CameraSimConfig
+    from sitl.scenarios.hover import fly_hover
+
+    rig = make_rig()
+    fly_hover(rig.sim, rig.autopilots, rig.model, duration_s=3.0)
+    sps = [(a.setpoint.quat, a.setpoint.thrust) for a in rig.autopilots]
+    rig.sim.every(0.02, lambda _: [a.offboard_attitude(q, t) for a, (q, t) in zip(rig.autopilots, sps)])
+    cams = attach_cameras(rig.sim, [CameraConfig()] * 3, MarkerConfig(), CameraSimConfig(enabled=True))
+    benchmark.pedantic(rig.sim.run, args=(1.0,), rounds=3, iterations=1)
+    assert all(c.captured > 0 for c in cams)

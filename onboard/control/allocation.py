@@ -31,7 +31,8 @@ def distribute(J: Array, tau: Array) -> tuple[Array, bool]:
             f = np.linalg.solve(J.T, tau)
         else:
             f = J @ np.linalg.solve(J.T @ J, tau)
-        if np.all(np.isfinite(f)) and np.abs(f).max(initial=0.0) < 1e6:
+        ff = float(f @ f)  # finite iff every entry is (an inf/NaN entry makes it inf/NaN)
+        if ff < 1e12:  # (NaN compares False)
             return f, False
     except np.linalg.LinAlgError:
         pass

@@ -23,6 +23,7 @@ is the PID integral, the observer and the last commands.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,6 +52,17 @@ Array = NDArray[np.float64]
 __all__ = ["Controller"]
 
 
+class _Parsed(NamedTuple):
+    quat_p: Array  #: normalised ᶠᵖ𝔮_p
+    chi_d: Array
+    chi_d_dot: Array
+    theta: Array  #: (n,) θ_j (0 where missing)
+    V: Array  #: (n, 3) ᶠᵖv_j (0 where missing)
+    quats: list[Array | None]  #: normalised ᶠᵖ𝔮_j or None
+    thrust: list[float | None]
+    wrench_d: Array | None
+
+
 def _unit_quat(x: object, name: str) -> Array:
     a = as_vector(x, 4, name)
     nrm = math.sqrt(float(a @ a))
@@ -59,8 +71,16 @@ def _unit_quat(x: object, name: str) -> Array:
     return a / nrm
 
 
-def _yaw_of(R: Array) -> float:
-    return math.atan2(R[1, 0], R[0, 0])
+def _yaw_of_quat(q: Array) -> float:
+    """ZYX yaw of a unit quaternion (A.72): atan2(R₂₁, R₁₁)."""
+    q0, q1, q2, q3 = q
+    return math.atan2(2.0 * (q1 * q2 + q0 * q3), q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3)
+
+
+def _body_z(q: Array) -> Array:
+    """Third column of R(q) (A.60): the body z axis (thrust direction)."""
+    q0, q1, q2, q3 = q
+    return np.array([2.0 * (q1 * q3 + q0 * q2), 2.0 * (q2 * q3 - q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3])
 
 
 class Controller:
@@ -115,19 +135,92 @@ class Controller:
         self._first = True
 
     # ------------------------------------------------------------------
-    def _check(self, inp: ControlInput) -> tuple[Array, Array, Array, list[AgentInfo | None]]:
+    def _check(self, inp: ControlInput) -> _Parsed:
+        """Validate ``inp`` and return its arrays (quaternions normalised).
+
+        Fast path: shapes, then one finiteness test over everything; only
+        if that fails does the detailed check run to name the bad field.
+        """
+        parsed = self._parse(inp)
+        if parsed is None:
+            self._explain(inp)  # raises with the field's name
+            raise ControlInputError("malformed control input")  # pragma: no cover
+        return parsed
+
+    def _parse(self, inp: ControlInput) -> _Parsed | None:
         n = self.n
-        if not math.isfinite(inp.t):
+        agents = inp.agents
+        if len(agents) != n:
+            return None
+        V = np.zeros((n, 3))
+        theta = np.zeros(n)
+        Q = np.zeros((n, 4))
+        has_q = [False] * n
+        thrust: list[float | None] = [None] * n
+        scalars = [inp.t, inp.contact_force, 0.0 if inp.yaw_local is None else inp.yaw_local]
+        scalars.append(0.0 if inp.battery_v is None else inp.battery_v)
+        try:
+            for j, a in enumerate(agents):
+                if a is None:
+                    continue
+                V[j] = a.v
+                theta[j] = a.theta
+                if a.quat is not None:
+                    Q[j] = a.quat
+                    has_q[j] = True
+                if a.thrust is not None:
+                    thrust[j] = a.thrust
+                    scalars.append(a.thrust)
+            quat_p = np.asarray(inp.quat_p, dtype=float)
+            chi_d = np.asarray(inp.chi_d, dtype=float)
+            chi_d_dot = np.asarray(inp.chi_d_dot, dtype=float)
+            wrench_d = None if inp.wrench_d is None else np.asarray(inp.wrench_d, dtype=float)
+            sc = np.array(scalars, dtype=float)
+        except (TypeError, ValueError, AttributeError):
+            return None
+        if not has_q[self.index] or quat_p.shape != (4,) or chi_d.shape != (6 + n,) or chi_d_dot.shape != (6 + n,):
+            return None
+        if wrench_d is not None and (wrench_d.shape != (6 + n,) or not np.isfinite(wrench_d).all()):
+            return None
+        total = float(V.sum() + theta.sum() + Q.sum() + quat_p.sum() + chi_d.sum() + chi_d_dot.sum() + sc.sum())
+        if not math.isfinite(total) and not (
+            np.isfinite(V).all() and np.isfinite(theta).all() and np.isfinite(Q).all() and np.isfinite(quat_p).all()
+            and np.isfinite(chi_d).all() and np.isfinite(chi_d_dot).all() and np.isfinite(sc).all()
+        ):  # a finite sum proves every term finite; an infinite one may be overflow
+            return None
+        qp_norm = math.sqrt(float(quat_p @ quat_p))
+        if abs(qp_norm - 1.0) > QUAT_NORM_TOL:
+            return None
+        quats: list[Array | None] = [None] * n
+        for j in range(n):
+            if has_q[j]:
+                qj = Q[j]
+                nrm = math.sqrt(float(qj @ qj))
+                if abs(nrm - 1.0) > QUAT_NORM_TOL:
+                    return None
+                quats[j] = qj / nrm
+        return _Parsed(quat_p / qp_norm, chi_d, chi_d_dot, theta, V, quats, thrust, wrench_d)
+
+    def _explain(self, inp: ControlInput) -> None:
+        """Detailed validation: raise :class:`ControlInputError` naming the bad field."""
+        n = self.n
+        try:
+            t = float(inp.t)
+        except (TypeError, ValueError):
+            raise ControlInputError(f"t must be a number, got {inp.t!r}") from None
+        if not math.isfinite(t):
             raise ControlInputError(f"t must be finite, got {inp.t!r}")
-        quat_p = _unit_quat(inp.quat_p, "quat_p")
-        chi_d = as_vector(inp.chi_d, 6 + n, "chi_d")
-        chi_d_dot = as_vector(inp.chi_d_dot, 6 + n, "chi_d_dot")
+        _unit_quat(inp.quat_p, "quat_p")
+        as_vector(inp.chi_d, 6 + n, "chi_d")
+        as_vector(inp.chi_d_dot, 6 + n, "chi_d_dot")
         agents = list(inp.agents)
         if len(agents) != n:
             raise ControlInputError(f"agents must list all n = {n} agents (None for a missing peer), got {len(agents)}")
         for j, a in enumerate(agents):
             if a is None:
                 continue
+            if not isinstance(a, AgentInfo):
+                raise ControlInputError(f"agents[{j}] must be an AgentInfo or None, got {type(a).__name__}")
             if not math.isfinite(a.theta):
                 raise ControlInputError(f"agents[{j}].theta must be finite, got {a.theta!r}")
             as_vector(a.v, 3, f"agents[{j}].v")
@@ -138,15 +231,12 @@ class Controller:
         own = agents[self.index]
         if own is None or own.quat is None:
             raise ControlInputError(f"agents[{self.index}] (own) must be present with its attitude quat")
-        for name in ("yaw_local", "battery_v"):
+        for name in ("yaw_local", "battery_v", "contact_force"):
             val = getattr(inp, name)
             if val is not None and not math.isfinite(val):
-                raise ControlInputError(f"{name} must be finite or None, got {val!r}")
-        if not math.isfinite(inp.contact_force):
-            raise ControlInputError(f"contact_force must be finite, got {inp.contact_force!r}")
+                raise ControlInputError(f"{name} must be finite, got {val!r}")
         if inp.wrench_d is not None:
             as_vector(inp.wrench_d, 6 + n, "wrench_d")
-        return quat_p, chi_d, chi_d_dot, agents
 
     def _dt(self, t: float) -> float:
         if self._t_prev is None:
@@ -177,35 +267,33 @@ class Controller:
     def step(self, inp: ControlInput) -> ControlOutput:
         """One control step; raises :class:`ControlInputError` on malformed input."""
         p, n, i = self.params, self.n, self.index
-        quat_p, chi_d, chi_d_dot, agents = self._check(inp)
-        own = agents[i]
-        assert own is not None and own.quat is not None
-        dt = self._dt(inp.t)
+        x = self._check(inp)
+        dt = self._dt(float(inp.t))
 
         # 1. Reference (4.26) at the measured roll/pitch of the platform.
-        R_p = quat_to_rot(quat_p)
+        R_p = quat_to_rot(x.quat_p)
         roll = math.atan2(R_p[2, 1], R_p[2, 2])  # (4.21)
         pitch = -math.asin(max(-1.0, min(1.0, R_p[2, 0])))
-        ref = teleop_reference(chi_d, chi_d_dot, roll, pitch, self.gains.reference)
+        ref = teleop_reference(x.chi_d, x.chi_d_dot, roll, pitch, self.gains.reference)
 
         # 2. Scheme and state (4.24, 4.31–4.32).
-        peers_ok = all(a is not None for a in agents)
+        peers_ok = all(a is not None for a in inp.agents)
         mode = Mode.C if (peers_ok and inp.mode is not Mode.NC) else Mode.NC
         fallback = mode is Mode.NC and inp.mode is not Mode.NC
         q = np.empty(7 + n)
         q[0:3] = 0.0
-        q[3:7] = quat_p
+        q[3:7] = x.quat_p
         if mode is Mode.C:
-            q[7:] = [a.theta for a in agents]  # type: ignore[union-attr]
+            q[7:] = x.theta
         else:
-            q[7:] = ref.q_d[7:]
-            q[7 + i] = own.theta
+            q[7:] = ref.q_d[7:]  # θ_jᵈ for the peers
+            q[7 + i] = x.theta[i]
         fr, J = terms.frames_and_jacobian(p, q)
         if mode is Mode.C:
-            v = np.concatenate([a.v for a in agents])  # type: ignore[union-attr]
+            v = x.V.reshape(-1)
         else:
             v = J @ ref.nu_d  # ᶠᵖvᵈ = J νᵈ (4.32)
-            v[3 * i : 3 * i + 3] = own.v
+            v[3 * i : 3 * i + 3] = x.V[i]
         if 3 * n == 6 + n:
             nu = np.linalg.solve(J, v)  # (2.21)
         else:
@@ -215,12 +303,13 @@ class Controller:
         # 3. Observer (4.35) with the applied wrench rebuilt from attitudes/thrusts (4.37).
         if dt > 0.0 or self._first:
             f_app = self._last_f.copy()  # peers without attitude/thrust: own last computation
-            for j, a in enumerate(agents):
-                if a is None or a.quat is None:
-                    continue
-                ft = a.thrust if a.thrust is not None else (self._last_thrust if j == i else None)
-                if ft is not None:
-                    f_app[3 * j : 3 * j + 3] = quat_to_rot(a.quat)[:, 2] * ft
+            for j in range(n):
+                qj = x.quats[j]
+                ft = x.thrust[j]
+                if ft is None and j == i:
+                    ft = self._last_thrust
+                if qj is not None and ft is not None:
+                    f_app[3 * j : 3 * j + 3] = _body_z(qj) * ft  # ᶠᵖR_j [0, 0, f_t,j] (4.37)
             beta = tm.Ct_nu - tm.g + J.T @ f_app  # Cᵀν − g + τ (3.6)
             self.observer.update(dt, tm.M @ nu, beta)  # first call: 𝒫(t₀)
         tau_e_hat = self.observer.estimate
@@ -232,7 +321,7 @@ class Controller:
             u = self.pid.accel(eps, nu, ref.nu_d, ref.nu_d_dot, dt, self._saturated_prev)
             tau = tm.M @ u + tm.c  # (4.27)
         else:
-            tau_e_d = desired_wrench(R_p, inp.contact_force, inp.wrench_d, n)  # (3.43–3.44)
+            tau_e_d = desired_wrench(R_p, inp.contact_force, x.wrench_d, n)  # (3.43–3.44)
             u = self.impedance.accel(eps, nu, ref.nu_d, ref.nu_d_dot, tau_e_hat, tau_e_d)
             tau = tm.M @ u + tm.c - tau_e_hat  # (4.33)
         f_raw, singular = allocation.distribute(J, tau)  # (3.32)
@@ -241,8 +330,9 @@ class Controller:
         f_all, sat = saturate_thrusts(f_raw.reshape(n, 3), p.thrust_max, p.tilt_max)
         f_max, batt_clamped = self._f_max(inp.battery_v)
         leg_dir = R_p @ fr.l_dir[i]  # unit A_iB_i in F_Fp
-        R_own = quat_to_rot(own.quat)
-        sp = setpoint(f_all[i], leg_dir, p.beta, _yaw_of(R_own), inp.yaw_local, f_max)
+        own_quat = x.quats[i]
+        assert own_quat is not None
+        sp = setpoint(f_all[i], leg_dir, p.beta, _yaw_of_quat(own_quat), inp.yaw_local, f_max)
 
         f_all[i] = sp.f
         f_flat = f_all.reshape(-1)

@@ -85,16 +85,13 @@ def teleop_reference(
     psi_dot_d = float(chi_d[YAW_RATE])
     psi_ddot_d = float(chi_d_dot[YAW_RATE])
 
-    theta_d = chi_d[THETA:].astype(float, copy=True)
-    theta_dot_d = chi_d_dot[THETA:].astype(float, copy=True)
+    theta_d = chi_d[THETA:].tolist()
+    theta_dot_d = chi_d_dot[THETA:].tolist()
     lo, hi = limits.theta_min, limits.theta_max
-    below, above = theta_d < lo, theta_d > hi
-    s3 = bool(below.any() or above.any())
-    if s3:
-        theta_d[below] = lo
-        theta_d[above] = hi
-        theta_dot_d[below] = np.maximum(theta_dot_d[below], 0.0)
-        theta_dot_d[above] = np.minimum(theta_dot_d[above], 0.0)
+    s3 = False
+    for k in range(n):
+        theta_d[k], theta_dot_d[k], clipped = _clip_value_rate(theta_d[k], theta_dot_d[k], lo, hi)
+        s3 = s3 or clipped
 
     q_d = np.empty(7 + n)
     q_d[0:3] = 0.0  # unknown position: desired value zero (4.3.1)

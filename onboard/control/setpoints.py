@@ -28,11 +28,18 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from onboard.model.rotations import euler_zyx_to_quat, rot_to_euler_zyx, rot_to_quat
 
 Array = NDArray[np.float64]
 
-__all__ = ["Setpoint", "attitude_from_thrust", "normalised_thrust", "rebase_yaw", "saturate_thrusts", "setpoint"]
+__all__ = [
+    "Setpoint",
+    "attitude_from_thrust",
+    "normalised_thrust",
+    "quat_from_rotation",
+    "rebase_yaw",
+    "saturate_thrusts",
+    "setpoint",
+]
 
 _TINY = 1e-9
 
@@ -47,25 +54,52 @@ def saturate_thrusts(f: Array, f_max: float, tilt_max: float) -> tuple[Array, Ar
 
     Returns ``(f_sat, saturated)`` with ``saturated`` a boolean (n,) array.
     """
-    fz = f[:, 2]
-    fxy = np.hypot(f[:, 0], f[:, 1])
-    gamma = np.arctan2(fxy, fz)  # tilt from the vertical, in [0, π]
-    out = f.copy()
-    tilt = gamma > tilt_max
-    if tilt.any():
-        norm = np.hypot(fxy[tilt], fz[tilt])
-        # Length of the projection onto the boundary ray; <= 0 means the polar cone.
-        length = np.maximum(norm * np.cos(gamma[tilt] - tilt_max), 0.0)
-        az = np.where(fxy[tilt] > _TINY, 1.0 / np.maximum(fxy[tilt], _TINY), 0.0)
-        st, ct = math.sin(tilt_max), math.cos(tilt_max)
-        out[tilt, 0] = length * st * f[tilt, 0] * az
-        out[tilt, 1] = length * st * f[tilt, 1] * az
-        out[tilt, 2] = length * ct
-    mag = np.linalg.norm(out, axis=1)
-    big = mag > f_max
-    if big.any():
-        out[big] *= (f_max / mag[big])[:, None]
-    return out, tilt | big
+    out = np.array(f, dtype=float)
+    sat = np.zeros(out.shape[0], dtype=bool)
+    st, ct = math.sin(tilt_max), math.cos(tilt_max)
+    tan_max = st / ct
+    for k, (fx, fy, fz) in enumerate(out.tolist()):
+        fxy = math.hypot(fx, fy)
+        if fxy > tan_max * fz:  # tilt γ = atan2(|f_xy|, f_z) beyond γ_max (also f_z <= 0)
+            # Projection onto the boundary ray: |f| cos(γ − γ_max) = f_z cos γ_max + |f_xy| sin γ_max;
+            # <= 0 means f is in the polar cone and projects to zero.
+            length = max(fz * ct + fxy * st, 0.0)
+            if fxy > _TINY:
+                fx, fy = length * st * fx / fxy, length * st * fy / fxy
+            else:
+                fx = fy = 0.0
+            fz = length * ct
+            sat[k] = True
+        mag = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if mag > f_max:
+            r = f_max / mag
+            fx, fy, fz = fx * r, fy * r, fz * r
+            sat[k] = True
+        if sat[k]:
+            out[k] = (fx, fy, fz)
+    return out, sat
+
+
+def quat_from_rotation(R: Array) -> Array:
+    """Unit quaternion (w >= 0) of a rotation matrix, Shepperd's branch choice
+    (as :func:`onboard.model.rotations.rot_to_quat`, A.61–A.66; scalar math)."""
+    (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = R.tolist()
+    tr = r11 + r22 + r33
+    if tr >= r11 and tr >= r22 and tr >= r33:
+        s = 2.0 * math.sqrt(max(1.0 + tr, 1e-300))
+        q = (0.25 * s, (r32 - r23) / s, (r13 - r31) / s, (r21 - r12) / s)
+    elif r11 >= r22 and r11 >= r33:
+        s = 2.0 * math.sqrt(max(1.0 + r11 - r22 - r33, 1e-300))
+        q = ((r32 - r23) / s, 0.25 * s, (r12 + r21) / s, (r13 + r31) / s)
+    elif r22 >= r33:
+        s = 2.0 * math.sqrt(max(1.0 - r11 + r22 - r33, 1e-300))
+        q = ((r13 - r31) / s, (r12 + r21) / s, 0.25 * s, (r23 + r32) / s)
+    else:
+        s = 2.0 * math.sqrt(max(1.0 - r11 - r22 + r33, 1e-300))
+        q = ((r21 - r12) / s, (r13 + r31) / s, (r23 + r32) / s, 0.25 * s)
+    nrm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sign = -1.0 if q[0] < 0.0 else 1.0
+    return np.array([sign * q[0] / nrm, sign * q[1] / nrm, sign * q[2] / nrm, sign * q[3] / nrm])
 
 
 def attitude_from_thrust(f: Array, leg_dir: Array, beta: float) -> tuple[float, Array]:
@@ -98,16 +132,24 @@ def attitude_from_thrust(f: Array, leg_dir: Array, beta: float) -> tuple[float, 
     return ft, R
 
 
-def rebase_yaw(R_fp_d: Array, yaw_fp: float, yaw_local: float) -> tuple[Array, float]:
+def rebase_yaw(quat_fp_d: Array, yaw_fp_d: float, yaw_fp: float, yaw_local: float) -> tuple[Array, float]:
     """Desired attitude in the quadrotor's own local frame F_0i (4.38).
 
-    ``R_fp_d``: desired attitude in F_Fp; ``yaw_fp``: the quadrotor's actual
-    yaw in F_Fp (ᶠᵖψ_i = ᵖψ_i); ``yaw_local``: its actual yaw ⁰ⁱψ_i measured by
-    its own autopilot. Returns ``(⁰ⁱ𝔮ᵈ, ⁰ⁱψᵈ)``.
+    ``quat_fp_d``/``yaw_fp_d``: desired attitude in F_Fp and its ZYX yaw;
+    ``yaw_fp``: the quadrotor's actual yaw in F_Fp (ᶠᵖψ_i = ᵖψ_i);
+    ``yaw_local``: its actual yaw ⁰ⁱψ_i from its own autopilot.
+    Returns ``(⁰ⁱ𝔮ᵈ, ⁰ⁱψᵈ)`` with ``⁰ⁱψᵈ = ⁰ⁱψ + (ᶠᵖψᵈ − ᶠᵖψ)`` (4.38) and the
+    roll and pitch of ``ᶠᵖ𝔮ᵈ`` (⁰ⁱφᵈ = ᶠᵖφᵈ, ⁰ⁱϑᵈ = ᶠᵖϑᵈ). Since the ZYX yaw
+    is the outermost rotation, rebuilding the quaternion from those Euler
+    angles equals ``q_z(δ) ∘ ᶠᵖ𝔮ᵈ`` with ``δ = ⁰ⁱψ − ᶠᵖψ``, computed that way.
     """
-    roll_d, pitch_d, yaw_fp_d = rot_to_euler_zyx(R_fp_d)
-    yaw_d = wrap_angle(yaw_local + (yaw_fp_d - yaw_fp))  # (4.38)
-    return euler_zyx_to_quat(roll_d, pitch_d, yaw_d), yaw_d
+    delta = yaw_local - yaw_fp
+    c, s = math.cos(0.5 * delta), math.sin(0.5 * delta)
+    w, x, y, z = quat_fp_d
+    quat = np.array([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w])  # q_z(δ) ∘ q (A.48)
+    if quat[0] < 0.0:
+        quat = -quat
+    return quat, wrap_angle(yaw_local + (yaw_fp_d - yaw_fp))  # (4.38)
 
 
 def normalised_thrust(thrust: float, f_max: float) -> tuple[float, bool]:
@@ -149,11 +191,12 @@ def setpoint(
     ft, R = attitude_from_thrust(f_sat, leg_dir, beta)
     u_f, clipped = normalised_thrust(ft, f_max)
     thrust = u_f * f_max
-    quat_fp = rot_to_quat(R)
+    quat_fp = quat_from_rotation(R)
+    yaw_fp_d = math.atan2(R[1, 0], R[0, 0])  # ZYX yaw of R (A.72)
     if yaw_local is None:
-        quat, yaw = quat_fp, float(rot_to_euler_zyx(R)[2])
+        quat, yaw = quat_fp, yaw_fp_d
     else:
-        quat, yaw = rebase_yaw(R, yaw_fp, yaw_local)
+        quat, yaw = rebase_yaw(quat_fp, yaw_fp_d, yaw_fp, yaw_local)
     f_cmd = R[:, 2] * thrust
     return Setpoint(
         thrust=thrust, u_f=u_f, f_max=f_max, quat=quat, quat_fp=quat_fp, yaw=yaw, f=f_cmd, u_f_clipped=clipped

@@ -16,7 +16,15 @@ from onboard.control.setpoints import (
     setpoint,
     wrap_angle,
 )
-from onboard.model.rotations import quat_from_axis_angle, quat_to_rot, rot_to_euler_zyx, rot_z
+from onboard.model.rotations import (
+    euler_zyx_to_quat,
+    quat_from_axis_angle,
+    quat_to_euler_zyx,
+    quat_to_rot,
+    rot_to_euler_zyx,
+    rot_to_quat,
+    rot_z,
+)
 
 TILT = math.radians(35)
 
@@ -99,16 +107,19 @@ def test_degenerate_thrust_and_leg_stay_finite() -> None:
 
 
 def test_yaw_rebasing_4_38(rng) -> None:
-    for _ in range(20):
-        R_fp_d = quat_to_rot(quat_from_axis_angle(rng.normal(size=3), rng.uniform(0, 0.6)))
+    for _ in range(30):
+        R_fp_d = quat_to_rot(quat_from_axis_angle(rng.normal(size=3), rng.uniform(0, 0.8)))
         yaw_fp, yaw_local = rng.uniform(-math.pi, math.pi, 2)
-        quat, yaw_d = rebase_yaw(R_fp_d, yaw_fp, yaw_local)
-        # Same roll and pitch, yaw shifted by the offset between F_0i and F_Fp.
-        R_local = quat_to_rot(quat)
-        np.testing.assert_allclose(R_local, rot_z(yaw_local - yaw_fp) @ R_fp_d, atol=1e-9)
         r0, p0, y0 = rot_to_euler_zyx(R_fp_d)
-        assert wrap_angle(yaw_d - (yaw_local + y0 - yaw_fp)) == pytest.approx(0.0, abs=1e-12)
-        assert abs(np.linalg.norm(quat) - 1) < 1e-12
+        quat, yaw_d = rebase_yaw(rot_to_quat(R_fp_d), y0, yaw_fp, yaw_local)
+        # (4.38) as the thesis writes it: same roll and pitch, yaw ⁰ⁱψ + (ᶠᵖψᵈ − ᶠᵖψ).
+        expected = euler_zyx_to_quat(r0, p0, yaw_local + (y0 - yaw_fp))
+        assert min(np.abs(quat - expected).max(), np.abs(quat + expected).max()) < 1e-12
+        r1, p1, y1 = quat_to_euler_zyx(quat)
+        assert (r1, p1) == (pytest.approx(r0, abs=1e-12), pytest.approx(p0, abs=1e-12))
+        assert wrap_angle(yaw_d - y1) == pytest.approx(0.0, abs=1e-12)
+        np.testing.assert_allclose(quat_to_rot(quat), rot_z(yaw_local - yaw_fp) @ R_fp_d, atol=1e-12)
+        assert abs(np.linalg.norm(quat) - 1) < 1e-12 and quat[0] >= 0
 
 
 def test_normalised_thrust_with_battery_c1_c2() -> None:
@@ -127,3 +138,12 @@ def test_setpoint_commands_what_it_reports() -> None:
     sp2 = setpoint(np.array([0.0, 0.0, 30.0]), np.array([0.6, 0.0, 0.8]), 0.7, 0.0, None, 20.0)
     assert sp2.u_f == 1.0 and sp2.u_f_clipped and sp2.thrust == pytest.approx(20.0)
     np.testing.assert_allclose(sp2.quat, sp2.quat_fp)
+
+
+def test_quat_from_rotation_matches_the_model_helper(rng) -> None:
+    from onboard.control.setpoints import quat_from_rotation
+
+    cases = [np.eye(3), rot_z(math.pi), quat_to_rot([0, 1, 0, 0]), quat_to_rot([0, 0, 1, 0]), quat_to_rot([0, 0, 0, 1])]
+    cases += [quat_to_rot(quat_from_axis_angle(rng.normal(size=3), rng.uniform(0, math.pi))) for _ in range(200)]
+    for R in cases:
+        np.testing.assert_allclose(quat_from_rotation(R), rot_to_quat(R), atol=1e-12)

@@ -1,4 +1,6 @@
-"""Thrust distribution ``f = [Jᵀ]† τ`` (3.32, 4.27, 4.33).
+"""Thrust distribution ``f = [Jᵀ]† τ`` (3.32, 4.27, 4.33) and the robot
+velocity from the multirotor velocities ``ν = J⁺ v`` (2.21), both robust to
+singular configurations.
 
 For n = 3, J is square (9 x 9) and ``f = J⁻ᵀ τ`` exactly. For n > 3, ``Jᵀ``
 is (6+n) x 3n with more columns than rows and (3.32) has infinitely many
@@ -17,7 +19,7 @@ from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 
-__all__ = ["distribute"]
+__all__ = ["distribute", "forward_kinematics"]
 
 #: Condition number beyond which the configuration is treated as singular.
 COND_MAX = 1e8
@@ -38,3 +40,15 @@ def distribute(J: Array, tau: Array) -> tuple[Array, bool]:
         pass
     f = np.linalg.lstsq(J.T, tau, rcond=1.0 / COND_MAX)[0]
     return f, True
+
+
+def forward_kinematics(J: Array, v: Array) -> tuple[Array, bool]:
+    """``ν = J⁺ v`` (2.21): exact for n = 3, least squares for n > 3; ``(ν, singular)``."""
+    m, k = J.shape
+    try:
+        nu = np.linalg.solve(J, v) if m == k else np.linalg.solve(J.T @ J, J.T @ v)
+        if float(nu @ nu) < 1e12:
+            return nu, False
+    except np.linalg.LinAlgError:
+        pass
+    return np.linalg.lstsq(J, v, rcond=1.0 / COND_MAX)[0], True

@@ -294,10 +294,7 @@ class Controller:
         else:
             v = J @ ref.nu_d  # ᶠᵖvᵈ = J νᵈ (4.32)
             v[3 * i : 3 * i + 3] = x.V[i]
-        if 3 * n == 6 + n:
-            nu = np.linalg.solve(J, v)  # (2.21)
-        else:
-            nu = np.linalg.solve(J.T @ J, J.T @ v)
+        nu, singular_fkm = allocation.forward_kinematics(J, v)  # (2.21)
         tm = terms.dynamics_terms(p, fr, J, nu)
 
         # 3. Observer (4.35) with the applied wrench rebuilt from attitudes/thrusts (4.37).
@@ -360,7 +357,7 @@ class Controller:
             u_f_clipped=sp.u_f_clipped,
             battery_clamped=batt_clamped,
             reference_saturated=ref.saturated,
-            singular=singular,
+            singular=singular or singular_fkm,
             tau=tau,
             tau_e_hat=tau_e_hat.copy(),
             contact_force_est=contact_force_estimate(R_p, tau_e_hat),

@@ -191,3 +191,14 @@ def test_time_not_advancing_is_counted_and_harmless(rng, params3, gains) -> None
 def test_bad_index_is_refused(params3, gains) -> None:
     with pytest.raises(ValueError, match="index 3"):
         Controller(params3, gains, 3)
+
+
+def test_singular_measured_configuration_gives_finite_flagged_output(params3, gains) -> None:
+    """All legs measured at θ = 0 (J exactly singular): finite output, flagged."""
+    c = Controller(params3, gains, 0)
+    agents = [AgentInfo(theta=0.0, v=np.array([0.1, 0.0, 0.0]), quat=np.array([1.0, 0, 0, 0]), thrust=11.0) for _ in range(3)]
+    chi = make_chi([0, 0, 0], 0, 0, 0, [0.9, 0.9, 0.9])
+    for k in range(3):
+        out = c.step(ControlInput(t=0.01 * k, quat_p=np.array([1.0, 0, 0, 0]), agents=agents, chi_d=chi, chi_d_dot=np.zeros(9)))
+        assert out.singular
+        assert np.all(np.isfinite(out.f)) and np.isfinite(out.u_f) and abs(np.linalg.norm(out.quat) - 1) < 1e-12

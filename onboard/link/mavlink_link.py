@@ -1,0 +1,557 @@
+"""MAVLink offboard link to PX4 (pymavlink), driven by the agent's loop.
+
+No thread and no clock of its own: the agent calls :meth:`MavLink.poll`
+with ``now`` (monotonic or simulator seconds) once per tick; everything —
+heartbeats, telemetry parsing, command retries and acknowledgements,
+link-loss detection — happens there and never blocks. This keeps lockstep
+simulation deterministic.
+
+What it does (issue 6):
+- heartbeats as MAV_TYPE_ONBOARD_CONTROLLER with the vehicle's sysid
+  (component MAV_COMP_ID_ONBOARD_COMPUTER); detects the autopilot (first
+  HEARTBEAT from sysid/compid 1) and its loss (nothing valid for
+  ``timeout_s``);
+- MAV_CMD_SET_MESSAGE_INTERVAL for ATTITUDE_QUATERNION, HIGHRES_IMU,
+  ODOMETRY, LOCAL_POSITION_NED, BATTERY_STATUS, SYS_STATUS,
+  EXTENDED_SYS_STATE once the autopilot is detected (PX4 streams battery at
+  only 0.5 Hz on the onboard link by default);
+- SET_ATTITUDE_TARGET: attitude FLU-in-ENU converted to FRD-in-NED by
+  :mod:`onboard.link.frames`, body rates ignored (type_mask 7), thrust 0..1;
+- arm/disarm (MAV_CMD_COMPONENT_ARM_DISARM) and OFFBOARD
+  (MAV_CMD_DO_SET_MODE, custom main mode 6) with COMMAND_ACK; OFFBOARD is
+  refused locally until the setpoint stream has run ``offboard_prestream_s``;
+- reads MC_BAT_SCALE_EN and warns when PX4 compensates battery voltage
+  itself (the agent's u_f would compensate twice, App. C);
+- drops and counts garbage bytes, messages from another sysid, another
+  component, or addressed to another target.
+
+The :class:`VehicleState` it exposes is in the thesis' z-up frames only
+(world ENU, body FLU): nothing above this module sees NED.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+import msgspec  # noqa: E402
+from pymavlink.dialects.v20 import common as mav  # noqa: E402
+
+from onboard.configfile import FieldError  # noqa: E402
+from onboard.link import frames  # noqa: E402
+from onboard.link.px4 import MAIN_MODE_OFFBOARD, decode_custom_mode, param_int_from_float  # noqa: E402
+from onboard.link.transport import Transport, open_transport  # noqa: E402
+from onboard.link.url import UrlError, parse_url  # noqa: E402
+
+__all__ = ["LinkConfig", "VehicleState", "PendingCommand", "MavLink", "STREAM_IDS", "FORCE_MAGIC"]
+
+log = logging.getLogger(__name__)
+
+#: Messages whose rate the link requests, by name.
+STREAM_IDS: dict[str, int] = {
+    "ATTITUDE_QUATERNION": mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+    "HIGHRES_IMU": mav.MAVLINK_MSG_ID_HIGHRES_IMU,
+    "ODOMETRY": mav.MAVLINK_MSG_ID_ODOMETRY,
+    "LOCAL_POSITION_NED": mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    "BATTERY_STATUS": mav.MAVLINK_MSG_ID_BATTERY_STATUS,
+    "SYS_STATUS": mav.MAVLINK_MSG_ID_SYS_STATUS,
+    "EXTENDED_SYS_STATE": mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+}
+FORCE_MAGIC = 21196  # PX4: param2 of ARM_DISARM forcing (flight termination on disarm)
+_TYPE_MASK_IGNORE_RATES = (
+    mav.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+    | mav.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+    | mav.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+)
+#: a gap this long between setpoints means the stream stopped (PX4 needs > 2 Hz)
+_STREAM_GAP_S = 0.5
+_NOT_AUTOPILOT = (mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_TYPE_GIMBAL, mav.MAV_TYPE_CAMERA)
+
+
+def _default_streams() -> dict[str, float]:
+    return {
+        "ATTITUDE_QUATERNION": 100.0,
+        "HIGHRES_IMU": 100.0,
+        "ODOMETRY": 50.0,
+        "LOCAL_POSITION_NED": 10.0,
+        "BATTERY_STATUS": 5.0,
+        "SYS_STATUS": 2.0,
+        "EXTENDED_SYS_STATE": 2.0,
+    }
+
+
+class LinkConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    """MAVLink link of one agent (section ``link`` of config/agents/uavN.yaml)."""
+
+    url: str = "udp://127.0.0.1:14540"
+    sysid: int = 1                       # the vehicle's MAV_SYS_ID; ours is the same
+    compid: int = mav.MAV_COMP_ID_ONBOARD_COMPUTER
+    autopilot_compid: int = mav.MAV_COMP_ID_AUTOPILOT1
+    heartbeat_hz: float = 1.0
+    timeout_s: float = 1.0               # nothing valid from PX4 this long -> link lost
+    command_timeout_s: float = 0.3       # resend a command without ack after this
+    command_retries: int = 5
+    offboard_prestream_s: float = 0.5    # setpoints streamed before OFFBOARD is requested
+    streams_hz: dict[str, float] = msgspec.field(default_factory=_default_streams)
+    params: list[str] = msgspec.field(default_factory=lambda: ["MC_BAT_SCALE_EN"])
+
+    def __post_init__(self) -> None:
+        try:
+            parse_url(self.url)
+        except UrlError as exc:
+            raise FieldError("url", self.url, str(exc).split(": ", 1)[-1]) from None
+        for name in ("sysid", "compid", "autopilot_compid"):
+            v = getattr(self, name)
+            if not 1 <= v <= 255:
+                raise FieldError(name, v, "must be in 1..255")
+        for name in ("heartbeat_hz", "timeout_s", "command_timeout_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise FieldError(name, v, "must be > 0")
+        if not (math.isfinite(self.offboard_prestream_s) and self.offboard_prestream_s >= 0):
+            raise FieldError("offboard_prestream_s", self.offboard_prestream_s, "must be >= 0")
+        for k, hz in self.streams_hz.items():
+            if k not in STREAM_IDS:
+                raise FieldError(f"streams_hz.{k}", hz, f"unknown stream, one of {sorted(STREAM_IDS)}")
+            if not (math.isfinite(hz) and 0 < hz <= 1000):
+                raise FieldError(f"streams_hz.{k}", hz, "must be in (0, 1000] Hz")
+
+
+@dataclass
+class VehicleState:
+    """What PX4 told us, in z-up frames (world ENU, body FLU). Times: ``now`` of poll."""
+
+    detected: bool = False
+    alive: bool = False
+    autopilot: int = -1
+    vehicle_type: int = -1
+    armed: bool = False
+    main_mode: int = 0
+    sub_mode: int = 0
+    mode: str = ""
+    landed_state: int = 0                # MAV_LANDED_STATE (0 unknown, 1 on ground, 2 in air...)
+    q_enu_flu: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    omega_flu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    t_attitude: float = -math.inf
+    gyro_flu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    accel_flu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    t_imu: float = -math.inf
+    p_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    v_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    v_body_flu: tuple[float, float, float] = (0.0, 0.0, 0.0)  # ^{bi}v_i of eq. (4.23)
+    t_velocity: float = -math.inf
+    battery_v: float = 0.0
+    battery_remaining: float = -1.0      # 0..1, -1 unknown
+    battery_current_a: float = -1.0
+    t_battery: float = -math.inf
+    t_heartbeat: float = -math.inf
+    t_rx: float = -math.inf
+    params: dict[str, float] = field(default_factory=dict)
+    status_texts: list[str] = field(default_factory=list)
+
+    @property
+    def offboard(self) -> bool:
+        return self.main_mode == MAIN_MODE_OFFBOARD
+
+
+@dataclass
+class PendingCommand:
+    """A COMMAND_LONG waiting for its COMMAND_ACK (retried by :meth:`MavLink.poll`)."""
+
+    command: int
+    params: tuple[float, ...]
+    name: str
+    t_sent: float
+    attempts: int = 1
+    result: int | None = None            # MAV_RESULT once acknowledged
+    failed: str = ""                     # "timeout", "link lost", local refusal
+
+    @property
+    def done(self) -> bool:
+        return self.result is not None or bool(self.failed)
+
+    @property
+    def accepted(self) -> bool:
+        return self.result == mav.MAV_RESULT_ACCEPTED
+
+    def describe(self) -> str:
+        if self.failed:
+            return f"{self.name}: {self.failed}"
+        if self.result is None:
+            return f"{self.name}: waiting"
+        return f"{self.name}: {mav.enums['MAV_RESULT'][self.result].name if self.result in mav.enums['MAV_RESULT'] else self.result}"
+
+
+class _Sink:
+    def __init__(self) -> None:
+        self.transport: Transport | None = None
+
+    def write(self, buf: bytes) -> None:
+        if self.transport is not None:
+            self.transport.write(bytes(buf))
+
+
+class MavLink:
+    """One agent's MAVLink link to its PX4. Call :meth:`poll` every tick."""
+
+    def __init__(self, cfg: LinkConfig, transport: Transport | None = None) -> None:
+        self.cfg = cfg
+        self._sink = _Sink()
+        self.transport: Transport = transport if transport is not None else open_transport(cfg.url)
+        self._sink.transport = self.transport
+        self.mav = mav.MAVLink(self._sink, srcSystem=cfg.sysid, srcComponent=cfg.compid)
+        self.mav.robust_parsing = True
+        self.state = VehicleState()
+        self.drops: Counter[str] = Counter()
+        self.rx_count = 0
+        self.tx_setpoints = 0
+        self._t0: float | None = None
+        self._t_hb = -math.inf
+        self._pending: dict[int, PendingCommand] = {}
+        self._intervals_todo: dict[int, float] = {}
+        self._params_todo: dict[str, tuple[float, int]] = {}
+        self._stream_start: float | None = None
+        self._t_last_sp = -math.inf
+        self._warned_bat_scale = False
+        self.events: list[str] = []      # human-readable link events since last take_events()
+
+    # -- lifecycle -----------------------------------------------------------
+    def close(self) -> None:
+        self.transport.close()
+
+    def take_events(self) -> list[str]:
+        ev, self.events = self.events, []
+        return ev
+
+    # -- the tick ------------------------------------------------------------
+    def poll(self, now: float) -> VehicleState:
+        """Read and handle everything received, then do what is due at ``now``."""
+        if self._t0 is None:
+            self._t0 = now
+        for chunk in self.transport.read():
+            try:
+                msgs = self.mav.parse_buffer(chunk) or []
+            except Exception:  # noqa: BLE001 - garbage is dropped and counted
+                self.drops["garbage"] += 1
+                continue
+            for m in msgs:
+                self._handle(m, now)
+        st = self.state
+        was_alive = st.alive
+        st.alive = st.detected and (now - st.t_rx) <= self.cfg.timeout_s
+        if was_alive and not st.alive:
+            self._on_lost(now)
+        if now - self._t_hb >= 1.0 / self.cfg.heartbeat_hz and self.transport.can_send:
+            self._t_hb = now
+            self.mav.heartbeat_send(
+                mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE
+            )
+        if st.alive:
+            self._service_commands(now)
+            self._service_requests(now)
+        if now - self._t_last_sp > _STREAM_GAP_S:
+            self._stream_start = None  # the setpoint stream stopped
+        return st
+
+    # -- incoming ------------------------------------------------------------
+    def _handle(self, m: Any, now: float) -> None:
+        t = m.get_type()
+        if t == "BAD_DATA":
+            self.drops["garbage"] += 1
+            return
+        if m.get_srcSystem() != self.cfg.sysid:
+            self.drops["wrong_sysid"] += 1
+            return
+        tgt = getattr(m, "target_system", 0)
+        tcomp = getattr(m, "target_component", 0)
+        if tgt not in (0, self.cfg.sysid) or tcomp not in (0, self.cfg.compid):
+            self.drops["wrong_target"] += 1
+            return
+        if m.get_srcComponent() != self.cfg.autopilot_compid:
+            self.drops["other_component"] += 1
+            return
+        st = self.state
+        try:
+            handler = getattr(self, f"_on_{t.lower()}", None)
+            if t == "HEARTBEAT":
+                if m.type in _NOT_AUTOPILOT or m.autopilot == mav.MAV_AUTOPILOT_INVALID:
+                    self.drops["not_autopilot"] += 1
+                    return
+                self._on_heartbeat(m, now)
+            elif not st.detected:
+                self.drops["before_heartbeat"] += 1
+                return
+            elif handler is not None:
+                handler(m, now)
+            else:
+                self.drops["unhandled"] += 1
+        except (ValueError, ArithmeticError, TypeError, KeyError) as exc:
+            self.drops["invalid"] += 1
+            log.debug("dropped %s: %s", t, exc)
+            return
+        if st.detected:
+            st.t_rx = now
+            self.rx_count += 1
+
+    def _on_heartbeat(self, m: Any, now: float) -> None:
+        st = self.state
+        if not st.detected:
+            st.detected = True
+            self.events.append(f"autopilot detected (sysid {self.cfg.sysid}, autopilot {m.autopilot})")
+            self._on_detected(now)
+        elif not st.alive:
+            self.events.append("autopilot link back")
+            self._on_detected(now)
+        st.autopilot, st.vehicle_type = int(m.autopilot), int(m.type)
+        st.armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+        if m.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            st.main_mode, st.sub_mode, st.mode = decode_custom_mode(m.custom_mode)
+        st.t_heartbeat = now
+        st.alive = True
+
+    def _on_attitude_quaternion(self, m: Any, now: float) -> None:
+        q = (m.q1, m.q2, m.q3, m.q4)
+        n = math.sqrt(sum(c * c for c in q))
+        if not all(math.isfinite(c) for c in q) or abs(n - 1.0) > 1e-2:
+            raise ValueError(f"bad quaternion {q}")
+        st = self.state
+        st.q_enu_flu = frames.q_ned_frd_to_enu_flu(tuple(c / n for c in q))
+        st.omega_flu = frames.frd_to_flu((m.rollspeed, m.pitchspeed, m.yawspeed))
+        st.t_attitude = now
+
+    def _on_highres_imu(self, m: Any, now: float) -> None:
+        vals = (m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro)
+        if not all(math.isfinite(v) for v in vals):
+            raise ValueError("non-finite IMU sample")
+        st = self.state
+        st.accel_flu = frames.frd_to_flu(vals[:3])
+        st.gyro_flu = frames.frd_to_flu(vals[3:])
+        st.t_imu = now
+
+    def _on_odometry(self, m: Any, now: float) -> None:
+        v = (m.vx, m.vy, m.vz)
+        if not all(math.isfinite(c) for c in v):
+            raise ValueError("non-finite velocity")
+        st = self.state
+        if m.child_frame_id in (mav.MAV_FRAME_BODY_FRD, mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED):
+            st.v_body_flu = frames.frd_to_flu(v)
+            st.v_enu = _rotate(st.q_enu_flu, st.v_body_flu)
+        else:  # world-frame velocity (MAV_FRAME_LOCAL_NED)
+            st.v_enu = frames.ned_to_enu(v)
+            st.v_body_flu = _rotate_inv(st.q_enu_flu, st.v_enu)
+        if all(math.isfinite(c) for c in (m.x, m.y, m.z)):
+            st.p_enu = frames.ned_to_enu((m.x, m.y, m.z))
+        st.t_velocity = now
+
+    def _on_local_position_ned(self, m: Any, now: float) -> None:
+        v = (m.vx, m.vy, m.vz)
+        if not all(math.isfinite(c) for c in (*v, m.x, m.y, m.z)):
+            raise ValueError("non-finite position/velocity")
+        st = self.state
+        st.p_enu = frames.ned_to_enu((m.x, m.y, m.z))
+        if now - st.t_velocity > 0.1 or not self.cfg.streams_hz.get("ODOMETRY"):
+            st.v_enu = frames.ned_to_enu(v)
+            st.v_body_flu = _rotate_inv(st.q_enu_flu, st.v_enu)
+            st.t_velocity = now
+
+    def _on_battery_status(self, m: Any, now: float) -> None:
+        cells = [c for c in m.voltages if c != 65535]
+        cells += [c for c in getattr(m, "voltages_ext", ()) if c not in (0, 65535)]
+        st = self.state
+        if cells:
+            st.battery_v = sum(cells) / 1000.0
+        if m.battery_remaining >= 0:
+            st.battery_remaining = m.battery_remaining / 100.0
+        if m.current_battery >= 0:
+            st.battery_current_a = m.current_battery / 100.0
+        st.t_battery = now
+
+    def _on_sys_status(self, m: Any, now: float) -> None:
+        st = self.state
+        if m.voltage_battery not in (0, 65535) and now - st.t_battery > 1.0:
+            st.battery_v = m.voltage_battery / 1000.0
+            if m.battery_remaining >= 0:
+                st.battery_remaining = m.battery_remaining / 100.0
+            st.t_battery = now
+
+    def _on_extended_sys_state(self, m: Any, now: float) -> None:
+        self.state.landed_state = int(m.landed_state)
+
+    def _on_command_ack(self, m: Any, now: float) -> None:
+        p = self._pending.get(int(m.command))
+        if p is None or p.done:
+            self.drops["unexpected_ack"] += 1
+            return
+        if m.result == mav.MAV_RESULT_IN_PROGRESS:
+            p.t_sent = now  # keep waiting
+            return
+        p.result = int(m.result)
+        if p.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._intervals_todo.pop(int(p.params[0]), None)
+
+    def _on_param_value(self, m: Any, now: float) -> None:
+        name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode(errors="replace")
+        name = name.rstrip("\x00")
+        value = float(m.param_value)
+        if m.param_type in (mav.MAV_PARAM_TYPE_INT32, mav.MAV_PARAM_TYPE_UINT32, mav.MAV_PARAM_TYPE_INT8,
+                            mav.MAV_PARAM_TYPE_UINT8, mav.MAV_PARAM_TYPE_INT16, mav.MAV_PARAM_TYPE_UINT16):
+            value = float(param_int_from_float(value))
+        self.state.params[name] = value
+        self._params_todo.pop(name, None)
+        if name == "MC_BAT_SCALE_EN" and value == 1 and not self._warned_bat_scale:
+            self._warned_bat_scale = True
+            msg = ("PX4 MC_BAT_SCALE_EN=1: PX4 already scales thrust with battery voltage; "
+                   "the agent's battery-compensated u_f would compensate twice (set it to 0)")
+            log.warning(msg)
+            self.events.append(msg)
+
+    def _on_statustext(self, m: Any, now: float) -> None:
+        text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
+        self.state.status_texts = (self.state.status_texts + [text.rstrip("\x00")])[-20:]
+
+    def _on_attitude(self, m: Any, now: float) -> None:  # tolerated, not needed
+        pass
+
+    def _on_attitude_target(self, m: Any, now: float) -> None:  # PX4 echo, not needed
+        pass
+
+    def _on_autopilot_version(self, m: Any, now: float) -> None:
+        pass
+
+    # -- detection / loss ----------------------------------------------------
+    def _on_detected(self, now: float) -> None:
+        self._t_hb = -math.inf  # announce ourselves at once
+        for name, hz in self.cfg.streams_hz.items():
+            self._intervals_todo[STREAM_IDS[name]] = hz
+        for p in self.cfg.params:
+            if p not in self.state.params:
+                self._params_todo[p] = (-math.inf, 0)
+
+    def _on_lost(self, now: float) -> None:
+        self.events.append(f"autopilot link lost (nothing for {self.cfg.timeout_s:g} s)")
+        for p in self._pending.values():
+            if not p.done:
+                p.failed = "link lost"
+        self._stream_start = None
+
+    def _service_requests(self, now: float) -> None:
+        for msg_id, hz in list(self._intervals_todo.items()):
+            pc = self._pending.get(mav.MAV_CMD_SET_MESSAGE_INTERVAL)
+            if pc is not None and not pc.done:
+                break  # one at a time: acks carry the command id only
+            self._command(now, mav.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), 1e6 / hz), "SET_MESSAGE_INTERVAL")
+            break
+        for name, (t_last, tries) in list(self._params_todo.items()):
+            if tries >= 5:
+                self._params_todo.pop(name)
+                self.events.append(f"param {name}: no answer from PX4")
+                continue
+            if now - t_last >= 0.5:
+                self.mav.param_request_read_send(self.cfg.sysid, self.cfg.autopilot_compid, name.encode(), -1)
+                self._params_todo[name] = (now, tries + 1)
+
+    def _service_commands(self, now: float) -> None:
+        for p in self._pending.values():
+            if p.done or now - p.t_sent < self.cfg.command_timeout_s:
+                continue
+            if p.attempts > self.cfg.command_retries:
+                p.failed = "timeout"
+                if p.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+                    self._intervals_todo.pop(int(p.params[0]), None)
+                continue
+            p.attempts += 1
+            p.t_sent = now
+            self._send_command(p.command, p.params, confirmation=p.attempts - 1)
+
+    # -- outgoing ------------------------------------------------------------
+    def _send_command(self, command: int, params: tuple[float, ...], confirmation: int = 0) -> None:
+        ps = list(params) + [0.0] * (7 - len(params))
+        self.mav.command_long_send(
+            self.cfg.sysid, self.cfg.autopilot_compid, command, confirmation, *ps[:7]
+        )
+
+    def _command(self, now: float, command: int, params: tuple[float, ...], name: str) -> PendingCommand:
+        p = PendingCommand(command, params, name, now)
+        if not self.state.alive:
+            p.failed = "autopilot link down"
+            return p
+        old = self._pending.get(command)
+        if old is not None and not old.done:
+            old.failed = "superseded"
+        self._pending[command] = p
+        self._send_command(command, params)
+        return p
+
+    def time_boot_ms(self, now: float) -> int:
+        return int(max(0.0, now - (self._t0 if self._t0 is not None else now)) * 1000) & 0xFFFFFFFF
+
+    def send_attitude_target(self, now: float, q_enu_flu: tuple[float, ...], thrust_norm: float) -> bool:
+        """Stream one setpoint (attitude FLU-in-ENU, w first; thrust 0..1).
+
+        Returns False and sends nothing while the autopilot link is down
+        ("stop commanding"), or if the attitude is not a finite unit quaternion.
+        """
+        if not self.state.alive:
+            return False
+        n = math.sqrt(sum(c * c for c in q_enu_flu))
+        if not all(math.isfinite(c) for c in q_enu_flu) or abs(n - 1.0) > 1e-2:
+            self.drops["bad_setpoint"] += 1
+            return False
+        q_ned = frames.q_enu_flu_to_ned_frd(tuple(c / n for c in q_enu_flu))
+        self.mav.set_attitude_target_send(
+            self.time_boot_ms(now), self.cfg.sysid, self.cfg.autopilot_compid,
+            _TYPE_MASK_IGNORE_RATES, list(q_ned), 0.0, 0.0, 0.0, frames.thrust_up_to_px4(thrust_norm),
+        )
+        if self._stream_start is None:
+            self._stream_start = now
+        self._t_last_sp = now
+        self.tx_setpoints += 1
+        return True
+
+    def setpoint_stream_running(self, now: float) -> bool:
+        return self._stream_start is not None and now - self._stream_start >= self.cfg.offboard_prestream_s
+
+    def arm(self, now: float) -> PendingCommand:
+        return self._command(now, mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm")
+
+    def disarm(self, now: float, force: bool = False) -> PendingCommand:
+        """Disarm; ``force`` disarms in flight (PX4 magic 21196): the kill switch."""
+        return self._command(
+            now, mav.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, float(FORCE_MAGIC) if force else 0.0),
+            "kill" if force else "disarm",
+        )
+
+    def set_offboard(self, now: float) -> PendingCommand:
+        """Request OFFBOARD (custom main mode 6), only once setpoints are streaming."""
+        if not self.setpoint_stream_running(now):
+            p = PendingCommand(mav.MAV_CMD_DO_SET_MODE, (), "offboard", now)
+            p.failed = f"setpoint stream not running for {self.cfg.offboard_prestream_s:g} s yet"
+            return p
+        return self._command(
+            now, mav.MAV_CMD_DO_SET_MODE,
+            (float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(MAIN_MODE_OFFBOARD), 0.0), "offboard",
+        )
+
+    def land(self, now: float) -> PendingCommand:
+        """Ask PX4 itself to land (AUTO.LAND); the agent normally descends in offboard."""
+        return self._command(now, mav.MAV_CMD_NAV_LAND, (), "px4_land")
+
+
+def _rotate(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, float]:
+    """R(q) v for a unit quaternion w first (thesis A.38)."""
+    w, x, y, z = q
+    vx, vy, vz = v
+    # t = 2 q_v x v ; v' = v + w t + q_v x t
+    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
+
+
+def _rotate_inv(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, float]:
+    w, x, y, z = q
+    return _rotate((w, -x, -y, -z), v)

@@ -135,53 +135,46 @@ def fast_margins(problem: WrenchProblem, ats: ThrustSet) -> Margins:
     V = ats.vertices
     e0, e1 = ats.edges[:, 0], ats.edges[:, 1]
     U = problem.u
-    un = np.sqrt(np.einsum("ij,ij->i", U, U))
-    S = (V @ U.T - problem.c) / un  # (nv, 3) signed distances [N]
+    uu = np.einsum("ij,ij->i", U, U)
+    S = (V @ U.T - problem.c) * (1.0 / np.sqrt(uu))  # (nv, 3) signed distances [N]
     if np.any(np.abs(S) <= 1e-9 * ats.f_max):
         return margins_of(wrench_set(problem, ats))
-    G = np.empty((6, 6))
-    c0 = np.zeros(6)
-    zs, nus, offs = [], [], []
+    sa, sb = S[e0], S[e1]  # (ne, 3)
+    cr = (sa > 0) != (sb > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(cr, sa / (sa - sb), 0.0)
+    B = np.stack([plane_basis(U[0]), plane_basis(U[1]), plane_basis(U[2])])  # (3, 3, 2)
+    Va = V[e0]
+    zA = Va @ B  # (3, ne, 2): edge start points in each leg's plane coordinates
+    zD = (V[e1] - Va) @ B
+    zall = zA + t.T[:, :, None] * zD  # (3, ne, 2)
+    offs, nus, ms = [], [], []
     for i in range(3):
-        s = S[:, i]
-        sa, sb = s[e0], s[e1]
-        cr = (sa > 0) != (sb > 0)
-        m = int(np.count_nonzero(cr))
+        z = zall[i][cr[:, i]]
+        m = z.shape[0]
         if m < 3:
             return margins_of(wrench_set(problem, ats))
-        sa, sb = sa[cr], sb[cr]
-        Va = V[e0[cr]]
-        pts = Va + (sa / (sa - sb))[:, None] * (V[e1[cr]] - Va)
-        B = plane_basis(U[i])
-        z = pts @ B
-        zc = z - z.mean(axis=0)
+        zc = z - z.sum(axis=0) / m
         z = z[np.argsort(np.arctan2(zc[:, 1], zc[:, 0]))]
-        zn = z[np.r_[1:m, 0]]
-        area2 = float(np.sum(z[:, 0] * zn[:, 1] - zn[:, 0] * z[:, 1]))
-        if area2 <= 1e-10 * ats.f_max**2:
+        zn = np.concatenate([z[1:], z[:1]])
+        if float(np.sum(z[:, 0] * zn[:, 1] - zn[:, 0] * z[:, 1])) <= 1e-10 * ats.f_max**2:
             return margins_of(wrench_set(problem, ats))
-        t = zn - z
-        nu = np.empty((m, 2))
-        nu[:, 0] = t[:, 1]
-        nu[:, 1] = -t[:, 0]
+        nu = (zn - z)[:, ::-1] * np.array([1.0, -1.0])  # outward normals (t_y, −t_x)
         offs.append(np.einsum("ij,ij->i", nu, z))
         nus.append(nu)
-        Ai = problem.A[i]
-        G[:, 2 * i : 2 * i + 2] = Ai @ B
-        c0 += Ai @ (U[i] * (problem.c[i] / (un[i] * un[i])))
-        zs.append(m)
-    Etot = sum(zs)
-    Z = np.zeros((6, Etot))
-    col = 0
-    for i, nu in enumerate(nus):
-        Z[2 * i : 2 * i + 2, col : col + zs[i]] = nu.T
-        col += zs[i]
+        ms.append(m)
+    A = problem.A
+    G = np.einsum("lwx,lxj->wlj", A, B).reshape(6, 6)
     cn = np.sqrt(np.einsum("ij,ij->j", G, G))
     if abs(np.linalg.det(G)) <= 1e-12 * float(np.prod(cn)):
         return margins_of(wrench_set(problem, ats))
+    c0 = np.einsum("lwx,lx->w", A, U * (problem.c / uu)[:, None])
+    Z = np.zeros((6, ms[0] + ms[1] + ms[2]))
+    Z[0:2, 0 : ms[0]] = nus[0].T
+    Z[2:4, ms[0] : ms[0] + ms[1]] = nus[1].T
+    Z[4:6, ms[0] + ms[1] :] = nus[2].T
     a = np.linalg.solve(G.T, Z).T
-    b = np.concatenate(offs) + a @ c0
-    slack = b - a @ problem.p
+    slack = np.concatenate(offs) + a @ (c0 - problem.p)
     nf = np.sqrt(np.einsum("ij,ij->i", a[:, 0:3], a[:, 0:3]))
     nm = np.sqrt(np.einsum("ij,ij->i", a[:, 3:6], a[:, 3:6]))
     r = problem.r_p

@@ -173,6 +173,54 @@ def _combo_normals(edge_sets: list[Array]) -> Array:
     return _cofactor_normals(M).reshape(tuple(s.shape[0] for s in edge_sets) + (k,))
 
 
+def _signed_normals5(edges: list[Array], outw: list[Array | None], tol: float = 1e-9) -> Array:
+    """Facet normals orthogonal to one edge from each of 5 summands (pattern 1·1·1·1·1).
+
+    The 6-D normal is ``N (c4 × c5)`` with ``N`` the complement of the first
+    three edges and ``c4, c5`` the other two projected on it. The sign test
+    (each edge must be its polygon's face in the normal's direction) is done in
+    the 3-D complement coordinates, and only the normals that pass are built.
+    """
+    g = np.meshgrid(*[np.arange(e.shape[0]) for e in edges[:3]], indexing="ij")
+    gi = [ix.ravel() for ix in g]
+    M3 = np.stack([e[ix] for e, ix in zip(edges[:3], gi)], axis=1)  # (K3, 3, 6)
+    _, s, vt = np.linalg.svd(M3)
+    N = np.transpose(vt[:, 3:, :], (0, 2, 1))  # (K3, 6, 3)
+    ok3 = s[:, 2] > tol * s[:, 0]
+    c4 = edges[3] @ N  # (K3, E4, 3)
+    c5 = edges[4] @ N  # (K3, E5, 3)
+    cr = np.cross(c4[:, :, None, :], c5[:, None, :, :])  # (K3, E4, E5, 3)
+    crn = np.sqrt(np.einsum("kabj,kabj->kab", cr, cr))
+    pos = np.broadcast_to(ok3[:, None, None], crn.shape).copy()
+    pos &= crn > tol
+    neg = pos.copy()
+    for j in range(5):
+        w = outw[j]
+        if w is None:
+            continue
+        if j < 3:
+            nw = np.einsum("kij,ki->kj", N, w[gi[j]])  # (K3, 3)
+            sj = np.einsum("kabj,kj->kab", cr, nw)
+            wn = np.linalg.norm(w[gi[j]], axis=1)[:, None, None]
+        elif j == 3:
+            nw = w @ N  # (K3, E4, 3)
+            sj = np.einsum("kabj,kaj->kab", cr, nw)
+            wn = np.linalg.norm(w, axis=1)[None, :, None]
+        else:
+            nw = w @ N  # (K3, E5, 3)
+            sj = np.einsum("kabj,kbj->kab", cr, nw)
+            wn = np.linalg.norm(w, axis=1)[None, None, :]
+        lim = tol * crn * wn
+        pos &= sj > lim
+        neg &= sj < -lim
+    out = []
+    for mask, sign in ((pos, 1.0), (neg, -1.0)):
+        k, a4, a5 = np.nonzero(mask)
+        if k.size:
+            out.append(sign * np.einsum("kij,kj->ki", N[k], cr[k, a4, a5]))
+    return np.vstack(out) if out else np.zeros((0, 6))
+
+
 def minkowski_hrep(mapped: list[Array], planes: list[Array], dims: list[int], zs: list[Array] | None = None) -> HRep:
     """Facets of ``⊕_i conv(mapped[i])`` in R⁶ (generalised hyperplane shifting).
 
@@ -211,6 +259,9 @@ def minkowski_hrep(mapped: list[Array], planes: list[Array], dims: list[int], zs
         free = [i for i in range(n) if pat[i] == 1]
         if C.shape[1] != len(free) + 1:
             continue  # planes not independent
+        if len(free) == 5:  # no plane: C = I
+            normals.append(_signed_normals5([dirs[i] for i in free], [outw[i] for i in free]))
+            continue
         a = _combo_normals([dirs[i] @ C for i in free]) @ C.T  # (E_1, …, 6)
         shape = a.shape[:-1]
         pos = np.ones(shape, dtype=bool)

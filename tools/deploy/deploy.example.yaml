@@ -16,7 +16,7 @@ liveliness:
   kind: zenoh                     # zenoh | command | none
   endpoint: tcp/{host}:7447
   timeout_s: 20
-hosts:
-  - {name: pi1, host: 192.168.1.11, index: 1, agent_config: ../../config/agents/agent1.yaml}
-  - {name: pi2, host: 192.168.1.12, index: 2, agent_config: ../../config/agents/agent2.yaml}
-  - {name: pi3, host: 192.168.1.13, index: 3, agent_config: ../../config/agents/agent3.yaml}
+hosts:                            # index: the 0-based agent (leg) index, as on the bus
+  - {name: pi1, host: 192.168.1.11, index: 0, agent_config: ../../config/agents/agent0.yaml}
+  - {name: pi2, host: 192.168.1.12, index: 1, agent_config: ../../config/agents/agent1.yaml}
+  - {name: pi3, host: 192.168.1.13, index: 2, agent_config: ../../config/agents/agent2.yaml}

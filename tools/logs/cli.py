@@ -1,0 +1,97 @@
+"""``fpr-log``: analyse a flight recording (MCAP), optionally with PX4 ULogs.
+
+    fpr-log flight.mcap --out report/                  # tables, PNGs, report.html
+    fpr-log flight.mcap --ulog 0=quad0.ulg --from 5 --to 60
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .flight import extract_flight
+from .metrics import compute_metrics
+from .recording import LogReadError, read_recording
+from .report import make_figures, write_report
+from .ulog_merge import MergeError, merge_ulog
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="fpr-log", description="Flight log analysis: thesis-style tables "
+                                 "(RMSE, estimation error, detections, saturation, loop timing), PNG "
+                                 "plots and a self-contained HTML report from an MCAP recording.")
+    ap.add_argument("recording", type=Path, help="MCAP recording of the bus (a truncated one is fine)")
+    ap.add_argument("--ulog", action="append", default=[], metavar="AGENT=PATH",
+                    help="merge a PX4 .ulg as agent AGENT (0-based), clocks aligned by thrust")
+    ap.add_argument("--from", dest="t_from", type=float, help="analyse from this time [s since start]")
+    ap.add_argument("--to", dest="t_to", type=float, help="analyse up to this time [s]")
+    ap.add_argument("--saturation", type=float, default=0.98, help="u_f threshold of a saturation event")
+    ap.add_argument("--out", type=Path, help="directory for the PNGs and report.html")
+    ap.add_argument("--progress", choices=["auto", "on", "off"], default="auto",
+                    help="progress bar while reading (auto: when stderr is a terminal)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+
+    def fail(msg: str) -> int:
+        print(f"fpr-log: {msg}", file=sys.stderr)
+        return 2
+
+    ulogs: list[tuple[int, Path]] = []
+    for spec in args.ulog:
+        agent, sep, path = spec.partition("=")
+        if not sep or not agent.strip().isdigit():
+            return fail(f"--ulog {spec!r}: expected AGENT=PATH with AGENT a 0-based agent index")
+        ulogs.append((int(agent), Path(path)))
+    show = args.progress == "on" or (args.progress == "auto" and sys.stderr.isatty())
+    try:
+        if show:
+            from rich.progress import BarColumn, DownloadColumn, Progress, TimeRemainingColumn
+            with Progress("reading", BarColumn(), DownloadColumn(), TimeRemainingColumn(),
+                          transient=True) as prog:
+                task = prog.add_task("read", total=None)
+                rec = read_recording(args.recording, lambda done, total: prog.update(task, completed=done, total=total))
+        else:
+            rec = read_recording(args.recording)
+    except LogReadError as exc:
+        return fail(str(exc))
+    fl = extract_flight(rec)
+    tracks, merge_errors = [], []
+    for agent, path in ulogs:
+        try:
+            tracks.append(merge_ulog(fl, agent, path))
+        except MergeError as exc:
+            merge_errors.append(f"ULog not merged: {exc}")
+    met = compute_metrics(fl, args.t_from, args.t_to, args.saturation)
+    print(f"{rec.path}: {rec.messages} messages, {len(rec.topics)} topics, robot {fl.robot or '?'}, "
+          f"agents {', '.join(str(i) for i in fl.agents) or 'none'}")
+    if rec.damage:
+        print(f"WARNING: recording damaged, {rec.damage}; analysed up to there")
+    for tr in tracks:
+        print(f"ULog {tr.path} -> agent {tr.agent}: clock offset {tr.offset_s:.3f} s "
+              f"(correlation {tr.correlation:.3f})")
+    for e in merge_errors:
+        print(f"WARNING: {e}")
+    for t in met.tables:
+        print()
+        print(t.text())
+    for n in met.notes:
+        print(f"note: {n}")
+    if args.out:
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+            figs = make_figures(fl, tracks)
+            for name, png in figs.items():
+                (args.out / f"{name}.png").write_bytes(png)
+            rp = write_report(args.out / "report.html", rec, fl, met, figs, tracks, merge_errors)
+        except OSError as exc:
+            return fail(f"{args.out}: cannot write the report: {exc.strerror or exc}")
+        print(f"report written to {rp}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

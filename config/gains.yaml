@@ -13,10 +13,10 @@ law: pid
 # Centralized column of Table 4.1, for reference: p_xy 9/6/25, p_z 16/8/50,
 # o_xy 9/6/1, o_z 9/6/0.5, legs 9/6/10 (kp/kd/ki).
 pid:
-  position_xy:    {kp: 0.0, kd: 9.0, ki: 0.0}
-  position_z:     {kp: 0.0, kd: 8.0, ki: 0.0}
+  position_xy:    {kp: 0.0, kd: 9.0, ki: 0.0, integral_limit: 0.0}
+  position_z:     {kp: 0.0, kd: 8.0, ki: 0.0, integral_limit: 0.0}
   orientation_xy: {kp: 9.0, kd: 6.0, ki: 1.0, integral_limit: 0.2}
-  orientation_z:  {kp: 0.0, kd: 6.0, ki: 0.0}
+  orientation_z:  {kp: 0.0, kd: 6.0, ki: 0.0, integral_limit: 0.0}
   legs:           {kp: 9.0, kd: 6.0, ki: 0.5, integral_limit: 0.4}
   freeze_integral_on_saturation: true
 

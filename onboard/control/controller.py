@@ -61,6 +61,8 @@ class _Parsed(NamedTuple):
     quats: list[Array | None]  #: normalised ᶠᵖ𝔮_j or None
     thrust: list[float | None]
     wrench_d: Array | None
+    mode: Mode
+    law: Law | None
 
 
 def _unit_quat(x: object, name: str) -> Array:
@@ -199,7 +201,12 @@ class Controller:
                 if abs(nrm - 1.0) > QUAT_NORM_TOL:
                     return None
                 quats[j] = qj / nrm
-        return _Parsed(quat_p / qp_norm, chi_d, chi_d_dot, theta, V, quats, thrust, wrench_d)
+        try:
+            mode = Mode(inp.mode)
+            law = None if inp.law is None else Law(inp.law)
+        except ValueError:
+            return None
+        return _Parsed(quat_p / qp_norm, chi_d, chi_d_dot, theta, V, quats, thrust, wrench_d, mode, law)
 
     def _explain(self, inp: ControlInput) -> None:
         """Detailed validation: raise :class:`ControlInputError` naming the bad field."""
@@ -237,6 +244,14 @@ class Controller:
                 raise ControlInputError(f"{name} must be finite, got {val!r}")
         if inp.wrench_d is not None:
             as_vector(inp.wrench_d, 6 + n, "wrench_d")
+        try:
+            Mode(inp.mode)
+        except ValueError:
+            raise ControlInputError(f"mode must be one of {[m.value for m in Mode]}, got {inp.mode!r}") from None
+        try:
+            None if inp.law is None else Law(inp.law)
+        except ValueError:
+            raise ControlInputError(f"law must be one of {[m.value for m in Law]} or None, got {inp.law!r}") from None
 
     def _dt(self, t: float) -> float:
         if self._t_prev is None:
@@ -278,8 +293,9 @@ class Controller:
 
         # 2. Scheme and state (4.24, 4.31–4.32).
         peers_ok = all(a is not None for a in inp.agents)
-        mode = Mode.C if (peers_ok and inp.mode is not Mode.NC) else Mode.NC
-        fallback = mode is Mode.NC and inp.mode is not Mode.NC
+        wanted = x.mode
+        mode = Mode.C if (peers_ok and wanted is not Mode.NC) else Mode.NC
+        fallback = mode is Mode.NC and wanted is not Mode.NC
         q = np.empty(7 + n)
         q[0:3] = 0.0
         q[3:7] = x.quat_p
@@ -313,7 +329,7 @@ class Controller:
 
         # 4. Law (4.27–4.28 or 4.33–4.34).
         eps = tracking_error(q, ref.q_d)  # (4.29)
-        law = inp.law if inp.law is not None else self.gains.law
+        law = x.law if x.law is not None else self.gains.law
         if law is Law.PID:
             u = self.pid.accel(eps, nu, ref.nu_d, ref.nu_d_dot, dt, self._saturated_prev)
             tau = tm.M @ u + tm.c  # (4.27)

@@ -62,3 +62,21 @@ def test_bad_gains_name_the_field(tmp_path: Path, edit, field: str) -> None:
         load_gains(path)
     msg = str(exc.value)
     assert f"field '{field}'" in msg and str(path) in msg and "\n" not in msg
+
+
+def test_gains_yaml_spells_out_every_field() -> None:
+    """The shipped file documents the whole schema: no parameter hides in a default."""
+    import msgspec
+
+    from onboard.control import ControlGains
+
+    raw = yaml.safe_load(GAINS_YAML.read_text())
+
+    def walk(typ, node, where):
+        for f in msgspec.structs.fields(typ):
+            assert isinstance(node, dict) and f.name in node, f"{where}{f.name} missing from gains.yaml"
+            sub = f.type
+            if isinstance(sub, type) and issubclass(sub, msgspec.Struct):
+                walk(sub, node[f.name], f"{where}{f.name}.")
+
+    walk(ControlGains, raw, "")

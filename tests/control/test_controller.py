@@ -102,6 +102,8 @@ def test_fall_back_to_nc_and_come_back(rng, params3, gains) -> None:
     assert modes[6:] == [(Mode.C, False)] * 3
     forced = c.step(ControlInput(**{**_fields(random_input(rng, 3, 1.0)), "mode": Mode.NC}))
     assert forced.mode is Mode.NC and not forced.fallback
+    as_text = c.step(ControlInput(**{**_fields(random_input(rng, 3, 1.1)), "mode": "NC", "law": "impedance"}))
+    assert as_text.mode is Mode.NC and as_text.law is Law.IMPEDANCE
 
 
 def test_anti_windup_bounds_the_integral(params3, gains) -> None:
@@ -156,6 +158,8 @@ def test_battery_voltage_sets_u_f(params3, gains, rng) -> None:
         ({"agents": [None, None, None]}, "own"),
         ({"agents": []}, "all n = 3"),
         ({"wrench_d": np.zeros(3)}, "wrench_d"),
+        ({"mode": "central"}, "mode must be one of"),
+        ({"law": "lqr"}, "law must be one of"),
     ],
 )
 def test_bad_input_is_one_clear_error(rng, params3, gains, change, words) -> None:

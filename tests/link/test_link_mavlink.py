@@ -144,6 +144,7 @@ def test_link_loss_stops_commanding_and_recovers(pair):
     level = (1.0, 0.0, 0.0, 0.0)
     assert run_until(link, lambda: link.state.alive)
     peer.pause()
+    time.sleep(0.05)  # let the peer thread reach its paused state
     pending = link.arm(time.monotonic())
     assert run_until(link, lambda: not link.state.alive)
     assert pending.failed == "link lost"

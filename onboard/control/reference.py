@@ -41,7 +41,7 @@ from onboard.model.rotations import euler_zyx_to_quat
 
 Array = NDArray[np.float64]
 
-__all__ = ["Reference", "make_chi", "teleop_reference"]
+__all__ = ["Reference", "approach_command", "make_chi", "teleop_reference"]
 
 # Indices into χ (4.25).
 V, YAW_RATE, PITCH, ROLL, THETA = slice(0, 3), 3, 4, 5, 6
@@ -118,3 +118,16 @@ def teleop_reference(
     nu_d_dot[0:3] = chi_d_dot[V]
     nu_d_dot[3:6] = wd  # leg accelerations stay zero
     return Reference(q_d=q_d, nu_d=nu_d, nu_d_dot=nu_d_dot, saturated=s1 or s2 or s3)
+
+
+def approach_command(
+    p_target_xy: ArrayLike, yaw_target: float, lambda_p: float = 0.4, lambda_psi: float = 0.25
+) -> tuple[Array, float]:
+    """Proportional approach of a target seen from the platform (4.39).
+
+    ``ᶠᵖv_p,x/y = λ_p ᶠᵖp_t,x/y`` and ``ᶠᵖψ̇_p = λ_ψ ᶠᵖψ_t`` with the target's
+    relative position (x, y) and yaw in F_Fp; defaults are the thesis' gains
+    (λ_p = 0.4, λ_ψ = 0.25). Returns the (x, y) velocity and the yaw rate to
+    put into χᵈ; z velocity, attitude and legs stay with the operator.
+    """
+    return lambda_p * np.asarray(p_target_xy, dtype=float).reshape(2), lambda_psi * float(yaw_target)

@@ -114,3 +114,19 @@ def test_impedance_tracks_a_desired_contact_force_on_a_ceiling(params3, model3, 
     assert est[-100:].mean() == pytest.approx(f_c, rel=0.05)
     assert np.mean(forces[-100:]) == pytest.approx(f_c, rel=0.05)
     assert plant.q[2] > z_wall  # in contact
+
+
+def test_yaw_rate_command_is_tracked(params3, model3, gains) -> None:
+    """ψ̇ᵈ enters νᵈ through D (4.26): the platform turns at the commanded rate
+    while roll, pitch and legs hold, although F_Fp turns with it."""
+    from onboard.model.rotations import euler_rate_matrix_zyx
+
+    plant = Plant.hovering(model3, [THETA_D] * 3, yaw0=YAW0[:3])
+    ctrls = [Controller(params3, gains, i) for i in range(3)]
+    chi = make_chi([0, 0, 0], 0.3, 0.0, 0.0, [THETA_D] * 3)
+    run_closed_loop(plant, ctrls, chi, 4.0, dt=0.01, law=Law.PID)
+    roll, pitch, _ = quat_to_euler_zyx(plant.q[3:7])
+    eta_dot = np.linalg.solve(euler_rate_matrix_zyx(roll, pitch), plant.nu[3:6])  # (A.79)
+    assert eta_dot[2] == pytest.approx(0.3, abs=0.01)
+    assert max(abs(roll), abs(pitch)) < math.radians(1.0)
+    assert np.max(np.abs(plant.q[7:] - THETA_D)) < math.radians(1.0)

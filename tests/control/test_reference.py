@@ -113,3 +113,11 @@ def test_decentralized_tracking_error_zeroes_position_and_yaw() -> None:
     assert eps[3] < 0 and eps[4] > 0
     full = tracking_error(q, q_d, decentralized=False)
     np.testing.assert_allclose(full[0:3], [-1.0, -2.0, -3.0])
+
+
+def test_approach_command_4_39() -> None:
+    from onboard.control.reference import approach_command
+
+    v, yaw_rate = approach_command([1.0, -0.5], 0.4)
+    np.testing.assert_allclose(v, [0.4, -0.2])
+    assert yaw_rate == pytest.approx(0.1)

@@ -51,14 +51,26 @@ def square_object_points(size_m: float) -> NDArray[np.float32]:
     return np.array([[-s, s, 0.0], [s, s, 0.0], [s, -s, 0.0], [-s, -s, 0.0]], np.float32)
 
 
-def detector_parameters(subpixel: bool = True) -> cv2.aruco.DetectorParameters:
-    """Detector parameters used on board: sub-pixel corner refinement, default thresholds."""
+def detector_parameters(subpixel: bool = True, fast: bool = True) -> cv2.aruco.DetectorParameters:
+    """Detector parameters used on board.
+
+    ``subpixel``: cornerSubPix refinement of the detector's corners (the
+    starting point of the ECC/edge refinement).  ``fast``: two
+    adaptive-threshold windows (5 and 15 px) instead of OpenCV's three (3, 13,
+    23): about 1.5x faster.  (The ArUco3 downscaled search is faster still
+    but lost a third of the detections on our blurred/noisy sequences.)
+    """
     p = cv2.aruco.DetectorParameters()
     if subpixel:
         p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         p.cornerRefinementWinSize = 4
+        p.relativeCornerRefinmentWinSize = 0.6
         p.cornerRefinementMinAccuracy = 0.01
         p.cornerRefinementMaxIterations = 30
+    if fast:
+        p.adaptiveThreshWinSizeMin = 5
+        p.adaptiveThreshWinSizeMax = 15
+        p.adaptiveThreshWinSizeStep = 10
     return p
 
 

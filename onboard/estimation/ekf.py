@@ -53,6 +53,14 @@ __all__ = ["RelativePoseEKF", "EkfOutput", "omega_matrix", "CorrectResult"]
 _I7 = np.eye(7)
 
 
+def _H_identity(_x: Array) -> Array:
+    return _I7  # H_k = 1₇ (4.14)
+
+
+def _h_identity(x: Array) -> Array:
+    return x  # h(x) = x (4.14)
+
+
 def omega_matrix(w: Array) -> Array:
     """``Ω(ω) = ½ [[0, -ωᵀ], [ω, -[ω]×]]`` (4.8), so that ``q̇ = Ω(ω) q = ½ q ∘ [0; ω]``."""
     x, y, z = w
@@ -61,7 +69,7 @@ def omega_matrix(w: Array) -> Array:
 
 def _quat_angle(qa: Array, qb: Array) -> float:
     """Rotation angle between two unit quaternions (sign-insensitive)."""
-    c = abs(float(qa @ qb)) / (np.linalg.norm(qa) * np.linalg.norm(qb))
+    c = abs(float(qa @ qb)) / math.sqrt(float(qa @ qa) * float(qb @ qb))
     return 2.0 * math.acos(min(1.0, c))
 
 
@@ -144,13 +152,18 @@ class RelativePoseEKF:
         self.drops: Counter[str] = Counter()
         self.last_mahalanobis2 = math.nan
         self._omega = np.zeros(3)
+        self._q_dt = -1.0
+        self._q_mat = np.zeros((7, 7))
         self._hist: deque[_Snap] = deque()
         self._cands: deque[tuple[float, Array]] = deque(maxlen=4)
 
     # -- model -------------------------------------------------------------------
     def _Q(self, dt: float) -> Array:
-        c = self.cfg
-        return np.diag([c.q_pos**2 * dt] * 3 + [c.q_quat**2 * dt] * 4)
+        if dt != self._q_dt:
+            c = self.cfg
+            self._q_mat = np.diag([c.q_pos**2 * dt] * 3 + [c.q_quat**2 * dt] * 4)
+            self._q_dt = dt
+        return self._q_mat
 
     def _propagate(self, omega: Array, dt: float) -> None:
         """One or more prediction steps (4.12, 4.13, 4.15) on the filterpy object; normalises q."""
@@ -158,15 +171,16 @@ class RelativePoseEKF:
             return
         n = min(max(1, math.ceil(dt / self.cfg.max_dt_s - 1e-9)), 50)
         h = dt / n
-        F = _I7.copy()
-        F[3:, 3:] += omega_matrix(omega) * h  # (4.13)
-        self.kf.F = F
-        self.kf.Q = self._Q(h)
+        F = np.eye(7)
+        x, y, z = 0.5 * h * omega[0], 0.5 * h * omega[1], 0.5 * h * omega[2]
+        F[3:, 3:] = ((1.0, -x, -y, -z), (x, 1.0, z, -y), (y, -z, 1.0, x), (z, y, -x, 1.0))  # 1 + Ω(ω) h (4.13)
         kf = self.kf
+        kf.F = F
+        kf.Q = self._Q(h)
         for _ in range(n):
             kf.predict()  # x' = F x (4.12: linear in x), P' = F P Fᵀ + Q (4.15)
-            x = kf.x
-            x[3:7] /= np.linalg.norm(x[3:7])
+            q = kf.x[3:7]
+            q /= math.sqrt(float(q @ q))
 
     # -- inputs ------------------------------------------------------------------
     def predict(self, t_s: float, gyro_rad_s: ArrayLike) -> bool:
@@ -177,14 +191,19 @@ class RelativePoseEKF:
         if not isinstance(t_s, (int, float)) or not math.isfinite(t_s):
             self.drops["bad_time"] += 1
             return False
-        w = np.asarray(gyro_rad_s, dtype=float)
+        try:
+            w = np.asarray(gyro_rad_s, dtype=float)
+        except (TypeError, ValueError):
+            self.drops["gyro_bad_shape"] += 1
+            return False
         if w.shape != (3,):
             self.drops["gyro_bad_shape"] += 1
             return False
-        if not np.all(np.isfinite(w)):
+        w2 = float(w @ w)
+        if not math.isfinite(w2):
             self.drops["gyro_nonfinite"] += 1
             return False
-        if float(w @ w) > self.cfg.max_gyro_rad_s**2:
+        if w2 > self.cfg.max_gyro_rad_s**2:
             self.drops["gyro_out_of_range"] += 1
             return False
         if t_s < self.t:
@@ -278,15 +297,15 @@ class RelativePoseEKF:
         x = kf.x
         if float(zz[3:] @ x[3:]) < 0.0:
             zz[3:] = -zz[3:]
-        y = zz - x
-        S = kf.P + Rk
-        try:
-            d2 = float(y @ np.linalg.solve(S, y))
-        except np.linalg.LinAlgError:
-            d2 = math.inf
+        dp = zz[:3] - x[:3]
+        far = math.sqrt(float(dp @ dp)) > self.cfg.gate_pos_m or _quat_angle(zz[3:], x[3:]) > self.gate_rot_rad
+        d2 = math.inf
+        if not far:
+            kf.update(zz, HJacobian=_H_identity, Hx=_h_identity, R=Rk)  # (4.14, 4.16)
+            y = kf.y
+            d2 = float(y @ kf.SI @ y)  # Mahalanobis² of the innovation, S = H P' Hᵀ + R
         self.last_mahalanobis2 = d2
-        far = np.linalg.norm(y[:3]) > self.cfg.gate_pos_m or _quat_angle(zz[3:], x[3:]) > self.gate_rot_rad
-        if far or d2 > self.chi2_limit:
+        if far or not d2 <= self.chi2_limit:
             kf.x, kf.P = saved_x, saved_P
             self.rejected += 1
             self.consecutive_rejects += 1
@@ -302,10 +321,10 @@ class RelativePoseEKF:
                     return res
             return "rejected_gate" if far else "rejected_chi2"
 
-        kf.update(zz, HJacobian=lambda _x: _I7, Hx=lambda _x: _x, R=Rk)  # (4.14, 4.16)
         if self._anchor is not None and self.cfg.leg_constraint_sigma_m > 0:
             self._constrain()
-        kf.x[3:7] /= np.linalg.norm(kf.x[3:7])
+        q = kf.x[3:7]
+        q /= math.sqrt(float(q @ q))
         kf.P = 0.5 * (kf.P + kf.P.T)
         self.accepted += 1
         self.consecutive_rejects = 0
@@ -339,19 +358,22 @@ class RelativePoseEKF:
         """
         a, tg = self._anchor, self._tangent
         assert a is not None
-
-        def hx(x: Array) -> Array:
-            d = x[:3] - a
-            return np.array([np.linalg.norm(d) - self._leg_len, tg @ d])
-
-        def jac(x: Array) -> Array:
-            d = x[:3] - a
-            H = np.zeros((2, 7))
-            H[0, :3] = d / max(np.linalg.norm(d), 1e-9)
-            H[1, :3] = tg
-            return H
-
-        self.kf.update(np.zeros(2), HJacobian=jac, Hx=hx, R=self._Rc)
+        kf = self.kf
+        d = kf.x[:3] - a
+        nd = math.sqrt(float(d @ d))
+        if nd < 1e-9:
+            return
+        H = np.array([d / nd, tg])  # (2,3) Jacobian w.r.t. ᵖpᵢ (the other columns are zero)
+        r = -np.array([nd - self._leg_len, float(tg @ d)])
+        P = kf.P
+        PHt = P[:, :3] @ H.T  # (7,2)
+        S = H @ PHt[:3] + self._Rc
+        K = PHt @ np.linalg.inv(S)
+        kf.x = kf.x + K @ r
+        A = -K @ H  # I - K Hfull, applied on the first 3 columns
+        IKH = np.eye(7)
+        IKH[:, :3] += A
+        kf.P = IKH @ P @ IKH.T + K @ self._Rc @ K.T  # Joseph form, as filterpy
 
     def _acquire(self, stamp_s: float, z: Array, R: Array, reinit: bool) -> CorrectResult:
         """Collect candidates; (re-)initialise on two mutually consistent ones within 1 s."""

@@ -32,6 +32,12 @@ thrust vectors f, τ, τ̂_e, the state and reference used, the mode actually
 used and flags (saturation, u_f clipping, reference saturation, singular J,
 C→NC fallback).
 
+What an agent shares with its peers as ζ_i (4.36): its θ_i and ᶠᵖv_i from the
+estimator, its actual attitude ᶠᵖ𝔮_i and ``out.thrust`` of its last step (the
+thrust actually commanded). Every agent given the same ζ's computes the same
+full f (tested); each keeps only its own share. ``mode`` and ``law`` also
+accept their string values ("auto"/"C"/"NC", "pid"/"impedance").
+
 Modules: :mod:`.reference` (4.26), :mod:`.tracking` (3.28–3.29, 4.29),
 :mod:`.terms` (J, M, C, c, g), :mod:`.pid` (4.27–4.28), :mod:`.impedance`
 (3.25–3.31, 3.43–3.45, 4.33–4.34), :mod:`.observers` (3.8, 3.13, 3.20–3.24),

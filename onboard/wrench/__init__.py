@@ -14,6 +14,7 @@ from onboard.wrench.api import (
     admissible_leg_range,
     capacity_margin,
     check_leg_angles,
+    checked_q,
     default_thrust_set,
     leg_sweep,
 )
@@ -37,6 +38,7 @@ __all__ = [
     "admissible_leg_range",
     "capacity_margin",
     "check_leg_angles",
+    "checked_q",
     "default_thrust_set",
     "exact_volume",
     "leg_sweep",

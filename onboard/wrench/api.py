@@ -66,7 +66,8 @@ def check_leg_angles(theta: Array) -> None:
         )
 
 
-def _checked_q(params: RobotParams, q: ArrayLike) -> Array:
+def checked_q(params: RobotParams, q: ArrayLike) -> Array:
+    """Validate ``q = [p_p, q_p, θ]`` for wrench analysis (sizes, finiteness, unit q_p, θ in (0°, 90°))."""
     qa = np.array(q, dtype=float)
     n = params.n
     if qa.shape != (7 + n,):
@@ -99,7 +100,7 @@ def capacity_margin(
     _check_params(params)
     _check_model(model)
     t = _resolve_ats(params, ats)
-    qa = _checked_q(params, q)
+    qa = checked_q(params, q)
     return fast_margins(wrench_problem(params, qa, model), t)
 
 

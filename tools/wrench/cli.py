@@ -38,6 +38,7 @@ from onboard.wrench import (
     wrench_set,
 )
 from onboard.wrench.api import MARGIN_NAMES
+from onboard.wrench.api import _checked_q as checked_q
 from tools.wrench.output import FORMATS, render
 
 log = logging.getLogger("fpr-wrench")
@@ -100,8 +101,7 @@ def _quat(args: argparse.Namespace) -> np.ndarray:
 
 
 def _orient_label(quat: np.ndarray) -> str:
-    r, p, y = np.degrees(quat_to_euler_zyx(quat)) + 0.0  # no "-0.0"
-    r, p, y = (round(float(a), 6) + 0.0 for a in (r, p, y))
+    r, p, y = (round(float(a), 6) + 0.0 for a in np.degrees(quat_to_euler_zyx(quat)))  # + 0.0: no "-0.0"
     return f"roll {r:.1f}°, pitch {p:.1f}°, yaw {y:.1f}°"
 
 
@@ -213,7 +213,7 @@ def cmd_sets(params: RobotParams, args: argparse.Namespace) -> list[dict[str, An
     ats = default_thrust_set(params, args.ats)
     labels, forces, moments, points, rows = [], [], [], [], []
     for deg in args.legs:
-        q = make_q(np.zeros(3), quat, _legs(params, [deg]))
+        q = checked_q(params, make_q(np.zeros(3), quat, _legs(params, [deg])))
         pb = wrench_problem(params, q, args.model)
         ws = wrench_set(pb, ats)
         if args.static:

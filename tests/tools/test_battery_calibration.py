@@ -200,3 +200,33 @@ def test_confidence_intervals_cover_the_truth_most_of_the_time():
         hits += res.fit.a_ci[0] < truth.a_f < res.fit.a_ci[1]
         assert res.fit.n_eff < res.fit.n   # the bins are correlated, and that is accounted for
     assert hits >= 4
+
+
+def test_cli_updates_the_controllers_gains_list(tmp_path, hover_log, capsys):
+    """config/gains.yaml's setpoints.battery[i] (onboard.control.config) gets agent i's values."""
+    from pathlib import Path
+
+    from onboard.configfile import convert
+    from onboard.control.config import SetpointConfig
+
+    src = Path(__file__).resolve().parents[2] / "config" / "gains.yaml"
+    gains = tmp_path / "gains.yaml"
+    gains.write_text(src.read_text())
+    npz = tmp_path / "h.npz"
+    write_npz(hover_log, npz)
+    assert main([str(npz), "--gains", str(gains), "--agent", "1", "--dry-run"]) == 0
+    assert gains.read_text() == src.read_text()
+    assert main([str(npz), "--gains", str(gains), "--agent", "1"]) == 0
+    new = yaml.safe_load(gains.read_text())
+    old = yaml.safe_load(src.read_text())
+    bat = new["setpoints"]["battery"]
+    assert bat[0] == old["setpoints"]["battery"][0] and bat[2] == old["setpoints"]["battery"][2]
+    assert bat[1]["a_f"] == pytest.approx(TRUTH.a_f, rel=0.03)
+    assert {k: v for k, v in new.items() if k != "setpoints"} == {k: v for k, v in old.items() if k != "setpoints"}
+    # the controller's own config type still loads it
+    sp = convert(new["setpoints"], SetpointConfig, str(gains))
+    assert sp.battery[1].a_f == bat[1]["a_f"] and sp.battery[1].b_f == bat[1]["b_f"]
+    cfg_text = gains.read_text()
+    assert cfg_text.count("#") == src.read_text().count("#")   # comments kept
+    assert main([str(npz), "--gains", str(gains)]) == 2
+    assert "--agent" in capsys.readouterr().err

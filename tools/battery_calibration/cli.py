@@ -9,14 +9,13 @@ Examples::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
 from .calibrate import CalibrationOptions, CalibrationRefused, calibrate
-from .config_writer import ConfigWriteError, write_battery
+from .config_writer import ConfigWriteError, write_battery, write_gains
 from .hover import HoverCriteria
 from .hoverlog import LogError, read_log
 
@@ -44,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="accept a slope whose confidence interval contains 0")
     ap.add_argument("--plot", type=Path, help="write the estimate/regression/residual figure (PNG)")
     ap.add_argument("--config", type=Path, help="agent config YAML to update (battery: {a_f, b_f})")
+    ap.add_argument("--gains", type=Path, help="controller gains YAML to update (setpoints.battery[AGENT], "
+                    "e.g. config/gains.yaml); needs --agent")
+    ap.add_argument("--agent", type=int, help="0-based agent index for --gains")
     ap.add_argument("--dry-run", action="store_true", help="print the config change, do not write")
     ap.add_argument("-v", "--verbose", action="store_true")
     return ap
@@ -57,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
                               min_voltage_span=args.min_voltage_span,
                               require_significant=not args.allow_insignificant,
                               hover=HoverCriteria())
+    if args.gains is not None and (args.agent is None or args.agent < 0):
+        print("fpr-calibrate-thrust: --gains needs --agent I (0-based agent index)", file=sys.stderr)
+        return 2
     try:
         if not (args.gain > 0):
             raise CalibrationRefused(f"--gain = {args.gain!r}: must be > 0")
@@ -76,19 +81,25 @@ def main(argv: list[str] | None = None) -> int:
             print(f"fpr-calibrate-thrust: cannot write plot {args.plot}: {exc.strerror or exc}",
                   file=sys.stderr)
             return 2
+    note = (f"{Path(args.log).name}, {res.method}, R^2 {res.fit.r2:.4f}, "
+            f"{datetime.now(timezone.utc):%Y-%m-%d}")
+    targets = []
     if args.config:
-        note = (f"{Path(args.log).name}, {res.method}, R^2 {res.fit.r2:.4f}, "
-                f"{datetime.now(timezone.utc):%Y-%m-%d}")
+        targets.append((args.config, lambda: write_battery(args.config, res.a_f, res.b_f, note,
+                                                           dry_run=args.dry_run)))
+    if args.gains:
+        targets.append((args.gains, lambda: write_gains(args.gains, args.agent, res.a_f, res.b_f,
+                                                        dry_run=args.dry_run)))
+    for path, write in targets:
         try:
-            d = write_battery(args.config, res.a_f, res.b_f, note, dry_run=args.dry_run)
+            d = write()
         except ConfigWriteError as exc:
             print(f"fpr-calibrate-thrust: {exc}", file=sys.stderr)
             return 2
         if args.dry_run:
-            print(f"dry run: would change {args.config}:\n{d}" if d else
-                  f"dry run: {args.config} already up to date")
+            print(f"dry run: would change {path}:\n{d}" if d else f"dry run: {path} already up to date")
         else:
-            print(f"updated {args.config}")
+            print(f"updated {path}")
     return 0
 
 

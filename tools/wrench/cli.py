@@ -37,8 +37,8 @@ from onboard.wrench import (
     wrench_problem,
     wrench_set,
 )
-from onboard.wrench.api import MARGIN_NAMES
-from onboard.wrench.api import _checked_q as checked_q
+from onboard.wrench.api import MARGIN_NAMES, checked_q
+
 from tools.wrench.output import FORMATS, render
 
 log = logging.getLogger("fpr-wrench")

@@ -38,7 +38,6 @@ from onboard.wrench import (
     wrench_set,
 )
 from onboard.wrench.api import MARGIN_NAMES, checked_q
-
 from tools.wrench.output import FORMATS, render
 
 log = logging.getLogger("fpr-wrench")

@@ -205,6 +205,7 @@ class MavLink:
         self._sink = _Sink()
         self.transport: Transport = transport if transport is not None else open_transport(cfg.url)
         self._sink.transport = self.transport
+        self._framed = bool(getattr(self.transport, "datagrams", False))
         self.mav = mav.MAVLink(self._sink, srcSystem=cfg.sysid, srcComponent=cfg.compid)
         self.mav.robust_parsing = True
         self.state = VehicleState()
@@ -222,6 +223,12 @@ class MavLink:
         self.events: list[str] = []      # human-readable link events since last take_events()
 
     # -- lifecycle -----------------------------------------------------------
+    def _reset_parser(self) -> None:
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = mav.HEADER_LEN_V1 + 2
+        self.mav.have_prefix_error = False
+
     def close(self) -> None:
         self.transport.close()
 
@@ -242,6 +249,11 @@ class MavLink:
                 continue
             for m in msgs:
                 self._handle(m, now)
+            if self._framed and self.mav.buf_len() > 0:
+                # a UDP datagram holds whole frames: a leftover is a truncated or
+                # garbage frame and must not swallow the next datagram's bytes
+                self.drops["garbage"] += 1
+                self._reset_parser()
         st = self.state
         was_alive = st.alive
         st.alive = st.detected and (now - st.t_rx) <= self.cfg.timeout_s

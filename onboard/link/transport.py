@@ -32,6 +32,9 @@ class Transport(Protocol):
 class UdpTransport:
     """UDP: bound (answer the last sender) or outgoing (fixed remote)."""
 
+    #: each read() chunk is one datagram holding whole MAVLink frames
+    datagrams = True
+
     def __init__(self, url: UdpUrl) -> None:
         self.url = url
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -87,6 +90,8 @@ class UdpTransport:
 
 class SerialTransport:
     """A UART in raw mode, non-blocking (termios)."""
+
+    datagrams = False  # a byte stream: frames may span reads
 
     def __init__(self, url: SerialUrl) -> None:
         import termios

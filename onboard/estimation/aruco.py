@@ -240,8 +240,9 @@ def refine_corners_ecc(
 
 
 def _quad_area(c: NDArray[np.float32]) -> float:
-    x, y = c[:, 0].astype(float), c[:, 1].astype(float)
-    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    """Area [px²] of a quadrilateral (4,2) (shoelace)."""
+    x0, y0, x1, y1, x2, y2, x3, y3 = (float(v) for v in c.reshape(8))
+    return 0.5 * abs((x0 * y1 - x1 * y0) + (x1 * y2 - x2 * y1) + (x2 * y3 - x3 * y2) + (x3 * y0 - x0 * y3))
 
 
 class MarkerDetector:

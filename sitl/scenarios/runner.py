@@ -1,25 +1,30 @@
 """YAML scenarios with pass/fail criteria (``config/scenarios/*.yaml``).
 
-Implemented kinds: ``hover`` (take off, climb, hold a flat configuration;
-criteria on the RMS errors of roll, pitch, mean leg angle and position after
-``after_s``). Flown in lockstep by the centralized ground-truth controller
-(the decentralized C/NC controllers of ``onboard/control`` are to be wired
-in the same place).
+Kinds: ``hover`` (take off, climb, hold a flat configuration) and
+``trajectory`` (then track smooth roll / pitch / leg-angle sinusoids, thesis
+4.4.1 Scenario I). Controllers: ``truth`` (centralized, ground truth,
+:mod:`sitl.truth_controller`; hover only) or the decentralized ``C`` / ``NC``
+controllers of ``onboard/control`` with 4.4.1 pose noise
+(:mod:`sitl.scenarios.decentralized`). Criteria: RMS errors of roll, pitch,
+mean leg angle (and position, ``truth`` only) after ``after_s``.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Literal
 
 import msgspec
 
 from onboard.configfile import FieldError, check_finite, load
+from onboard.control import Mode, load_gains
 from onboard.model import FPRModel
 from sitl.autopilot.autopilot import Autopilot
 from sitl.config import SitlConfig
 from sitl.lockstep import Simulation
 from sitl.plant.plant import Plant
+from sitl.scenarios.decentralized import fly_decentralized
 from sitl.scenarios.hover import fly_hover
 
 __all__ = ["Criteria", "Scenario", "CriterionResult", "ScenarioResult", "load_scenario", "run_scenario"]
@@ -43,9 +48,43 @@ class Criteria(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
                     raise FieldError(f, v, "must be >= 0")
 
 
+class Trajectory(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """``x(t) = x₀ + A sin(2π (t − start_s) / period_s)`` for roll, pitch, θ (after ``start_s``)."""
+
+    start_s: float = 6.0
+    period_s: float = 8.0
+    roll_amp_deg: float = 10.0
+    pitch_amp_deg: float = 10.0
+    theta_amp_deg: float = 10.0
+
+    def __post_init__(self) -> None:
+        for f in self.__struct_fields__:
+            check_finite(f, getattr(self, f))
+        if not self.period_s > 0:
+            raise FieldError("period_s", self.period_s, "must be > 0")
+
+
+class Window(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    start_s: float
+    end_s: float
+
+    def __post_init__(self) -> None:
+        check_finite("start_s", self.start_s)
+        check_finite("end_s", self.end_s)
+        if self.end_s <= self.start_s:
+            raise FieldError("end_s", self.end_s, "must be after start_s")
+
+
 class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     name: str
-    kind: Literal["hover"] = "hover"
+    kind: Literal["hover", "trajectory"] = "hover"
+    controller: Literal["truth", "C", "NC"] = "truth"
+    gains: str = "config/gains.yaml"  #: onboard controller gains (C / NC)
+    trajectory: Trajectory = msgspec.field(default_factory=Trajectory)
+    pose_noise_m: float = 0.02  #: 4.4.1
+    pose_noise_deg: float = 2.0  #: 4.4.1
+    control_rate_hz: float = 20.0  #: decentralized controllers' rate
+    comm_cut: Window | None = None  #: hard cut of the peer links (C falls back to NC)
     duration_s: float = 12.0
     theta_deg: float = 45.0  #: leg angle on the ground and in the air
     climb_m: float = 0.6
@@ -59,6 +98,11 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
             raise FieldError("duration_s", self.duration_s, f"must exceed criteria.after_s = {self.criteria.after_s}")
         if not 5.0 <= self.theta_deg <= 85.0:
             raise FieldError("theta_deg", self.theta_deg, "must be in [5, 85]")
+        if self.kind == "trajectory" and self.controller == "truth":
+            raise FieldError("controller", self.controller, "trajectory scenarios need C or NC")
+        if self.criteria.position_rmse_m is not None and self.controller != "truth":
+            raise FieldError("criteria.position_rmse_m", self.criteria.position_rmse_m,
+                             "the decentralized controllers do not control position (Table 4.1)")
 
 
 class CriterionResult(msgspec.Struct, frozen=True):
@@ -76,6 +120,20 @@ class ScenarioResult(msgspec.Struct, frozen=True):
     rmse: dict[str, float]
 
 
+def _schedule(sc: Scenario):
+    tr = sc.trajectory
+    th0 = math.radians(sc.theta_deg)
+
+    def f(t: float) -> tuple[float, float, float]:
+        if t < tr.start_s:
+            return 0.0, 0.0, th0
+        s = math.sin(2 * math.pi * (t - tr.start_s) / tr.period_s)
+        c = math.sin(2 * math.pi * (t - tr.start_s) / tr.period_s + math.pi / 2) - 1.0  # starts at 0
+        return math.radians(tr.roll_amp_deg) * s, math.radians(tr.pitch_amp_deg) * c / 2, th0 + math.radians(tr.theta_amp_deg) * s
+
+    return f
+
+
 def load_scenario(path: str | Path) -> Scenario:
     return load(path, Scenario)
 
@@ -87,10 +145,21 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig) -> ScenarioResu
     plant.reset_flat(sc.theta_deg)
     aps = [Autopilot(i, model.params, cfg) for i in range(model.n)]
     sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
-    res = fly_hover(
-        sim, aps, model, duration_s=sc.duration_s, theta_deg=sc.theta_deg, climb_m=sc.climb_m,
-        climb_time_s=sc.climb_time_s,
-    )
+    if sc.controller == "truth":
+        res = fly_hover(
+            sim, aps, model, duration_s=sc.duration_s, theta_deg=sc.theta_deg, climb_m=sc.climb_m,
+            climb_time_s=sc.climb_time_s,
+        )
+    else:
+        gains = load_gains(sc.gains)
+        schedule = _schedule(sc) if sc.kind == "trajectory" else None
+        res = fly_decentralized(
+            sim, aps, model.params, gains, mode=Mode(sc.controller), duration_s=sc.duration_s,
+            theta_deg=sc.theta_deg, climb_speed=sc.climb_m / sc.climb_time_s, climb_time_s=sc.climb_time_s,
+            control_rate_hz=sc.control_rate_hz, pose_noise_m=sc.pose_noise_m, pose_noise_deg=sc.pose_noise_deg,
+            schedule=schedule,
+            comm_cut=None if sc.comm_cut is None else (sc.comm_cut.start_s, sc.comm_cut.end_s),
+        )
     rmse = res.rmse(sc.criteria.after_s)
     out = []
     for key, lim in (
@@ -99,7 +168,13 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig) -> ScenarioResu
         ("mean_theta_deg", sc.criteria.mean_theta_rmse_deg),
         ("position_m", sc.criteria.position_rmse_m),
     ):
-        if lim is not None:
+        if lim is not None and key in rmse:
             out.append(CriterionResult(f"{key} rmse", rmse[key], lim, rmse[key] <= lim))
+    if sc.comm_cut is not None and hasattr(res, "modes"):
+        t = res.times_s
+        in_cut = [m for ti, m in zip(t, res.modes) if sc.comm_cut.start_s + 0.1 <= ti < sc.comm_cut.end_s]
+        after = [m for ti, m in zip(t, res.modes) if ti >= sc.comm_cut.end_s + 0.1]
+        fell_back = float(bool(in_cut) and all(m == "NC" for m in in_cut) and bool(after) and all(m == "C" for m in after))
+        out.append(CriterionResult("C->NC fallback during the cut, C after", fell_back, 1.0, fell_back == 1.0))
     passed = res.armed_ok and all(c.passed for c in out)
     return ScenarioResult(sc.name, passed, res.armed_ok, out, rmse)

@@ -1,0 +1,163 @@
+"""The decentralized C / NC controllers of ``onboard/control`` flying the
+simulated FPR through the built-in autopilots, in lockstep.
+
+Each agent's inputs are built as its onboard sensing would give them
+(thesis 4.2–4.4): its autopilot's attitude / velocity estimates and battery
+voltage, and the relative pose ᵖT_bᵢ from the ground truth with the noise of
+4.4.1 (Gaussian, 2 cm per axis, 2° per axis) standing in for the ArUco + EKF
+pipeline. From them: platform attitude in the flat frame F_Fp (4.21), leg
+angle (4.18), velocity in F_Fp (4.23), and its information vector ζ_i (4.36)
+shared with the peers (C) or not (NC). Outputs go to the autopilot like
+SET_ATTITUDE_TARGET (attitude in its local frame after the yaw re-basing
+4.38, normalised thrust C.1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.control import AgentInfo, ControlInput, Controller, Mode, make_chi
+from onboard.control.config import ControlGains
+from onboard.model import RobotParams
+from onboard.model.geometry import leg_angles_local
+from onboard.model.rotations import quat_from_axis_angle, quat_to_euler_zyx, quat_to_rot, rot_to_quat, rot_z
+from sitl.autopilot.autopilot import Autopilot, MainMode, MavResult
+from sitl.lockstep import Simulation
+
+Array = NDArray[np.float64]
+
+__all__ = ["DecentralizedResult", "fly_decentralized"]
+
+
+@dataclass
+class DecentralizedResult:
+    times_s: list[float] = field(default_factory=list)
+    rows: list[np.ndarray] = field(default_factory=list)  #: [x, y, z, roll, pitch, yaw (deg), θ (deg)...]
+    targets: list[np.ndarray] = field(default_factory=list)  #: [roll_d, pitch_d, θ_d...] (deg)
+    modes: list[str] = field(default_factory=list)
+    armed_ok: bool = False
+
+    def rmse(self, t0: float) -> dict[str, float]:
+        t = np.asarray(self.times_s)
+        w = np.asarray(self.rows)[t >= t0]
+        d = np.asarray(self.targets)[t >= t0]
+        n = w.shape[1] - 6
+        return {
+            "roll_deg": float(np.sqrt(np.mean((w[:, 3] - d[:, 0]) ** 2))),
+            "pitch_deg": float(np.sqrt(np.mean((w[:, 4] - d[:, 1]) ** 2))),
+            "mean_theta_deg": float(np.sqrt(np.mean((w[:, 6:].mean(axis=1) - d[:, 2 : 2 + n].mean(axis=1)) ** 2))),
+        }
+
+
+def _rotvec_quat(v: Array) -> Array:
+    a = float(np.linalg.norm(v))
+    return quat_from_axis_angle(v / a, a) if a > 1e-12 else np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def fly_decentralized(
+    sim: Simulation,
+    autopilots: list[Autopilot],
+    params: RobotParams,
+    gains: ControlGains,
+    *,
+    mode: Mode = Mode.C,
+    duration_s: float = 14.0,
+    theta_deg: float = 45.0,
+    climb_speed: float = 0.25,
+    climb_time_s: float = 3.0,
+    control_rate_hz: float = 20.0,
+    pose_noise_m: float = 0.02,
+    pose_noise_deg: float = 2.0,
+    seed: int = 11,
+    schedule=None,
+    comm_cut: tuple[float, float] | None = None,
+) -> DecentralizedResult:
+    """Arm, OFFBOARD, climb at ``climb_speed`` for ``climb_time_s``, then hold.
+
+    ``schedule(t) -> (roll_d, pitch_d, θ_d)`` [rad] gives a trajectory
+    (default: flat, all legs at ``theta_deg``). ``comm_cut = (t0, t1)``: no
+    peer ζ reaches anyone in that window (hard cut); with ``mode=C`` the
+    controllers then run in AUTO and fall back to NC (4.3.2).
+    """
+    plant = sim.plant
+    n = params.n
+    rng = np.random.default_rng(seed)
+    ctls = [Controller(params, gains, i) for i in range(n)]
+    res = DecentralizedResult()
+    last_thrust = [None] * n
+    t_start = sim.time_s
+    dt = 1.0 / control_rate_hz
+
+    def sched(t: float) -> tuple[float, float, Array]:
+        if schedule is not None:
+            r, p, th = schedule(t)
+            return r, p, np.broadcast_to(np.asarray(th, float), (n,)).copy()
+        return 0.0, 0.0, np.full(n, math.radians(theta_deg))
+
+    prev_ref = [sched(0.0)]
+
+    def control(s: Simulation) -> None:
+        if any(ap.estimate is None for ap in autopilots):
+            return  # first step: no estimate yet
+        st = plant.state()
+        t = s.time_s - t_start
+        R_p = quat_to_rot(st.q[3:7])
+        zetas: list[AgentInfo] = []
+        own: list[tuple[Array, float, float, float]] = []
+        for i, ap in enumerate(autopilots):
+            est = ap.estimate
+            R_i = quat_to_rot(est.quat)  # own attitude (autopilot EKF)
+            R_i_true = quat_to_rot(st.quad_quat[i])
+            R_rel = R_p.T @ R_i_true  # ᵖR_bᵢ
+            p_rel = R_p.T @ (st.quad_pos[i] - st.q[0:3])  # ᵖp_i
+            R_rel = R_rel @ quat_to_rot(_rotvec_quat(rng.normal(0, math.radians(pose_noise_deg), 3)))
+            p_rel = p_rel + rng.normal(0, pose_noise_m, 3)
+            R_pi = R_i @ R_rel.T  # platform attitude as agent i sees it
+            yaw_p = math.atan2(R_pi[1, 0], R_pi[0, 0])
+            Rf = rot_z(-yaw_p)
+            q_p_fp = rot_to_quat(Rf @ R_pi)
+            rows = np.tile(p_rel, (n, 1))  # (4.18) row-wise; only row i is agent i's
+            theta_i = float(leg_angles_local(params, rows)[i])
+            v_fp = Rf @ est.velocity_m_s
+            q_i_fp = rot_to_quat(Rf @ R_i)
+            yaw_local = math.atan2(R_i[1, 0], R_i[0, 0])
+            zetas.append(AgentInfo(theta_i, v_fp, q_i_fp, last_thrust[i]))
+            own.append((q_p_fp, yaw_local, ap.battery.voltage_v if ap.battery else None, theta_i))
+        climbing = 0.3 <= t < 0.3 + climb_time_s
+        r_d, p_d, th_d = sched(t)
+        r0, p0, th0 = prev_ref[0]
+        rate = np.r_[(r_d - r0) / dt, (p_d - p0) / dt, (th_d - th0) / dt]
+        prev_ref[0] = (r_d, p_d, th_d)
+        chi = make_chi([0.0, 0.0, climb_speed if climbing else 0.0], 0.0, p_d, r_d, th_d)
+        chi_dot = make_chi([0.0, 0.0, 0.0], 0.0, rate[1], rate[0], rate[2:])
+        for i, ap in enumerate(autopilots):
+            q_p_fp, yaw_local, v_bat, _ = own[i]
+            cut = comm_cut is not None and comm_cut[0] <= t < comm_cut[1]
+            alone = mode is Mode.NC or cut
+            agents = [zetas[j] if (j == i or not alone) else None for j in range(n)]
+            step_mode = Mode.AUTO if (comm_cut is not None and mode is Mode.C) else mode
+            out = ctls[i].step(ControlInput(
+                t=t, quat_p=q_p_fp, agents=agents, chi_d=chi, chi_d_dot=chi_dot,
+                yaw_local=yaw_local, battery_v=v_bat, mode=step_mode,
+            ))
+            last_thrust[i] = out.thrust
+            ap.offboard_attitude(out.quat, out.u_f)
+            if i == 0:
+                res.modes.append(out.mode.value)
+        e = np.degrees(quat_to_euler_zyx(st.q[3:7]))
+        res.times_s.append(t)
+        res.rows.append(np.r_[st.q[0:3], e, np.degrees(st.q[7:])])
+        res.targets.append(np.degrees(np.r_[r_d, p_d, th_d]))
+
+    task = sim.every(dt, control, offset_s=sim.time_s)
+    sim.run(0.1)
+    ok = all(ap.arm() == MavResult.ACCEPTED for ap in autopilots)
+    ok = ok and all(ap.set_mode(MainMode.OFFBOARD) == MavResult.ACCEPTED for ap in autopilots)
+    res.armed_ok = ok
+    sim.run(duration_s - 0.1)
+    sim.tasks.remove(task)
+    return res

@@ -1,0 +1,41 @@
+"""Every scenario in config/scenarios passes its own criteria (the decentralized
+C/NC controllers of onboard/control with 4.4.1 noise must beat Table 4.2)."""
+
+from __future__ import annotations
+
+import pytest
+
+from onboard.model import FPRModel, load_robot
+from sitl.config import load_sitl_config
+from sitl.scenarios.runner import load_scenario, run_scenario
+from tests.sitl.conftest import ROBOT_YAML, ROOT, SITL_YAML
+
+FILES = [p for p in sorted((ROOT / "config" / "scenarios").glob("*.yaml")) if p.stem != "hover-45"]  # that one: test_cli
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_scenario_passes(path, monkeypatch) -> None:
+    monkeypatch.chdir(ROOT)  # scenario files name config/gains.yaml relative to the repo
+    sc = load_scenario(path)
+    res = run_scenario(sc, FPRModel(load_robot(ROBOT_YAML)), load_sitl_config(SITL_YAML))
+    assert res.armed
+    assert res.criteria, "a scenario without criteria proves nothing"
+    assert res.passed, [(c.name, c.value, c.limit) for c in res.criteria]
+
+
+def test_decentralized_scheme_is_really_decentralized() -> None:
+    """NC gets no peer information: its result differs from C's on the same seed."""
+    import numpy as np
+
+    from onboard.control import Mode, load_gains
+    from sitl.scenarios.decentralized import fly_decentralized
+    from tests.sitl.helpers import make_rig
+
+    g = load_gains(ROOT / "config" / "gains.yaml")
+    rows = {}
+    for mode in (Mode.C, Mode.NC):
+        rig = make_rig()
+        res = fly_decentralized(rig.sim, rig.autopilots, rig.params, g, mode=mode, duration_s=5.0)
+        assert set(res.modes) == {mode.value}
+        rows[mode] = np.asarray(res.rows)
+    assert not np.allclose(rows[Mode.C], rows[Mode.NC])

@@ -147,27 +147,13 @@ def _patterns(dims: list[int]) -> list[tuple[int, ...]]:
 def _combo_normals(edge_sets: list[Array]) -> Array:
     """Normals in R^k orthogonal to one vector from each of the k−1 sets (all combinations).
 
-    Returns (E_1, …, E_{k−1}, k). Uses a 3 + 2 split when k = 6.
+    Returns (E_1, …, E_{k−1}, k); k = 2 or 4 (k = 6 is :func:`_signed_normals5`).
     """
     k = edge_sets[0].shape[1] if edge_sets else 0
     m = len(edge_sets)
     if m == 1:  # k = 2
         e = edge_sets[0]
         return np.stack([-e[:, 1], e[:, 0]], axis=1)
-    if m == 5:  # k = 6: complement of the first three, then a 3-D cross product
-        g = np.meshgrid(*[np.arange(s.shape[0]) for s in edge_sets[:3]], indexing="ij")
-        M3 = np.stack([s[ix.ravel()] for s, ix in zip(edge_sets[:3], g)], axis=1)  # (K3, 3, 6)
-        _, _, vt = np.linalg.svd(M3)  # full 6x6: last three rows span the complement
-        N = np.transpose(vt[:, 3:, :], (0, 2, 1))  # (K3, 6, 3)
-        c4 = np.einsum("kij,ei->kej", N, edge_sets[3])  # (K3, E4, 3)
-        c5 = np.einsum("kij,ei->kej", N, edge_sets[4])  # (K3, E5, 3)
-        cr = np.cross(c4[:, :, None, :], c5[:, None, :, :])  # (K3, E4, E5, 3)
-        a = np.einsum("kij,kabj->kabi", N, cr)
-        # null vectors of rank-deficient triples are arbitrary: zero them
-        _, s, _ = np.linalg.svd(M3)
-        bad = s[:, 2] <= 1e-9 * s[:, 0]
-        a[bad] = 0.0
-        return a.reshape(tuple(s_.shape[0] for s_ in edge_sets) + (6,))
     g = np.meshgrid(*[np.arange(s.shape[0]) for s in edge_sets], indexing="ij")
     M = np.stack([s[ix.ravel()] for s, ix in zip(edge_sets, g)], axis=1)
     return _cofactor_normals(M).reshape(tuple(s.shape[0] for s in edge_sets) + (k,))

@@ -133,3 +133,27 @@ def test_more_multirotors_give_more_margin() -> None:
     m3 = capacity_margin(params_with(3, [1.02] * 3), make_q([0, 0, 0], [1, 0, 0, 0], [math.radians(40)] * 3))
     m4 = capacity_margin(params_with(4), make_q([0, 0, 0], [1, 0, 0, 0], [math.radians(40)] * 4))
     assert m4.zeta_f > m3.zeta_f and m4.zeta_tau > m3.zeta_tau
+
+
+def test_slice_through_a_vertex_keeps_it_once() -> None:
+    from onboard.wrench import preset_thrust_set
+    from onboard.wrench.polytope import slice_thrust_set
+
+    ats = preset_thrust_set(25.0, math.radians(35.0), 17)
+    u = np.array([0.3, -0.2, 1.0])
+    v = ats.vertices[5]
+    P = slice_thrust_set(ats, u, float(u @ v))
+    assert P.dim == 2
+    assert np.sum(np.linalg.norm(P.points - v, axis=1) < 1e-9) == 1
+    assert np.allclose(P.points @ u, u @ v)
+    assert np.all(ats.contains(P.points, tol=1e-9))
+    # the apex plane of a zero joint moment meets the cone only at the apex
+    P0 = slice_thrust_set(ats, np.array([0.0, 0.0, 1.0]), 0.0)
+    assert P0.dim == 0 and np.allclose(P0.points, 0.0)
+
+
+def test_zero_gravity_gives_a_flat_set_and_zero_margin(thesis_params) -> None:
+    import dataclasses
+
+    m = capacity_margin(dataclasses.replace(thesis_params, g=0.0), make_q([0, 0, 0], [1, 0, 0, 0], [0.2] * 3))
+    assert not m.feasible and (m.zeta, m.zeta_f, m.zeta_tau) == (0.0, 0.0, 0.0) and "flat" in m.reason

@@ -153,9 +153,9 @@ def cmd_sweep(params: RobotParams, args: argparse.Namespace) -> list[dict[str, A
     ]
 
 
-def _map_row(job: tuple[RobotParams, float, list[float], float, int, str]) -> OrientationMap:
+def _map_cell(job: tuple[RobotParams, float, float, float, int, str]) -> OrientationMap:
     params, roll, pitch, leg_step, ats, model = job
-    return orientation_map(params, [roll], pitch, leg_step, ats, model)
+    return orientation_map(params, [roll], [pitch], leg_step, ats, model)
 
 
 def cmd_map(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
@@ -163,29 +163,36 @@ def cmd_map(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any
         raise WrenchInputError(f"--step {args.step} / --min {args.min} / --max {args.max}: need step > 0, max >= min")
     if args.workers < 1:
         raise WrenchInputError(f"--workers {args.workers}: must be >= 1")
-    grid = list(np.arange(args.min, args.max + 1e-9, args.step))
-    jobs = [(params, float(r), [float(p) for p in grid], args.leg_step, args.ats, args.model) for r in grid]
-    default_thrust_set(params, args.ats)  # validate limits before forking
+    grid = [float(a) for a in np.arange(args.min, args.max + 1e-9, args.step)]
+    jobs = [(params, r, p, args.leg_step, args.ats, args.model) for r in grid for p in grid]
+    default_thrust_set(params, args.ats)  # validate limits before starting workers
+    leg_sweep(params, [1.0, 0.0, 0.0, 0.0], args.leg_step, args.ats, args.model)  # validate the leg step
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    rows_out: list[OrientationMap] = [None] * len(jobs)  # type: ignore[list-item]
+    cells: list[OrientationMap] = []
     cols = (TextColumn("orientations"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
     with Progress(*cols, disable=args.no_progress, transient=False) as prog:
-        task = prog.add_task("map", total=len(grid) ** 2)
+        task = prog.add_task("map", total=len(jobs))
         if args.workers == 1:
-            for k, j in enumerate(jobs):
-                rows_out[k] = orientation_map(params, [j[1]], j[2], j[3], j[4], j[5], progress=lambda d: prog.advance(task, d))
+            for j in jobs:
+                cells.append(_map_cell(j))
+                prog.advance(task)
         else:
             with ProcessPoolExecutor(max_workers=args.workers) as ex:
-                for k, om in enumerate(ex.map(_map_row, jobs)):
-                    rows_out[k] = om
-                    prog.advance(task, len(grid))
+                for om in ex.map(_map_cell, jobs, chunksize=4):
+                    cells.append(om)
+                    prog.advance(task)
+    nr = len(grid)
+
+    def grid_of(get) -> np.ndarray:  # type: ignore[no-untyped-def]
+        return np.array([float(get(c)[0, 0]) for c in cells]).reshape(nr, nr)
+
     om = OrientationMap(
         roll_deg=np.asarray(grid), pitch_deg=np.asarray(grid),
-        opt_theta_deg={k: np.vstack([o.opt_theta_deg[k] for o in rows_out]) for k in MARGIN_NAMES},
-        opt_margin={k: np.vstack([o.opt_margin[k] for o in rows_out]) for k in MARGIN_NAMES},
-        admissible_low_deg=np.vstack([o.admissible_low_deg for o in rows_out]),
-        admissible_high_deg=np.vstack([o.admissible_high_deg for o in rows_out]),
+        opt_theta_deg={k: grid_of(lambda c, k=k: c.opt_theta_deg[k]) for k in MARGIN_NAMES},
+        opt_margin={k: grid_of(lambda c, k=k: c.opt_margin[k]) for k in MARGIN_NAMES},
+        admissible_low_deg=grid_of(lambda c: c.admissible_low_deg),
+        admissible_high_deg=grid_of(lambda c: c.admissible_high_deg),
     )
     if args.plot:
         from tools.wrench.plots import plot_map

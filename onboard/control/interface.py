@@ -61,7 +61,9 @@ class ControlInput:
     """
 
     t: float  #: time [s] (any monotonic clock; only differences matter)
-    quat_p: Array  #: platform attitude ᶠᵖ𝔮_p (4,) (4.21)
+    #: platform attitude ᶠᵖ𝔮_p (4,) in the flat frame: roll and pitch only, zero ZYX yaw
+    #: (4.21); the velocities in ``agents`` must be in the same frame (4.23)
+    quat_p: Array
     agents: Sequence[AgentInfo | None]  #: ζ_j of all n agents (own included)
     chi_d: Array  #: teleop χᵈ (6+n,)
     chi_d_dot: Array  #: its derivative χ̇ᵈ (6+n,)

@@ -16,9 +16,11 @@ orthogonal to 5 independent generator directions, each summand giving its
 whole plane (2 directions), one edge (1) or nothing (vertex). Enumerating
 those patterns gives candidate normals ``a``; the support value
 ``h(a) = Σ_i max_k a·A_i p_ik`` makes ``aᵀw <= h(a)`` a supporting half-space.
-Every facet is among the candidates and every candidate is valid, so the
-distance from an interior point to the boundary — the minimum over rows of
-``(b − aᵀp)/‖a‖`` — is exact. For ``n = 3`` the patterns are only
+Every facet is among the candidates; a sign test (each chosen edge must be
+its polygon's face in direction ``a``) drops candidates that are not facets,
+and ``b = h(a)`` keeps every remaining row a valid supporting half-space, so
+the distance from an interior point to the boundary — the minimum over rows
+of ``(b − aᵀp)/‖a‖`` — is exact. For ``n = 3`` the patterns are only
 (plane, plane, edge): this is the ``W⁻¹`` construction of eq. (39).
 """
 
@@ -197,8 +199,8 @@ def _signed_normals5(edges: list[Array], outw: list[Array | None], tol: float = 
             sj = np.einsum("kabj,kbj->kab", cr, nw)
             wn = np.linalg.norm(w, axis=1)[None, None, :]
         lim = tol * crn * wn
-        pos &= sj > lim
-        neg &= sj < -lim
+        pos &= sj > -lim  # near-zero: keep both signs (valid half-spaces, see minkowski_hrep)
+        neg &= sj < lim
     out = []
     for mask, sign in ((pos, 1.0), (neg, -1.0)):
         k, a4, a5 = np.nonzero(mask)
@@ -263,8 +265,8 @@ def minkowski_hrep(mapped: list[Array], planes: list[Array], dims: list[int], zs
             # dot each normal with the outward normal of its own edge on this axis
             s = np.einsum("...j,...j->...", a, w.reshape(tuple(bshape) + (6,)))
             scale = 1e-9 * np.linalg.norm(w, axis=1).reshape(bshape)
-            pos &= s > scale
-            neg &= s < -scale
+            pos &= s > -scale  # |s| ~ 0: the polygon's face is larger than the edge;
+            neg &= s < scale  # keep the (valid) half-space rather than risk losing a facet
         a = a.reshape(-1, 6)
         pos, neg = pos.ravel(), neg.ravel()
         if cond:

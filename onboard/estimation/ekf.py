@@ -286,8 +286,10 @@ class RelativePoseEKF:
             j -= 1
         base = h[j]
         kf = self.kf
-        saved_x, saved_P = kf.x.copy(), kf.P.copy()
-        kf.x, kf.P = base.x.copy(), base.P.copy()
+        in_order = j == len(h) - 1  # the stamp is the filter time: nothing to replay
+        saved_x, saved_P = kf.x, kf.P  # filterpy's update/predict assign new arrays
+        if not in_order:
+            kf.x, kf.P = base.x.copy(), base.P.copy()
         if stamp_s > base.t:
             w = h[j + 1].omega if j + 1 < len(h) else self._omega
             self._propagate(w, stamp_s - base.t)
@@ -331,6 +333,9 @@ class RelativePoseEKF:
         self._cands.clear()
         self.last_accept_s = max(self.last_accept_s, stamp_s) if math.isfinite(self.last_accept_s) else stamp_s
 
+        if in_order:
+            h[-1] = _Snap(base.t, base.omega, kf.x.copy(), kf.P.copy())
+            return "accepted"
         # rewrite the history after the stamp by replaying the stored gyro samples
         t_prev = t_c
         new = deque(list(h)[: j + 1])

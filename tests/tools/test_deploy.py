@@ -169,6 +169,11 @@ def test_unreachable_pi_stops_activation_everywhere(tmp_path, sshd, wheel, site,
     assert "staged but not activated" in pi1
     assert not (rd / "current").exists()           # pi1 was not switched
     assert (rd / "releases" / "r1" / "agent.yaml").exists()
+    # --partial: activate the Pis that staged, still exit 1 and name the one that did not
+    assert main(["--config", str(cfg), "--wheel", str(wheel), "--release", "r2", "--partial"]) == 1
+    out = capsys.readouterr().out
+    assert "pi1: OK, running release r2" in out and "pi3: NOT updated" in out
+    assert os.readlink(rd / "current").endswith("r2")
 
 
 def test_wrong_key_and_wrong_host_key_are_one_line(tmp_path, sshd, wheel, site, capsys):

@@ -27,7 +27,13 @@ def build_parser() -> argparse.ArgumentParser:
         prog="fpr-calibrate-thrust",
         description="Estimate f_max = a_f V + b_f (thesis eq. C.2) from a hover flight log "
                     "(PX4 .ulg, or our .csv/.npz) with the observers of eqs. (C.4)/(C.6), "
-                    "and write battery: {a_f, b_f} into an agent config.")
+                    "and write battery: {a_f, b_f} into an agent config.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Our own logs: CSV with columns t,u_f,acc_z,qw,qx,qy,qz,vx,vy,vz,voltage[,z] "
+               "(s, 0..1, m/s^2 body-z specific force, body-in-world quaternion w first, world "
+               "z-up velocity m/s, V, altitude m) and an optional '# mass: KG' line, or NPZ "
+               "with the same arrays (quat (N,4) and v_world (N,3) allowed). MCAP recordings "
+               "are not read yet (the recorder's telemetry has no accelerometer/velocity).")
     ap.add_argument("log", help="hover log: PX4 .ulg, or .csv / .npz (see docs)")
     ap.add_argument("--mass", type=float, help="vehicle mass in kg (required unless the log has it)")
     ap.add_argument("--method", choices=["auto", "velocity", "acceleration"], default="auto",

@@ -106,6 +106,22 @@ def test_refinement_methods_ranked() -> None:
         MarkerDetector(CAM, MARKER, refine="magic")
 
 
+@pytest.mark.parametrize("dist", [(-0.25, 0.08, 0.0, 0.0, 0.0), (0.12, -1.08, 0.0, 0.0, 2.95)])
+def test_distorted_lens_pose(dist: tuple[float, ...]) -> None:
+    """Rendered with distortion, detected with ECC + undistortion: rotation error <= 0.4°, position <= 5 mm."""
+    cam = CameraConfig(distortion=dist)
+    tr = hover_truth(PARAMS, BODY_T_CAM, duration_s=1.0, rate_hz=5.0, seed=4)
+    det = MarkerDetector(cam, MARKER)
+    for k in range(len(tr.t)):
+        for i in range(PARAMS.n):
+            img = render_marker(cam, MARKER, cam_T_marker(tr.T_pb[k, i], BODY_T_CAM, PLAT_T_MARKER))
+            d = det.detect(Frame(img, 0.0, 0))
+            assert d is not None
+            assert np.linalg.norm(d.T_platform_body[:3, 3] - tr.T_pb[k, i][:3, 3]) < 0.005
+            assert np.degrees(rot_angle(d.T_platform_body[:3, :3], tr.T_pb[k, i][:3, :3])) < 0.4
+    assert det.refine_fallbacks == 0
+
+
 def test_prior_resolves_ippe_ambiguity() -> None:
     T = look_at(np.zeros(3), np.array([0.0, 0.0, 1.2]))
     det = MarkerDetector(CAM, MARKER, ambiguity_limit=0.0)

@@ -13,14 +13,16 @@ stiffness (unknown position, Table 4.5) it drifts at ``ν = (Bᵈ)⁻¹ (τ_e + 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
-from onboard.control.config import ImpedanceGains, expand
+from onboard.control.config import ImpedanceAxis, ImpedanceGains, expand
 
 Array = NDArray[np.float64]
 
-__all__ = ["ImpedanceLaw", "contact_force_estimate", "desired_wrench"]
+__all__ = ["ImpedanceLaw", "contact_force_estimate", "damping_ratio", "desired_wrench"]
 
 
 class ImpedanceLaw:
@@ -51,3 +53,9 @@ def desired_wrench(R_p: Array, contact_force: float, extra: Array | None, n: int
 def contact_force_estimate(R_p: Array, tau_e_hat: Array) -> float:
     """Estimated contact force exerted by the robot: ``−(R_pᵀ f̂_p,e)_z`` (3.45)."""
     return -float(R_p[:, 2] @ tau_e_hat[0:3])
+
+
+def damping_ratio(axis: ImpedanceAxis) -> float:
+    """``ζ = Bᵈ / (2 √(Kᵈ Mᵈ))`` of the desired impedance (3.42); inf without stiffness."""
+    km = axis.stiffness * axis.mass
+    return axis.damping / (2.0 * math.sqrt(km)) if km > 0 else math.inf

@@ -121,3 +121,14 @@ def test_approach_command_4_39() -> None:
     v, yaw_rate = approach_command([1.0, -0.5], 0.4)
     np.testing.assert_allclose(v, [0.4, -0.2])
     assert yaw_rate == pytest.approx(0.1)
+
+
+def test_damping_ratios_of_table_3_1() -> None:
+    from onboard.control.config import ImpedanceAxis
+    from onboard.control.impedance import damping_ratio
+
+    # Table 3.1 (centralized): ζ = 0.45, 0.88, 1.15 by (3.42)
+    assert damping_ratio(ImpedanceAxis(5, 10, 25)) == pytest.approx(0.45, abs=0.005)
+    assert damping_ratio(ImpedanceAxis(8, 25, 25)) == pytest.approx(0.88, abs=0.005)
+    assert damping_ratio(ImpedanceAxis(5, 20, 15)) == pytest.approx(1.15, abs=0.005)
+    assert damping_ratio(ImpedanceAxis(5, 10, 0)) == math.inf

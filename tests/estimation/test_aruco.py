@@ -7,6 +7,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from onboard.estimation.aruco import MarkerDetector
 from onboard.estimation.camera import Frame
@@ -202,3 +205,18 @@ def test_real_charuco_photos(name: str) -> None:
     R_marker = R @ rot_x(np.pi)  # CharucoBoard object points: y down, z into the board
     ang = np.degrees([rot_angle(p.closest_to(R_marker).T_cam_marker[:3, :3], R_marker) for p in poses])
     assert ang.max() < 5.0 and np.sqrt(np.mean(ang**2)) < 2.0, ang
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    hnp.arrays(
+        dtype=st.sampled_from([np.uint8, np.uint16, np.float32, np.int8]),
+        shape=st.one_of(st.just((480, 640)), st.just((480, 640, 3)), hnp.array_shapes(min_dims=1, max_dims=4, max_side=8)),
+    ),
+    st.floats(allow_nan=True, allow_infinity=True),
+)
+def test_property_garbage_frames_never_raise(image: np.ndarray, stamp: float) -> None:
+    det = MarkerDetector(CAM, MARKER)
+    d = det.detect(Frame(image, stamp, 0))
+    assert d is None or np.all(np.isfinite(d.z))
+    assert det.frames == 1 and (d is not None or sum(det.drops.values()) == 1)

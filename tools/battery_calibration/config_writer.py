@@ -55,6 +55,11 @@ def update_battery_text(text: str, a_f: float, b_f: float, note: str | None = No
     if "battery" in old and old["battery"] is not None and not isinstance(old["battery"], dict):
         raise ConfigWriteError(f"{source}: field 'battery' = {old['battery']!r}: not a mapping")
     lines = text.splitlines()
+    content = [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+    if content and content[0].lstrip().startswith("{"):
+        if old:
+            raise ConfigWriteError(f"{source}: top level is a flow mapping {{...}}; edit it by hand")
+        lines = [ln for ln in lines if ln.strip() != "{}"]
     mark_line = f"{_MARK} {note}" if note else None
     start = next((i for i, ln in enumerate(lines) if _TOP.match(ln)), None)
     if start is None:
@@ -100,7 +105,11 @@ def update_battery_text(text: str, a_f: float, b_f: float, note: str | None = No
                 body.insert(0, f"{ind}{mark_line}")
             new_lines = lines[:start + 1] + body + lines[end:]
     new_text = "\n".join(new_lines) + "\n"
-    new = _parse(new_text, source)
+    try:
+        new = _parse(new_text, source)
+    except ConfigWriteError:
+        raise ConfigWriteError(f"{source}: could not update the battery block safely "
+                               "(unusual layout); edit it by hand") from None
     bat = new.get("battery") or {}
     if (bat.get("a_f") != round(float(a_f), 4) or bat.get("b_f") != round(float(b_f), 4)
             or {k: v for k, v in new.items() if k != "battery"} != {k: v for k, v in old.items() if k != "battery"}

@@ -77,3 +77,13 @@ def test_sets_plot(capsys, tmp_path: Path, static: bool) -> None:
 def test_bad_input_exits_2_with_one_line(capsys, args, msg) -> None:
     rc, _, err = run(capsys, *args)
     assert rc == 2 and msg in err and err.count("\n") == 1
+
+
+def test_check_against_thesis(capsys) -> None:
+    rc, out, _ = run(capsys, "check", "--format", "json")
+    assert rc == 0
+    rows = {r["item"]: r for r in json.loads(out)}
+    assert abs(rows["Table 5.1 ATS 17 coverage [%]"]["diff_pct"]) < 1
+    assert rows["Fig. 5.1x flat moment optimum [deg]"]["ours"] == 48.0
+    rc, out, _ = run(capsys, "check")
+    assert "optimum [deg]" in out  # units survive the table renderer

@@ -7,6 +7,7 @@ Examples::
     fpr-wrench sweep --rpy 0 0 0 --plot sweep.png
     fpr-wrench map --max 90 --step 5 --workers 2 --format csv --output map.csv --plot map.png
     fpr-wrench sets --legs 25 45 65 --rpy 10 25 0 --plot sets.png
+    fpr-wrench check          # against thesis Tables 5.1, 5.4 and Figs 5.10-5.11
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ log = logging.getLogger("fpr-wrench")
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="fpr-wrench", description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+        prog="fpr-wrench", description=__doc__.splitlines()[0].replace("``", ""), formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="\n".join(__doc__.splitlines()[2:]),
     )
     common = argparse.ArgumentParser(add_help=False)
@@ -83,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     pp.add_argument("--plot", type=Path, help="PNG of the maps")
     pp.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    sub.add_parser("check", parents=[common], help="compare with thesis Table 5.1, Table 5.4, Figs 5.10-5.11")
 
     pt = sub.add_parser("sets", parents=[common], help="available force/moment sets (paper Figs 7-8)")
     orientation(pt)
@@ -244,7 +247,37 @@ def cmd_sets(params: RobotParams, args: argparse.Namespace) -> list[dict[str, An
     return rows
 
 
-COMMANDS = {"ats": cmd_ats, "margin": cmd_margin, "sweep": cmd_sweep, "map": cmd_map, "sets": cmd_sets}
+# Thesis values (chapter 5) for `check`: Table 5.4 and the optima of Figs 5.10-5.11.
+THESIS_TABLE_5_4 = {
+    ("flat", 15): (4.10, 2.42), ("flat", 45): (8.22, 6.90), ("flat", 75): (5.01, 4.99),
+    ("inclined", 15): (3.02, 1.78), ("inclined", 45): (7.07, 6.03), ("inclined", 75): (2.96, 3.04),
+}
+THESIS_OPTIMA = {"flat": (32.0, 8.66, 48.0, 6.92), "inclined": (32.0, 8.23, 41.0, 6.13)}
+
+
+def cmd_check(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
+    quats = {"flat": np.array([1.0, 0.0, 0.0, 0.0]), "inclined": euler_zyx_to_quat(math.radians(10), math.radians(25), 0.0)}
+    rows: list[dict[str, Any]] = []
+    for nv, cov in ((17, 90.3), (38, 96.4)):
+        t = default_thrust_set(params, nv)
+        rows.append({"item": f"Table 5.1 ATS {nv} coverage [%]", "thesis": cov, "ours": round(100 * t.coverage, 2)})
+    for (case, deg), (f_ref, m_ref) in THESIS_TABLE_5_4.items():
+        m = capacity_margin(params, make_q(np.zeros(3), quats[case], [math.radians(deg)] * params.n), args.ats, args.model)
+        rows.append({"item": f"Table 5.4 {case} {deg} deg F_p^s [N]", "thesis": f_ref, "ours": round(m.zeta_f, 3)})
+        rows.append({"item": f"Table 5.4 {case} {deg} deg M_p^s [N m]", "thesis": m_ref, "ours": round(m.zeta_tau, 3)})
+    for case, (tf, vf, tm, vm) in THESIS_OPTIMA.items():
+        sw = leg_sweep(params, quats[case], 1.0, args.ats, args.model)
+        (of, mf), (om, mm) = sw.optimum("zeta_f"), sw.optimum("zeta_tau")
+        rows.append({"item": f"Fig. 5.1x {case} force optimum [deg]", "thesis": tf, "ours": of})
+        rows.append({"item": f"Fig. 5.1x {case} force margin [N]", "thesis": vf, "ours": round(mf, 3)})
+        rows.append({"item": f"Fig. 5.1x {case} moment optimum [deg]", "thesis": tm, "ours": om})
+        rows.append({"item": f"Fig. 5.1x {case} moment margin [N m]", "thesis": vm, "ours": round(mm, 3)})
+    for r in rows:
+        r["diff_pct"] = round(100.0 * (r["ours"] - r["thesis"]) / r["thesis"], 1)
+    return rows
+
+
+COMMANDS = {"ats": cmd_ats, "margin": cmd_margin, "sweep": cmd_sweep, "map": cmd_map, "sets": cmd_sets, "check": cmd_check}
 
 
 def main(argv: list[str] | None = None) -> int:

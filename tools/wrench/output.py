@@ -32,12 +32,13 @@ def render(rows: Sequence[dict[str, Any]], fmt: str, title: str = "") -> str:
         return buf.getvalue()
     from rich.console import Console
     from rich.table import Table
+    from rich.text import Text
 
     t = Table(title=title or None)
     for k in keys:
-        t.add_column(k, justify="right")
+        t.add_column(Text(k), justify="right")
     for r in rows:
-        t.add_row(*(_fmt(r[k]) for k in keys))
+        t.add_row(*(Text(_fmt(r[k])) for k in keys))  # Text: no rich markup in "[deg]"
     con = Console(file=io.StringIO(), width=200, color_system=None)
     con.print(t)
     return con.file.getvalue()  # type: ignore[attr-defined]

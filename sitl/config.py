@@ -24,6 +24,10 @@ __all__ = [
     "MavlinkConfig",
     "OcclusionWindow",
     "CameraSimConfig",
+    "WindConfig",
+    "PayloadConfig",
+    "BoardConfig",
+    "WorldConfig",
     "SitlConfig",
     "load_sitl_config",
 ]
@@ -226,6 +230,64 @@ class CameraSimConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
             raise FieldError("dropout_prob", self.dropout_prob, "must be in [0, 1]")
 
 
+class WindConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """Wind: mean + gusts (Ornstein–Uhlenbeck per axis), quadratic drag on each body."""
+
+    enabled: bool = False
+    mean_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: world ENU
+    gust_std_m_s: float = 1.0
+    gust_time_s: float = 2.0
+    quad_drag: float = 0.03  #: ½ ρ C_d A of a quadrotor [N / (m/s)²]
+    platform_drag: float = 0.01  #: of the platform [N / (m/s)²]
+    seed: int = 3
+
+    def __post_init__(self) -> None:
+        check_finite("mean_m_s", list(self.mean_m_s))
+        for name in ("gust_std_m_s", "quad_drag", "platform_drag"):
+            _nonneg(name, getattr(self, name))
+        _pos("gust_time_s", self.gust_time_s)
+
+
+class PayloadConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """A mass rigidly attached to the platform mid-flight (thesis Exp. II, 4.4.2: 200 g, 400 g)."""
+
+    mass_kg: float = 0.2
+    attach_s: float = 10.0
+    detach_s: float | None = None
+    offset_m: tuple[float, float, float] = (0.0, 0.0, -0.10)  #: in the platform frame F_p
+
+    def __post_init__(self) -> None:
+        _pos("mass_kg", self.mass_kg)
+        check_finite("attach_s", self.attach_s)
+        check_finite("offset_m", list(self.offset_m))
+        if self.detach_s is not None and self.detach_s <= self.attach_s:
+            raise FieldError("detach_s", self.detach_s, "must be after attach_s")
+
+
+class BoardConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """A stiff static board (box) for contact experiments (thesis Exp. IV)."""
+
+    center_m: tuple[float, float, float] = (0.0, 0.0, 2.0)  #: world ENU
+    half_size_m: tuple[float, float, float] = (0.5, 0.5, 0.01)
+    euler_zyx_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: roll, pitch, yaw
+    stiffness_time_s: float = 0.004  #: MuJoCo solref time constant (stiff)
+
+    def __post_init__(self) -> None:
+        check_finite("center_m", list(self.center_m))
+        check_finite("euler_zyx_deg", list(self.euler_zyx_deg))
+        for i, h in enumerate(self.half_size_m):
+            _pos(f"half_size_m[{i}]", h)
+        _pos("stiffness_time_s", self.stiffness_time_s)
+
+
+class WorldConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """Disturbances and objects of the world (all off by default)."""
+
+    wind: WindConfig = msgspec.field(default_factory=WindConfig)
+    payloads: list[PayloadConfig] = msgspec.field(default_factory=list)
+    board: BoardConfig | None = None
+
+
 class SitlConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     """Top level of ``config/sitl.yaml``."""
 
@@ -236,6 +298,7 @@ class SitlConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     noise: NoiseConfig = msgspec.field(default_factory=NoiseConfig)
     mavlink: MavlinkConfig = msgspec.field(default_factory=MavlinkConfig)
     cameras: CameraSimConfig = msgspec.field(default_factory=CameraSimConfig)
+    world: WorldConfig = msgspec.field(default_factory=WorldConfig)
 
     def __post_init__(self) -> None:
         ratio = self.autopilot.rate_hz * self.physics.timestep

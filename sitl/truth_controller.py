@@ -1,9 +1,8 @@
 """A centralized ground-truth controller for simulator checks (not the
 thesis' decentralized controllers, which live in ``onboard/control``).
 
-Computed-torque PD on the FPR coordinates with the onboard model:
-``τ = M(q)(K_P e − K_D (ν − ν^d)) + c(q, ν)`` plus a small integral on the
-position, then thrusts ``f = J^{-T} τ`` (2.28; least squares for n > 3),
+Computed-torque PID on the FPR coordinates with the onboard model:
+``τ = M(q)(K_P e − K_D (ν − ν^d) + K_I ∫e) + c(q, ν)``, then thrusts ``f = J^{-T} τ`` (2.28; least squares for n > 3),
 thrust magnitude and attitude per (3.36)–(3.38), and the normalised
 collective ``u_f = f_t / f_max`` with f_max from a battery law (C.1–C.2).
 """
@@ -47,9 +46,11 @@ class TruthController:
     kp: Array = field(default_factory=lambda: np.array([9.0, 9, 16, 9, 9, 9]))
     kd: Array = field(default_factory=lambda: np.array([6.0, 6, 8, 6, 6, 6]))
     ki_pos: float = 2.0
+    ki_orient: float = 1.0  #: Table 4.1 centralized o_xy
     kp_theta: float = 9.0
     kd_theta: float = 6.0
-    _int: Array = field(default_factory=lambda: np.zeros(3))
+    ki_theta: float = 5.0
+    _int: Array | None = None
 
     def wrench(self, q: Array, nu: Array, q_d: Array, dt: float, nu_d: Array | None = None) -> Array:
         """Generalised actuation wrench τ (6 + n)."""
@@ -60,11 +61,13 @@ class TruthController:
         qe = quat_mul(quat_conj(q[3:7]), q_d[3:7])  # body-frame error
         e[3:6] = 2.0 * math.copysign(1.0, qe[0] if qe[0] != 0 else 1.0) * qe[1:4]
         e[6:] = q_d[7:] - q[7:]
-        self._int = np.clip(self._int + e[0:3] * dt, -0.5, 0.5)
+        if self._int is None:
+            self._int = np.zeros(6 + n)
+        self._int = np.clip(self._int + e * dt, -0.5, 0.5)
         kp = np.r_[self.kp, np.full(n, self.kp_theta)]
         kd = np.r_[self.kd, np.full(n, self.kd_theta)]
-        a = kp * e - kd * (nu - nu_d)
-        a[0:3] += self.ki_pos * self._int
+        ki = np.r_[np.full(3, self.ki_pos), np.full(3, self.ki_orient), np.full(n, self.ki_theta)]
+        a = kp * e - kd * (nu - nu_d) + ki * self._int
         terms = self.model.evaluate(q, nu)
         return terms.M @ a + terms.c
 

@@ -29,7 +29,8 @@ import numpy as np
 
 from onboard.model.params import RobotParams
 from onboard.model.rotations import rot_to_quat, rot_x, rot_z
-from sitl.config import PhysicsConfig, RotorConfig
+from onboard.model.rotations import euler_zyx_to_quat
+from sitl.config import BoardConfig, PhysicsConfig, RotorConfig
 
 __all__ = ["build_mjcf", "quad_rotor_layout", "com_inertia", "leg_base_rotation", "QUAD_BOX_HALF"]
 
@@ -78,6 +79,7 @@ def build_mjcf(
     *,
     quad_inertia_scale: float = 1.0,
     gravity: bool = True,
+    board: BoardConfig | None = None,
 ) -> str:
     """MJCF text of the FPR. ``quad_inertia_scale`` scales the quadrotors'
     rotational inertia (the dynamics check uses ~0: point masses, thesis 2.1)."""
@@ -99,6 +101,12 @@ def build_mjcf(
         if ph.ground
         else ""
     )
+    if board is not None:
+        bq = euler_zyx_to_quat(*(math.radians(a) for a in board.euler_zyx_deg))
+        ground += (
+            f'<geom name="board" type="box" pos="{_v(board.center_m)}" quat="{_v(bq)}" size="{_v(board.half_size_m)}" '
+            f'contype="1" conaffinity="2" solref="{board.stiffness_time_s:.17g} 1" friction="0.5 0.01 0.001"/>'
+        )
     legs = []
     actuators = []
     sensors = []

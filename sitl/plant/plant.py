@@ -60,7 +60,7 @@ class Plant:
         self.cfg = cfg or SitlConfig()
         n = params.n
         self.n = n
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(params, self.cfg.physics, self.cfg.rotors))
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(params, self.cfg.physics, self.cfg.rotors, board=self.cfg.world.board))
         self.data = mujoco.MjData(self.model)
         self.dt = self.model.opt.timestep
         m = self.model
@@ -220,6 +220,54 @@ class Plant:
         bid = self.model.body(body).id
         self.data.xfrc_applied[bid, 0:3] = force
         self.data.xfrc_applied[bid, 3:6] = torque
+
+    def body_id(self, name: str) -> int:
+        return int(self.model.body(name).id)
+
+    def contact_force(self, geom: str = "platform", other: str | None = None) -> Array:
+        """Total contact force [N] exerted ON ``geom`` (world frame), optionally only by ``other``."""
+        m, d = self.model, self.data
+        g = m.geom(geom).id
+        o = None if other is None else m.geom(other).id
+        total = np.zeros(3)
+        f6 = np.zeros(6)
+        for k in range(d.ncon):
+            c = d.contact[k]
+            if g not in (c.geom1, c.geom2) or (o is not None and o not in (c.geom1, c.geom2)):
+                continue
+            mujoco.mj_contactForce(m, d, k, f6)
+            f_world = c.frame.reshape(3, 3).T @ f6[0:3]  # force on geom2, from geom1
+            total += f_world if c.geom2 == g else -f_world
+        return total
+
+    def set_platform_load(self, mass_kg: float, offset_m: ArrayLike) -> None:
+        """Add a point mass rigidly to the platform at ``offset_m`` (F_p): the
+        platform body's mass, CoM and inertia change in place (payload pick-up).
+        ``mass_kg = 0`` restores the nominal platform."""
+        m = self.model
+        b = self.body_id("platform")
+        if not hasattr(self, "_platform_nominal"):
+            self._platform_nominal = (float(m.body_mass[b]), m.body_ipos[b].copy(), m.body_iquat[b].copy(),
+                                      m.body_inertia[b].copy())
+        m0, c0, iq0, I0d = self._platform_nominal
+        R0 = quat_to_rot(iq0)
+        I0 = R0 @ np.diag(I0d) @ R0.T  # at c0, body frame
+        if mass_kg <= 0:
+            m.body_mass[b], m.body_ipos[b], m.body_iquat[b], m.body_inertia[b] = m0, c0, iq0, I0d
+            return
+        r = np.asarray(offset_m, float)
+        mt = m0 + mass_kg
+        c = (m0 * c0 + mass_kg * r) / mt
+        def shift(mass: float, p: Array) -> Array:
+            return mass * (float(p @ p) * np.eye(3) - np.outer(p, p))
+        I = I0 + shift(m0, c0 - c) + shift(mass_kg, r - c)
+        w, V = np.linalg.eigh(I)
+        if np.linalg.det(V) < 0:
+            V[:, 0] = -V[:, 0]
+        m.body_mass[b] = mt
+        m.body_ipos[b] = c
+        m.body_iquat[b] = rot_to_quat(V)
+        m.body_inertia[b] = w
 
     def step(self, nsteps: int = 1) -> None:
         """Advance the physics by ``nsteps`` timesteps (commands held constant)."""

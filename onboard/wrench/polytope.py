@@ -136,7 +136,15 @@ def _cofactor_normals(M: Array) -> Array:
     out = np.empty((K, k))
     cols = np.arange(k)
     for j in range(k):
-        out[:, j] = (-1.0) ** j * np.linalg.det(M[:, :, cols != j]) if km1 > 0 else 1.0
+        sub = M[:, :, cols != j]
+        if km1 == 3:  # explicit 3×3 determinant (much faster than batched LU)
+            a, b, c = sub[:, 0, 0], sub[:, 0, 1], sub[:, 0, 2]
+            d, e, f = sub[:, 1, 0], sub[:, 1, 1], sub[:, 1, 2]
+            g, h, i = sub[:, 2, 0], sub[:, 2, 1], sub[:, 2, 2]
+            det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+        else:
+            det = np.linalg.det(sub) if km1 > 0 else np.ones(K)
+        out[:, j] = (-1.0) ** j * det
     return out
 
 

@@ -32,7 +32,7 @@ def test_only_a_f_and_b_f_change(doc, battery, flow, a, b):
         d["battery"] = battery
     # top level in block style (as config files are); nested values flow or block
     if flow:
-        body = "".join(f"{k}: {_flow(v)}\n" for k, v in d.items())
+        body = "".join(f"{_flow(k)}: {_flow(v)}\n" for k, v in d.items())
     else:
         body = yaml.safe_dump(d, default_flow_style=False, sort_keys=False)
     text = "# header comment\n" + body

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from tools.battery_calibration import CalibrationRefused, LogError, calibrate, read_log
+from tools.battery_calibration import CalibrationRefused, calibrate, read_log
 from tools.battery_calibration.calibrate import CalibrationOptions
 from tools.battery_calibration.cli import main
 from tools.battery_calibration.controller import PDGains, pd_hover_setpoint

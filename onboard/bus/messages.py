@@ -197,6 +197,8 @@ class Teleop(BusMessage):
     theta_rate_rps: list[float] = []             # θ̇_l^d (n)
     #: desired interaction wrench on the platform τ_e^d = [f (F_Fp), m (F_p)] (3.26)
     wrench_d: Wrench = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    #: desired contact force f_c^d along the platform normal (3.43) [N]
+    contact_force_n: float = 0.0
     controller: ControllerKind = "motion"
     #: "auto": C when every peer's ζ is fresh, else NC; or force one.
     comm_mode: Literal["auto", "C", "NC"] = "auto"

@@ -1,0 +1,96 @@
+"""Agent configuration (``config/agents/uavN.yaml``), validated on load.
+
+    fpr-agent --config config/agents/uav1.yaml
+
+Unknown fields, bad values and missing files are refused at startup with
+one line naming the file, the field and the value (onboard.configfile).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import msgspec
+
+from onboard.bus.session import BusConfig
+from onboard.configfile import FieldError, check_finite, load
+from onboard.estimation.config import CameraConfig
+from onboard.link.mavlink_link import LinkConfig
+
+__all__ = ["AgentConfig", "BatteryConfig", "FailsafeConfig", "load_agent_config"]
+
+
+class BatteryConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    """f_max = a_f V + b_f (thesis C.2, Table C.1 per quadrotor)."""
+
+    a_f: float = 8.02    # [N/V]
+    b_f: float = -61.66  # [N]
+
+    def __post_init__(self) -> None:
+        check_finite("a_f", self.a_f)
+        check_finite("b_f", self.b_f)
+        if self.a_f <= 0:
+            raise FieldError("a_f", self.a_f, "must be > 0 (more voltage, more thrust)")
+
+
+def _positive(obj: msgspec.Struct, *names: str) -> None:
+    for name in names:
+        v = getattr(obj, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise FieldError(name, v, "must be a finite number > 0")
+
+
+class FailsafeConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    """Timeouts of the agent's failsafes (all on the agent's own clock)."""
+
+    peer_timeout_s: float = 0.2       # a peer's ζ older than this is stale -> C falls back to NC
+    c_resume_s: float = 0.5           # all peers fresh this long before going back to C
+    teleop_timeout_s: float = 1.0     # teleop silent -> hold the current χ
+    marker_stale_s: float = 0.5       # EKF limit (thesis 4.4): hold last safe reference + alert
+    descent_after_s: float = 3.0      # marker stale this long -> controlled descent
+    descent_rate_mps: float = 0.3     # platform descent speed while landing
+    offboard_wait_s: float = 2.0      # how long an OFFBOARD request waits for the setpoint stream
+
+    def __post_init__(self) -> None:
+        _positive(self, *self.__struct_fields__)
+        if self.descent_after_s < self.marker_stale_s:
+            raise FieldError("descent_after_s", self.descent_after_s, "must be >= marker_stale_s")
+
+
+class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    """One agent (one Raspberry Pi + PX4)."""
+
+    agent: int                                        # 0-based leg index (uav1 -> 0)
+    robot_config: str = "config/robot.yaml"
+    gains_config: str | None = "config/gains.yaml"    # onboard.control gains (None: placeholder)
+    rate_hz: float = 50.0                             # control loop (thesis: 50 Hz)
+    telemetry_hz: float = 10.0
+    theta0_deg: float = 45.0                          # initial leg angle reference
+    link: LinkConfig = msgspec.field(default_factory=LinkConfig)
+    bus: BusConfig = msgspec.field(default_factory=BusConfig)
+    camera: CameraConfig | None = None
+    battery: BatteryConfig = msgspec.field(default_factory=BatteryConfig)
+    failsafe: FailsafeConfig = msgspec.field(default_factory=FailsafeConfig)
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.agent <= 63:
+            raise FieldError("agent", self.agent, "must be in 0..63")
+        if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 250.0):
+            raise FieldError("rate_hz", self.rate_hz, "must be in 1..250 Hz")
+        if not (math.isfinite(self.telemetry_hz) and 0 < self.telemetry_hz <= self.rate_hz):
+            raise FieldError("telemetry_hz", self.telemetry_hz, "must be in (0, rate_hz]")
+        if not (math.isfinite(self.theta0_deg) and 0 < self.theta0_deg < 90):
+            raise FieldError("theta0_deg", self.theta0_deg, "must be in (0, 90) deg")
+
+
+def load_agent_config(path: str | Path) -> AgentConfig:
+    """Load and validate; relative config paths are resolved against the CWD, then the file's repo."""
+    cfg = load(path, AgentConfig)
+    from onboard.configfile import ConfigError
+
+    for name in ("robot_config", "gains_config"):
+        p = getattr(cfg, name)
+        if p is not None and not Path(p).is_file():
+            raise ConfigError(f"{path}: field '{name}' = {p!r}: file not found")
+    return cfg

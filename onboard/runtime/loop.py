@@ -1,0 +1,145 @@
+"""Fixed-rate loop on the monotonic clock, or on an injected (simulator) clock.
+
+Deadlines are absolute (``t0 + k·T``) so errors never accumulate. Jitter is
+the lateness of each tick's start with respect to its deadline; an overrun
+is a tick whose work ends after the next deadline (the missed deadlines are
+skipped and the schedule re-anchored, never "caught up" in a burst).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Protocol
+
+__all__ = ["Clock", "MonotonicClock", "ManualClock", "LoopStats", "RateLoop"]
+
+
+class Clock(Protocol):
+    """Time source of the loop: seconds, monotonic."""
+
+    def now(self) -> float: ...
+    def sleep_until(self, t: float) -> None: ...
+
+
+class MonotonicClock:
+    """Wall monotonic clock; sleeps, then spins the last ``spin_s`` for precision."""
+
+    def __init__(self, spin_s: float = 0.0003) -> None:
+        self.spin_s = spin_s
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep_until(self, t: float) -> None:
+        rest = t - time.monotonic()
+        if rest > self.spin_s:
+            time.sleep(rest - self.spin_s)
+        while time.monotonic() < t:
+            pass
+
+
+class ManualClock:
+    """Simulator/lockstep clock: ``sleep_until`` jumps time (or waits for a callback)."""
+
+    def __init__(self, t0: float = 0.0, on_sleep: Callable[[float], None] | None = None) -> None:
+        self.t = t0
+        self._on_sleep = on_sleep
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep_until(self, t: float) -> None:
+        if self._on_sleep is not None:
+            self._on_sleep(t)  # e.g. step the simulator up to t
+        self.t = max(self.t, t)
+
+    def advance(self, dt: float) -> None:
+        self.t += dt
+
+
+class LoopStats:
+    """Period, jitter and overruns over a sliding window of ticks."""
+
+    def __init__(self, period_s: float, window: int = 2500) -> None:
+        self.period_s = period_s
+        self.lateness: deque[float] = deque(maxlen=window)
+        self.intervals: deque[float] = deque(maxlen=window)
+        self.durations: deque[float] = deque(maxlen=window)
+        self.ticks = 0
+        self.overruns = 0
+        self._last_start: float | None = None
+
+    def record(self, deadline: float, start: float, end: float, overrun: bool) -> None:
+        self.ticks += 1
+        self.lateness.append(max(0.0, start - deadline))
+        self.durations.append(end - start)
+        if self._last_start is not None:
+            self.intervals.append(start - self._last_start)
+        self._last_start = start
+        if overrun:
+            self.overruns += 1
+
+    @staticmethod
+    def _pct(values: deque[float], p: float) -> float:
+        if not values:
+            return 0.0
+        s = sorted(values)
+        return s[min(len(s) - 1, int(math.ceil(p / 100.0 * len(s))) - 1)]
+
+    @property
+    def jitter_p99_s(self) -> float:
+        return self._pct(self.lateness, 99.0)
+
+    @property
+    def jitter_max_s(self) -> float:
+        return max(self.lateness, default=0.0)
+
+    @property
+    def period_mean_s(self) -> float:
+        return sum(self.intervals) / len(self.intervals) if self.intervals else 0.0
+
+    @property
+    def duration_p99_s(self) -> float:
+        return self._pct(self.durations, 99.0)
+
+    @property
+    def rate_hz(self) -> float:
+        m = self.period_mean_s
+        return 1.0 / m if m > 0 else 0.0
+
+
+class RateLoop:
+    """Call ``tick(now)`` at ``rate_hz`` until ``stop()`` or ``max_ticks``."""
+
+    def __init__(self, rate_hz: float, clock: Clock | None = None, window: int | None = None) -> None:
+        if not (math.isfinite(rate_hz) and 0 < rate_hz <= 1000):
+            raise ValueError(f"rate_hz = {rate_hz!r}: must be in (0, 1000]")
+        self.period_s = 1.0 / rate_hz
+        self.clock: Clock = clock or MonotonicClock()
+        self.stats = LoopStats(self.period_s, window or int(10 * rate_hz))
+        self._stop = False
+
+    def stop(self) -> None:
+        self._stop = True
+
+    def run(self, tick: Callable[[float], None], max_ticks: int | None = None) -> None:
+        self._stop = False
+        clock, T = self.clock, self.period_s
+        t0 = clock.now()
+        k = 0
+        n = 0
+        while not self._stop and (max_ticks is None or n < max_ticks):
+            deadline = t0 + k * T
+            clock.sleep_until(deadline)
+            start = clock.now()
+            tick(deadline if isinstance(clock, ManualClock) else start)
+            end = clock.now()
+            n += 1
+            k += 1
+            overrun = end > t0 + k * T
+            if overrun:  # skip the deadlines we missed, re-anchor on the next one
+                k = int(math.floor((end - t0) / T)) + 1
+            self.stats.record(deadline, start, end, overrun)

@@ -1,0 +1,122 @@
+"""Agent state machine driven by ground-station commands, against a PX4-like peer."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from tests.agent.harness import make_rig
+
+
+@pytest.fixture
+def rig():
+    r = make_rig()
+    yield r
+    r.close()
+
+
+def test_full_sequence_with_acks(rig):
+    a, peer = rig.agent, rig.peer
+    assert a.state == "link_down"
+    assert rig.tick_until(lambda: a.state == "ready")
+    # OFFBOARD before arming is refused by the agent
+    rig.command(1, "offboard")
+    assert rig.tick_until(lambda: rig.ack(1) is not None)
+    assert rig.ack(1).result == "rejected" and "armed" in rig.ack(1).reason
+    rig.command(2, "arm")
+    assert rig.tick_until(lambda: rig.ack(2) is not None)
+    assert rig.ack(2).result == "accepted" and rig.ack(2).state == "armed" and a.state == "armed"
+    assert peer.armed
+    rig.command(3, "offboard")
+    assert rig.tick_until(lambda: rig.ack(3) is not None)
+    assert rig.ack(3).result == "accepted" and a.state == "offboard"
+    assert peer.mode_name == "OFFBOARD"
+    # setpoints streamed: body rates ignored, placeholder hover thrust normalised
+    t, mask, q, thrust, target = peer.rx.setpoints[-1]
+    assert mask == 7 and target == 1 and 0.1 < thrust < 0.3
+    # disarm in the air is refused: land instead
+    peer.landed_state = mav.MAV_LANDED_STATE_IN_AIR
+    assert rig.tick_until(lambda: a.link.state.landed_state == mav.MAV_LANDED_STATE_IN_AIR)
+    rig.command(4, "disarm")
+    assert rig.tick_until(lambda: rig.ack(4) is not None)
+    assert rig.ack(4).result == "rejected" and "land" in rig.ack(4).reason
+    rig.command(5, "land")
+    assert rig.tick_until(lambda: rig.ack(5) is not None)
+    assert rig.ack(5).result == "accepted" and a.state == "landing"
+    assert rig.tick_until(lambda: rig.ctrl.refs[-1].chi_d[2] < 0)  # descending in F_Fp
+    assert rig.ctrl.refs[-1].chi_d[2] == pytest.approx(-a.cfg.failsafe.descent_rate_mps)
+    peer.landed_state = mav.MAV_LANDED_STATE_ON_GROUND  # touchdown
+    assert rig.tick_until(lambda: a.state == "disarmed")
+    assert not peer.armed
+    assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and t.state == "disarmed" and not t.armed)
+    tel = rig.telemetry()
+    assert tel.link_ok and not tel.armed and tel.battery_v == pytest.approx(16.0)
+    # arm again from disarmed
+    rig.command(6, "arm")
+    assert rig.tick_until(lambda: rig.ack(6) is not None) and rig.ack(6).result == "accepted"
+
+
+def test_targets_duplicates_and_kill(rig):
+    a, peer = rig.agent, rig.peer
+    assert rig.tick_until(lambda: a.state == "ready")
+    rig.command(10, "arm", targets=[2])  # for another agent: ignored, no ack
+    rig.ticks(0.3)
+    assert rig.ack(10) is None and a.state == "ready"
+    rig.command(11, "arm", targets=[0, 1])
+    assert rig.tick_until(lambda: rig.ack(11) is not None) and a.state == "armed"
+    n_before = len(rig.acks_seen)
+    rig.command(11, "arm", targets=[0, 1])  # GCS retry of the same id: same answer, not redone
+    assert rig.tick_until(lambda: rig.ack(11) is not None and len(rig.acks_seen) == n_before + 1)
+    first, again = [x for x in rig.acks_seen if x.id == 11]
+    assert (again.result, again.state) == (first.result, first.state) and again.seq > first.seq
+    arms = [c for c in peer.rx.commands if c[0] == mav.MAV_CMD_COMPONENT_ARM_DISARM and c[1][0] == 1.0]
+    assert len(arms) == 1
+    rig.command(12, "kill")
+    assert rig.tick_until(lambda: rig.ack(12) is not None)
+    assert rig.ack(12).result == "accepted" and a.state == "disarmed"
+    assert (mav.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, 21196.0, 0.0)) in peer.rx.commands
+
+
+def test_px4_refusal_is_reported():
+    rig = make_rig(refuse_arm=True)
+    try:
+        assert rig.tick_until(lambda: rig.agent.state == "ready")
+        rig.command(1, "arm")
+        assert rig.tick_until(lambda: rig.ack(1) is not None)
+        ack = rig.ack(1)
+        assert ack.result == "failed" and "DENIED" in ack.reason and rig.agent.state == "ready"
+    finally:
+        rig.close()
+
+
+def test_px4_link_lost_stops_commanding_and_reports(rig):
+    a, peer = rig.agent, rig.peer
+    assert rig.tick_until(lambda: a.state == "ready")
+    rig.command(1, "arm")
+    assert rig.tick_until(lambda: a.state == "armed")
+    peer.pause()
+    assert rig.tick_until(lambda: a.state == "link_down")
+    sent = a.setpoints_sent
+    rig.ticks(0.3)
+    assert a.setpoints_sent == sent  # nothing commanded while PX4 is gone
+    rig.command(2, "offboard")
+    assert rig.tick_until(lambda: rig.ack(2) is not None)
+    assert rig.ack(2).result == "rejected" and rig.ack(2).reason == "PX4 link down"
+    assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and not t.link_ok)
+    assert "PX4 link down" in rig.telemetry().alerts and rig.telemetry().state == "link_down"
+    peer.pause(False)
+    assert rig.tick_until(lambda: a.state == "armed")  # PX4 still armed: resume there
+    assert rig.tick_until(lambda: a.setpoints_sent > sent)
+
+
+def test_px4_leaving_offboard_is_followed(rig):
+    a, peer = rig.agent, rig.peer
+    assert rig.tick_until(lambda: a.state == "ready")
+    rig.command(1, "arm")
+    assert rig.tick_until(lambda: a.state == "armed")
+    rig.command(2, "offboard")
+    assert rig.tick_until(lambda: a.state == "offboard")
+    peer.main_mode = 3  # the pilot switched PX4 to POSCTL
+    assert rig.tick_until(lambda: a.state == "armed")

@@ -85,6 +85,25 @@ def static_moment_set(ws: WrenchSet) -> Array | None:
 __all__ = [
     "force_projection",
     "moment_projection",
+    "nearest_boundary",
     "static_force_set",
     "static_moment_set",
 ]
+
+
+def nearest_boundary(ws: WrenchSet, which: str) -> tuple[Array, Array, float] | None:
+    """(holding point, its projection on the nearest facet, margin) in the
+    force slice (``which="force"``, ζ_f) or moment slice (``"moment"``, ζ_τ) —
+    the orange segments of paper Fig. 8. None if the set is empty or flat."""
+    if ws.hrep is None or not ws.hrep.full_dim:
+        return None
+    keep = slice(0, 3) if which == "force" else slice(3, 6)
+    A, b, p = ws.hrep.A, ws.hrep.b, ws.problem.p
+    ak = A[:, keep]
+    nk = np.linalg.norm(ak, axis=1)
+    ok = nk > 1e-9
+    slack = b - A @ p
+    d = np.where(ok, slack / np.where(ok, nk, 1.0), np.inf)
+    j = int(np.argmin(d))
+    pt = p[keep].copy()
+    return pt, pt + d[j] * ak[j] / nk[j], float(d[j])

@@ -215,12 +215,18 @@ def cmd_map(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any
 
 
 def cmd_sets(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
-    from onboard.wrench.sets import force_projection, moment_projection, static_force_set, static_moment_set
+    from onboard.wrench.sets import (
+        force_projection,
+        moment_projection,
+        nearest_boundary,
+        static_force_set,
+        static_moment_set,
+    )
     from tools.wrench.plots import plot_sets
 
     quat = _quat(args)
     ats = default_thrust_set(params, args.ats)
-    labels, forces, moments, points, rows = [], [], [], [], []
+    labels, forces, moments, points, rows, nbs = [], [], [], [], [], []
     for deg in args.legs:
         q = checked_q(params, make_q(np.zeros(3), quat, _legs(params, [deg])))
         pb = wrench_problem(params, q, args.model)
@@ -238,12 +244,13 @@ def cmd_sets(params: RobotParams, args: argparse.Namespace) -> list[dict[str, An
         forces.append(F)
         moments.append(M)
         points.append((pb.p[0:3], pb.p[3:6]))
+        nbs.append((nearest_boundary(ws, "force"), nearest_boundary(ws, "moment")))
         rows.append({"legs_deg": deg, "force_vertices": int(F.shape[0]), "moment_vertices": int(M.shape[0])})
     if not forces:
         raise WrenchInputError("no configuration can hold gravity: nothing to plot")
     kind = "static sets F_p^s, M_p^s" if args.static else "available sets (limb equilibrium)"
     plot_sets(args.plot, labels, forces, moments, f"{params.name}: {kind}, {_orient_label(quat)}",
-              points if args.static else None)
+              points if args.static else None, nbs if args.static else None)
     return rows
 
 

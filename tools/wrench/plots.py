@@ -45,6 +45,8 @@ def plot_sets(
     moments: Sequence[np.ndarray],
     title: str,
     points: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
+    margins: Sequence[tuple[tuple[np.ndarray, np.ndarray, float] | None, tuple[np.ndarray, np.ndarray, float] | None]]
+    | None = None,
 ) -> None:
     """Force and moment sets side by side, one colour per configuration."""
     fig = plt.figure(figsize=(12, 5.5))
@@ -57,6 +59,14 @@ def plot_sets(
         if points is not None:
             axf.scatter(*points[k][0], marker="*", s=60, color=c)
             axm.scatter(*points[k][1], marker="*", s=60, color=c)
+        if margins is not None:  # paper Fig. 8: segment to the nearest facet
+            for ax, nb in zip((axf, axm), margins[k]):
+                if nb is None:
+                    continue
+                p0, p1, d = nb
+                ax.plot(*np.c_[p0, p1], color="orange", lw=2)
+                ax.scatter(*p1, marker="x", s=40, color="blue")
+                ax.text(*p1, f" {d:.2f}", fontsize=7)
     _finish3d(axf, list(forces), "N", "available force (F_0)")
     _finish3d(axm, list(moments), "N m", "available moment (F_p)")
     fig.suptitle(title)

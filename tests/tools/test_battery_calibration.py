@@ -230,3 +230,10 @@ def test_cli_updates_the_controllers_gains_list(tmp_path, hover_log, capsys):
     assert cfg_text.count("#") == src.read_text().count("#")   # comments kept
     assert main([str(npz), "--gains", str(gains)]) == 2
     assert "--agent" in capsys.readouterr().err
+
+
+def test_ulog_cut_before_the_flight(tmp_path, px4_log, capsys):
+    p = tmp_path / "early.ulg"
+    p.write_bytes(px4_log.read_bytes()[:600_000])    # ends ~10 s in, still on the ground
+    assert main([str(p), "--mass", "1"]) == 2
+    assert "the vehicle never flew" in capsys.readouterr().err

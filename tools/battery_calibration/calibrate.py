@@ -142,6 +142,10 @@ def calibrate(log: HoverLog, mass: float | None = None,
         flying = (1.0 - rejected.get("thrust_low", 0.0)) * log.duration
         why = ", ".join(f"{k} {v:.0%}" for k, v in sorted(rejected.items(), key=lambda kv: -kv[1])
                         if k != "thrust_low" and v > 0)
+        if flying <= 0.0:
+            raise CalibrationRefused(
+                f"{src}: no usable hover: the vehicle never flew (u_f below {o.hover.u_min:g} "
+                f"throughout the {log.duration:.1f} s log)")
         raise CalibrationRefused(
             f"{src}: no usable hover: {used_s:.1f} s of steady hover after {settle:.1f} s settling "
             f"per segment, need {o.min_hover_s:.1f} s (log {log.duration:.1f} s, in flight "

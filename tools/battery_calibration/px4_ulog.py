@@ -77,6 +77,8 @@ def read_ulog(path: str | Path, voltage_field: str = "voltage_filtered_v") -> Ho
     except Exception as exc:  # pyulog raises bare Exceptions / struct errors on corrupt files
         raise LogError(f"{src}: corrupt or unreadable ULog: {exc}") from None
 
+    if not ulog.data_list:
+        raise LogError(f"{src}: ULog has no logged data (empty, or truncated after its header)")
     sc = _topic(ulog, "sensor_combined", src)
     att = _topic(ulog, "vehicle_attitude", src)
     bat = _topic(ulog, "battery_status", src)

@@ -27,10 +27,11 @@ def test_table_5_2_counts_and_leg_moment_range(thesis_params) -> None:
 
 
 def test_nearest_boundary_matches_margins_and_lies_on_the_static_set(thesis_params) -> None:
-    from onboard.wrench import capacity_margin, wrench_set
+    from onboard.wrench import capacity_margin, checked_q, wrench_set
     from onboard.wrench.sets import nearest_boundary, static_force_set
 
-    q = make_q([0, 0, 0], [0.973, 0.085, 0.216, -0.019], [0.7, 0.8, 0.9])
+    # the paper's inclined quaternion (norm 1.0005): normalised like the API does
+    q = checked_q(thesis_params, make_q([0, 0, 0], [0.973, 0.085, 0.216, -0.019], [0.7, 0.8, 0.9]))
     ws = wrench_set(wrench_problem(thesis_params, q), default_thrust_set(thesis_params))
     m = capacity_margin(thesis_params, q)
     p0, p1, d = nearest_boundary(ws, "force")

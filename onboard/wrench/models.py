@@ -96,7 +96,12 @@ def paper_problem(params: RobotParams, q: Array, literal: bool = False) -> Wrenc
 
 
 def wrench_problem(params: RobotParams, q: Array, model: str = "default") -> WrenchProblem:
-    """Dispatch on the model name (see module docstring)."""
+    """Dispatch on the model name (see module docstring).
+
+    Low level and unchecked (like ``onboard.model.geometry.frames``): pass
+    ``q`` through :func:`onboard.wrench.checked_q` first — a non-unit
+    quaternion would give a non-orthogonal ``R_p``.
+    """
     if model == "default":
         return default_problem(params, q)
     if model == "paper":

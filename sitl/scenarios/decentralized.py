@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from onboard.control import AgentInfo, ControlInput, Controller, Mode, make_chi
-from onboard.control.config import ControlGains
+from onboard.control.config import ControlGains, Law
 from onboard.model import RobotParams
 from onboard.model.geometry import leg_angles_local
 from onboard.model.rotations import quat_from_axis_angle, quat_to_euler_zyx, quat_to_rot, rot_to_quat, rot_z
@@ -40,6 +40,14 @@ class DecentralizedResult:
     targets: list[np.ndarray] = field(default_factory=list)  #: [roll_d, pitch_d, θ_d...] (deg)
     modes: list[str] = field(default_factory=list)
     armed_ok: bool = False
+    tau_e_hat: list[np.ndarray] = field(default_factory=list)  #: agent 0's external wrench estimate τ̂_e
+    contact_est_n: list[float] = field(default_factory=list)  #: mean over agents of (3.45)
+    contact_true_n: list[float] = field(default_factory=list)  #: board → platform force along the platform normal
+    contact_d_n: list[float] = field(default_factory=list)
+
+    def series(self, name: str, t0: float, t1: float = math.inf) -> np.ndarray:
+        t = np.asarray(self.times_s)
+        return np.asarray(getattr(self, name))[(t >= t0) & (t < t1)]
 
     def rmse(self, t0: float) -> dict[str, float]:
         t = np.asarray(self.times_s)
@@ -75,13 +83,24 @@ def fly_decentralized(
     seed: int = 11,
     schedule=None,
     comm_cut: tuple[float, float] | None = None,
+    law: Law | None = None,
+    contact_force=None,
+    operator_target=None,
+    operator_gain: float = 0.8,
+    operator_max_speed: float = 0.3,
 ) -> DecentralizedResult:
     """Arm, OFFBOARD, climb at ``climb_speed`` for ``climb_time_s``, then hold.
 
     ``schedule(t) -> (roll_d, pitch_d, θ_d)`` [rad] gives a trajectory
     (default: flat, all legs at ``theta_deg``). ``comm_cut = (t0, t1)``: no
     peer ζ reaches anyone in that window (hard cut); with ``mode=C`` the
-    controllers then run in AUTO and fall back to NC (4.3.2).
+    controllers then run in AUTO and fall back to NC (4.3.2). ``law``: PID or
+    impedance (default: the gains file's). ``contact_force(t) -> f_cᵈ`` [N]
+    along the platform normal (3.43), measured against the board if any.
+    ``operator_target(t) -> p (world) | None``: a scripted operator who sees
+    the robot (ground truth) and sends teleop velocities χᵈ towards the target
+    (P-law, ``operator_gain`` 1/s, at most ``operator_max_speed``), thesis 4.4.1
+    Scenario II; it overrides the climb while it returns a target.
     """
     plant = sim.plant
     n = params.n
@@ -99,6 +118,7 @@ def fly_decentralized(
         return 0.0, 0.0, np.full(n, math.radians(theta_deg))
 
     prev_ref = [sched(0.0)]
+    has_board = plant.cfg.world.board is not None
 
     def control(s: Simulation) -> None:
         if any(ap.estimate is None for ap in autopilots):
@@ -132,8 +152,19 @@ def fly_decentralized(
         r0, p0, th0 = prev_ref[0]
         rate = np.r_[(r_d - r0) / dt, (p_d - p0) / dt, (th_d - th0) / dt]
         prev_ref[0] = (r_d, p_d, th_d)
-        chi = make_chi([0.0, 0.0, climb_speed if climbing else 0.0], 0.0, p_d, r_d, th_d)
+        v_cmd = np.array([0.0, 0.0, climb_speed if climbing else 0.0])
+        target = None if operator_target is None else operator_target(t)
+        if target is not None:
+            v_w = operator_gain * (np.asarray(target, float) - st.q[0:3])
+            sp = float(np.linalg.norm(v_w))
+            if sp > operator_max_speed:
+                v_w *= operator_max_speed / sp
+            yaw_true = math.atan2(R_p[1, 0], R_p[0, 0])
+            v_cmd = rot_z(-yaw_true) @ v_w  # χᵈ velocity is in F_Fp
+        chi = make_chi(v_cmd, 0.0, p_d, r_d, th_d)
         chi_dot = make_chi([0.0, 0.0, 0.0], 0.0, rate[1], rate[0], rate[2:])
+        f_c = 0.0 if contact_force is None else float(contact_force(t))
+        est_sum = 0.0
         for i, ap in enumerate(autopilots):
             q_p_fp, yaw_local, v_bat, _ = own[i]
             cut = comm_cut is not None and comm_cut[0] <= t < comm_cut[1]
@@ -142,12 +173,18 @@ def fly_decentralized(
             step_mode = Mode.AUTO if (comm_cut is not None and mode is Mode.C) else mode
             out = ctls[i].step(ControlInput(
                 t=t, quat_p=q_p_fp, agents=agents, chi_d=chi, chi_d_dot=chi_dot,
-                yaw_local=yaw_local, battery_v=v_bat, mode=step_mode,
+                yaw_local=yaw_local, battery_v=v_bat, mode=step_mode, law=law, contact_force=f_c,
             ))
             last_thrust[i] = out.thrust
             ap.offboard_attitude(out.quat, out.u_f)
+            est_sum += out.contact_force_est
             if i == 0:
                 res.modes.append(out.mode.value)
+                res.tau_e_hat.append(out.tau_e_hat)
+        res.contact_est_n.append(est_sum / n)
+        res.contact_d_n.append(f_c)
+        if has_board:
+            res.contact_true_n.append(float(-(R_p[:, 2] @ plant.contact_force("platform", "board"))))
         e = np.degrees(quat_to_euler_zyx(st.q[3:7]))
         res.times_s.append(t)
         res.rows.append(np.r_[st.q[0:3], e, np.degrees(st.q[7:])])

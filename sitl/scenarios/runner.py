@@ -18,26 +18,37 @@ from typing import Literal
 import msgspec
 
 from onboard.configfile import FieldError, check_finite, load
+import numpy as np
+
 from onboard.control import Mode, load_gains
+from onboard.control.config import Law
 from onboard.model import FPRModel
 from sitl.autopilot.autopilot import Autopilot
-from sitl.config import SitlConfig
+from sitl.config import BoardConfig, PayloadConfig, SitlConfig, WindConfig
 from sitl.lockstep import Simulation
 from sitl.plant.plant import Plant
 from sitl.scenarios.decentralized import fly_decentralized
 from sitl.scenarios.hover import fly_hover
+from sitl.world import attach_world
 
 __all__ = ["Criteria", "Scenario", "CriterionResult", "ScenarioResult", "load_scenario", "run_scenario"]
 
 
 class Criteria(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
-    """Upper limits on RMS errors measured after ``after_s`` (absent: not checked)."""
+    """Upper limits measured after ``after_s`` (absent: not checked).
+
+    ``payload_estimate_rel_err``: |mean(−f̂_e,z) − m_L g| / (m_L g) of agent 0's
+    wrench observer (Fig. 4.14); ``contact_rmse_n``: RMS of the true contact
+    force minus its desired value (Fig. 4.17).
+    """
 
     after_s: float = 6.0
     roll_rmse_deg: float | None = None
     pitch_rmse_deg: float | None = None
     mean_theta_rmse_deg: float | None = None
     position_rmse_m: float | None = None
+    payload_estimate_rel_err: float | None = None
+    contact_rmse_n: float | None = None
 
     def __post_init__(self) -> None:
         for f in self.__struct_fields__:
@@ -75,6 +86,22 @@ class Window(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
             raise FieldError("end_s", self.end_s, "must be after start_s")
 
 
+class Operator(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """A scripted teleoperator who sees the robot and steers the platform to ``target_m`` (world)."""
+
+    target_m: tuple[float, float, float]
+    start_s: float = 4.0
+    gain: float = 1.5  #: [1/s]
+    max_speed: float = 0.6  #: [m/s]
+
+
+class Contact(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """Desired contact force along the platform normal (3.43) from ``start_s``."""
+
+    force_n: float = 5.0
+    start_s: float = 6.0
+
+
 class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     name: str
     kind: Literal["hover", "trajectory"] = "hover"
@@ -85,6 +112,12 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     pose_noise_deg: float = 2.0  #: 4.4.1
     control_rate_hz: float = 20.0  #: decentralized controllers' rate
     comm_cut: Window | None = None  #: hard cut of the peer links (C falls back to NC)
+    law: Literal["pid", "impedance"] | None = None  #: None: the gains file's
+    operator: Operator | None = None
+    contact: Contact | None = None
+    payloads: list[PayloadConfig] = msgspec.field(default_factory=list)  #: attached mid-flight
+    board: BoardConfig | None = None  #: stiff board for contact (Exp. IV)
+    wind: WindConfig | None = None
     duration_s: float = 12.0
     theta_deg: float = 45.0  #: leg angle on the ground and in the air
     climb_m: float = 0.6
@@ -100,6 +133,8 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
             raise FieldError("theta_deg", self.theta_deg, "must be in [5, 85]")
         if self.kind == "trajectory" and self.controller == "truth":
             raise FieldError("controller", self.controller, "trajectory scenarios need C or NC")
+        if self.controller == "truth" and (self.contact or self.operator or self.law):
+            raise FieldError("controller", self.controller, "contact, operator and law need C or NC")
         if self.criteria.position_rmse_m is not None and self.controller != "truth":
             raise FieldError("criteria.position_rmse_m", self.criteria.position_rmse_m,
                              "the decentralized controllers do not control position (Table 4.1)")
@@ -134,17 +169,38 @@ def _schedule(sc: Scenario):
     return f
 
 
+def _contact(c: Contact | None):
+    if c is None:
+        return None
+    return lambda t: c.force_n if t >= c.start_s else 0.0
+
+
+def _operator(o: Operator | None):
+    if o is None:
+        return None
+    return lambda t: o.target_m if t >= o.start_s else None
+
+
 def load_scenario(path: str | Path) -> Scenario:
     return load(path, Scenario)
 
 
 def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig) -> ScenarioResult:
+    world = cfg.world
+    world = msgspec.structs.replace(
+        world,
+        payloads=list(world.payloads) + list(sc.payloads),
+        board=sc.board if sc.board is not None else world.board,
+        wind=sc.wind if sc.wind is not None else world.wind,
+    )
+    cfg = msgspec.structs.replace(cfg, world=world)
     if sc.joint_offset is not None:
         cfg = msgspec.structs.replace(cfg, physics=msgspec.structs.replace(cfg.physics, joint_offset=sc.joint_offset))
     plant = Plant(model.params, cfg)
     plant.reset_flat(sc.theta_deg)
     aps = [Autopilot(i, model.params, cfg) for i in range(model.n)]
     sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
+    attach_world(sim, cfg.world)
     if sc.controller == "truth":
         res = fly_hover(
             sim, aps, model, duration_s=sc.duration_s, theta_deg=sc.theta_deg, climb_m=sc.climb_m,
@@ -159,6 +215,11 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig) -> ScenarioResu
             control_rate_hz=sc.control_rate_hz, pose_noise_m=sc.pose_noise_m, pose_noise_deg=sc.pose_noise_deg,
             schedule=schedule,
             comm_cut=None if sc.comm_cut is None else (sc.comm_cut.start_s, sc.comm_cut.end_s),
+            law=None if sc.law is None else Law(sc.law),
+            contact_force=_contact(sc.contact),
+            operator_target=_operator(sc.operator),
+            operator_gain=sc.operator.gain if sc.operator else 1.5,
+            operator_max_speed=sc.operator.max_speed if sc.operator else 0.6,
         )
     rmse = res.rmse(sc.criteria.after_s)
     out = []
@@ -170,6 +231,21 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig) -> ScenarioResu
     ):
         if lim is not None and key in rmse:
             out.append(CriterionResult(f"{key} rmse", rmse[key], lim, rmse[key] <= lim))
+    cr = sc.criteria
+    if cr.payload_estimate_rel_err is not None and hasattr(res, "tau_e_hat"):
+        w = 0.0
+        for p in cfg.world.payloads:
+            if p.attach_s <= cr.after_s and (p.detach_s is None or p.detach_s >= sc.duration_s):
+                w += p.mass_kg * model.params.g
+        est = -float(np.mean(res.series("tau_e_hat", cr.after_s)[:, 2]))
+        err = abs(est - w) / w if w > 0 else math.inf
+        rmse["payload_estimate_n"] = est
+        out.append(CriterionResult("payload estimate rel. error", err, cr.payload_estimate_rel_err,
+                                   err <= cr.payload_estimate_rel_err))
+    if cr.contact_rmse_n is not None and hasattr(res, "contact_true_n"):
+        e = res.series("contact_true_n", cr.after_s) - res.series("contact_d_n", cr.after_s)
+        val = float(np.sqrt(np.mean(e**2))) if e.size else math.inf
+        out.append(CriterionResult("contact force rmse [N]", val, cr.contact_rmse_n, val <= cr.contact_rmse_n))
     if sc.comm_cut is not None and hasattr(res, "modes"):
         t = res.times_s
         in_cut = [m for ti, m in zip(t, res.modes) if sc.comm_cut.start_s + 0.1 <= ti < sc.comm_cut.end_s]

@@ -298,7 +298,7 @@ def product_hrep(polys: list[Polygon], A: Array) -> HRep | None:
     Returns None if ``G`` is (nearly) singular."""
     G = np.concatenate([A[i] @ P.basis for i, P in enumerate(polys)], axis=1)
     c0 = sum(A[i] @ P.origin for i, P in enumerate(polys))
-    blocks, offs = [], []
+    offs = []
     E = sum(P.z.shape[0] for P in polys)
     Z = np.zeros((6, E))
     col = 0

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull, HalfspaceIntersection
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from onboard.wrench.margins import WrenchSet
 from onboard.wrench.models import WrenchProblem
@@ -29,7 +29,7 @@ def _minkowski_vertices(parts: list[Array]) -> Array:
         s = (acc[:, None, :] + P[None, :, :]).reshape(-1, 3)
         try:
             acc = s[ConvexHull(s).vertices]
-        except Exception:  # flat sum (degenerate): keep the points
+        except QhullError:  # flat sum (degenerate): keep the points
             acc = np.unique(np.round(s, 12), axis=0)
     return acc
 

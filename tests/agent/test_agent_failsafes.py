@@ -1,0 +1,146 @@
+"""Failsafes through the real agent: C<->NC, teleop silence, marker loss, bad payloads."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import msgspec
+import pytest
+
+from onboard.bus import keys
+from onboard.bus.codec import Codec
+from onboard.bus.messages import AgentInfo, Teleop
+from onboard.runtime.interfaces import PlaceholderEstimator
+from tests.agent.harness import info, make_rig
+
+
+def test_peers_stale_fall_back_to_nc_and_back():
+    rig = make_rig(failsafe={"peer_timeout_s": 0.2, "c_resume_s": 0.3})
+    try:
+        a = rig.agent
+        seq = {"n": 0}
+        publish = {1: True, 2: True}
+
+        def peers(now):
+            seq["n"] += 1
+            for j in (1, 2):
+                if publish[j]:
+                    rig.gcs.session.put(keys.agent_info(rig.robot, j), Codec(AgentInfo).encode(info(j, seq["n"])))
+
+        assert rig.tick_until(lambda: a._comm == "C", each=peers)
+        assert rig.ctrl.refs[-1].comm_mode == "C"
+        got = rig.ctrl.peers[-1]
+        assert got[0] is None and got[1].agent == 1 and got[2].theta_rad == pytest.approx(0.78)
+        publish[2] = False  # agent 2 goes silent
+        assert rig.tick_until(lambda: a._comm == "NC", each=peers)
+        assert rig.ctrl.peers[-1][2] is None and rig.ctrl.refs[-1].comm_mode == "NC"
+        assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and t.comm_mode == "NC" and 2 not in t.peers_fresh, each=peers)
+        assert "peers stale: NC" in rig.telemetry().alerts
+        publish[2] = True
+        assert rig.tick_until(lambda: a._comm == "C", each=peers)
+    finally:
+        rig.close()
+
+
+def test_nc_requested_by_operator_and_invalid_peer():
+    rig = make_rig()
+    try:
+        a = rig.agent
+        n = {"s": 0}
+
+        def each(now):
+            n["s"] += 1
+            rig.send(Teleop(theta_rad=[0.8] * 3, comm_mode="NC", seq=n["s"]))
+            for j in (1, 2):
+                msg = msgspec.structs.replace(info(j, n["s"]), valid=(j == 1))  # agent 2 lost its marker
+                rig.gcs.session.put(keys.agent_info(rig.robot, j), Codec(AgentInfo).encode(msg))
+
+        rig.ticks(1.0, each=each)
+        assert a._comm == "NC"
+        assert rig.ctrl.peers[-1][1] is not None and rig.ctrl.peers[-1][2] is None
+    finally:
+        rig.close()
+
+
+def test_teleop_silence_holds_current_chi():
+    rig = make_rig(failsafe={"teleop_timeout_s": 0.4})
+    try:
+        n = {"s": 0, "on": True}
+
+        def each(now):
+            if n["on"]:
+                n["s"] += 1
+                rig.send(Teleop(v_p_mps=(0.2, 0.0, 0.1), yaw_rate_rps=0.1, pitch_rad=0.05, theta_rad=[0.7, 0.8, 0.9], seq=n["s"]))
+
+        assert rig.tick_until(lambda: rig.ctrl.refs and rig.ctrl.refs[-1].chi_d[0] == pytest.approx(0.2), each=each)
+        assert rig.agent._teleop_fresh
+        n["on"] = False
+        assert rig.tick_until(lambda: not rig.agent._teleop_fresh)
+        chi = rig.ctrl.refs[-1].chi_d
+        assert chi[:4] == [0.0, 0.0, 0.0, 0.0]  # velocities and yaw rate held at zero
+        # the current χ: own θ from the estimate (placeholder: 45°), peers' θ from the last reference
+        assert chi[6] == pytest.approx(math.radians(45)) and chi[7:9] == pytest.approx([0.8, 0.9])
+        assert rig.ctrl.refs[-1].chi_d_dot == [0.0] * 9
+        held = list(chi)
+        rig.ticks(0.2)
+        assert rig.ctrl.refs[-1].chi_d == held  # latched, not drifting
+        assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and not t.teleop_fresh)
+        assert "teleop silent: holding chi" in rig.telemetry().alerts
+        n["on"] = True
+        assert rig.tick_until(lambda: rig.ctrl.refs[-1].chi_d[0] == pytest.approx(0.2), each=each)
+    finally:
+        rig.close()
+
+
+def test_marker_loss_holds_then_descends():
+    est = PlaceholderEstimator(math.radians(45), always_fresh=False)
+    rig = make_rig(estimator=est, failsafe={"marker_stale_s": 0.3, "descent_after_s": 0.8, "descent_rate_mps": 0.25})
+    try:
+        a = rig.agent
+        marker = {"on": True, "s": 0}
+
+        def each(now):
+            if marker["on"]:
+                est.detection(now)
+            marker["s"] += 1
+            rig.send(Teleop(v_p_mps=(0.3, 0.0, 0.0), theta_rad=[0.8] * 3, seq=marker["s"]))
+
+        assert rig.tick_until(lambda: a.state == "ready", each=each)
+        rig.command(1, "arm")
+        assert rig.tick_until(lambda: a.state == "armed", each=each)
+        rig.command(2, "offboard")
+        assert rig.tick_until(lambda: a.state == "offboard", each=each)
+        assert rig.ctrl.refs[-1].chi_d[0] == pytest.approx(0.3)
+        marker["on"] = False
+        assert rig.tick_until(lambda: a._holding, each=each)
+        chi = rig.ctrl.refs[-1].chi_d
+        assert chi[:4] == [0.0] * 4 and chi[6:] == pytest.approx([0.8] * 3)  # last safe reference, stopped
+        assert a.state == "offboard"
+        assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and t.holding and "marker stale" in t.alerts, each=each)
+        info_rec = rig.gcs.inbox(keys.agent_info(rig.robot, 0), AgentInfo)
+        assert rig.tick_until(lambda: (r := info_rec.latest(keys.agent_info(rig.robot, 0))) is not None and not r.msg.valid, each=each)
+        assert rig.tick_until(lambda: a.state == "landing", each=each)
+        assert rig.ctrl.refs[-1].chi_d[2] == pytest.approx(-0.25) and rig.ctrl.refs[-1].chi_d[0] == 0.0
+    finally:
+        rig.close()
+
+
+def test_bad_bus_payloads_are_counted_not_raised():
+    rig = make_rig()
+    try:
+        a = rig.agent
+        s = rig.gcs.session
+        s.put(keys.command(rig.robot), b"\x00\x01garbage")
+        s.put(keys.command(rig.robot), Codec(Teleop).encode(Teleop()))  # wrong schema on the key
+        raw = msgspec.msgpack.decode(Codec(AgentInfo).encode(info(1, 1)))
+        s.put(keys.agent_info(rig.robot, 1), msgspec.msgpack.encode({**raw, "v": 7}))  # wrong version
+        s.put(keys.agent_info(rig.robot, 2), Codec(AgentInfo).encode(info(1, 1)))  # ζ_1 on agent 2's key
+        s.put(keys.teleop(rig.robot), Codec(Teleop, "json").encode(Teleop()))  # JSON on the msgpack bus
+        assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and t.bus_rx_dropped >= 4)
+        assert a.peers_in.drops["version"] == 1 and a.cmd_in.drops.total == 2
+        assert rig.tick_until(lambda: a.mismatched_info >= 1)  # dropped, never used as zeta_2
+        assert a.state == "ready"
+        assert a.controller_errors == 0
+    finally:
+        rig.close()

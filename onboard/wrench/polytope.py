@@ -169,13 +169,14 @@ def _combo_normals(edge_sets: list[Array]) -> Array:
     return _cofactor_normals(M).reshape(tuple(s.shape[0] for s in edge_sets) + (k,))
 
 
-def _signed_normals5(edges: list[Array], outw: list[Array | None], tol: float = 1e-9) -> Array:
+def _signed_normals5(edges: list[Array], outw: list[Array | None], tol: float = 1e-9) -> tuple[Array, Array]:
     """Facet normals orthogonal to one edge from each of 5 summands (pattern 1·1·1·1·1).
 
     The 6-D normal is ``N (c4 × c5)`` with ``N`` the complement of the first
     three edges and ``c4, c5`` the other two projected on it. The sign test
     (each edge must be its polygon's face in the normal's direction) is done in
     the 3-D complement coordinates, and only the normals that pass are built.
+    Returns the normals (K, 6) and the chosen edge of each summand (K, 5).
     """
     g = np.meshgrid(*[np.arange(e.shape[0]) for e in edges[:3]], indexing="ij")
     gi = [ix.ravel() for ix in g]
@@ -209,12 +210,15 @@ def _signed_normals5(edges: list[Array], outw: list[Array | None], tol: float = 
         lim = tol * crn * wn
         pos &= sj > -lim  # near-zero: keep both signs (valid half-spaces, see minkowski_hrep)
         neg &= sj < lim
-    out = []
+    rows, idx = [], []
     for mask, sign in ((pos, 1.0), (neg, -1.0)):
         k, a4, a5 = np.nonzero(mask)
         if k.size:
-            out.append(sign * np.einsum("kij,kj->ki", N[k], cr[k, a4, a5]))
-    return np.vstack(out) if out else np.zeros((0, 6))
+            rows.append(sign * np.einsum("kij,kj->ki", N[k], cr[k, a4, a5]))
+            idx.append(np.stack([gi[0][k], gi[1][k], gi[2][k], a4, a5], axis=1))
+    if not rows:
+        return np.zeros((0, 6)), np.zeros((0, 5), dtype=np.int64)
+    return np.vstack(rows), np.vstack(idx)
 
 
 def minkowski_hrep(mapped: list[Array], planes: list[Array], dims: list[int], zs: list[Array] | None = None) -> HRep:
@@ -248,7 +252,7 @@ def minkowski_hrep(mapped: list[Array], planes: list[Array], dims: list[int], zs
     gens = [planes[i].T for i in range(n) if dims[i] == 2] + [dirs[i] for i in range(n) if dims[i] == 1]
     if not gens or np.linalg.matrix_rank(np.vstack(gens), tol=1e-9) < 6:
         return HRep(np.zeros((0, 6)), np.zeros(0), False)
-    normals = []
+    rows_a, rows_b = [], []
     for pat in _patterns(dims):
         fixed = [planes[i].T for i in range(n) if pat[i] == 2]
         C = _complement(np.vstack(fixed) if fixed else np.zeros((0, 6)))  # (6, k)
@@ -256,38 +260,51 @@ def minkowski_hrep(mapped: list[Array], planes: list[Array], dims: list[int], zs
         if C.shape[1] != len(free) + 1:
             continue  # planes not independent
         if len(free) == 5:  # no plane: C = I
-            normals.append(_signed_normals5([dirs[i] for i in free], [outw[i] for i in free]))
-            continue
-        a = _combo_normals([dirs[i] @ C for i in free]) @ C.T  # (E_1, …, 6)
-        shape = a.shape[:-1]
-        pos = np.ones(shape, dtype=bool)
-        neg = np.ones(shape, dtype=bool)
-        cond = False
-        for ax, i in enumerate(free):
-            w = outw[i]
-            if w is None:
-                continue
-            cond = True
-            bshape = [1] * len(shape)
-            bshape[ax] = w.shape[0]
-            # dot each normal with the outward normal of its own edge on this axis
-            s = np.einsum("...j,...j->...", a, w.reshape(tuple(bshape) + (6,)))
-            scale = 1e-9 * np.linalg.norm(w, axis=1).reshape(bshape)
-            pos &= s > -scale  # |s| ~ 0: the polygon's face is larger than the edge;
-            neg &= s < scale  # keep the (valid) half-space rather than risk losing a facet
-        a = a.reshape(-1, 6)
-        pos, neg = pos.ravel(), neg.ravel()
-        if cond:
-            normals.append(np.vstack([a[pos], -a[neg]]))
+            a, idx = _signed_normals5([dirs[i] for i in free], [outw[i] for i in free])
         else:
-            normals.append(np.vstack([a, -a]))
-    a = np.vstack(normals)
+            a = _combo_normals([dirs[i] @ C for i in free]) @ C.T  # (E_1, …, 6)
+            shape = a.shape[:-1]
+            pos = np.ones(shape, dtype=bool)
+            neg = np.ones(shape, dtype=bool)
+            cond = False
+            for ax, i in enumerate(free):
+                w = outw[i]
+                if w is None:
+                    continue
+                cond = True
+                bshape = [1] * len(shape)
+                bshape[ax] = w.shape[0]
+                # dot each normal with the outward normal of its own edge on this axis
+                sg = np.einsum("...j,...j->...", a, w.reshape(tuple(bshape) + (6,)))
+                scale = 1e-9 * np.linalg.norm(w, axis=1).reshape(bshape)
+                pos &= sg > -scale  # |s| ~ 0: the polygon's face is larger than the edge;
+                neg &= sg < scale  # keep the (valid) half-space rather than risk losing a facet
+            a = a.reshape(-1, 6)
+            allidx = np.indices(shape).reshape(len(shape), -1).T
+            if not cond:
+                pos = neg = np.ones(a.shape[0], dtype=bool)
+            pos, neg = pos.ravel(), neg.ravel()
+            a = np.vstack([a[pos], -a[neg]])
+            idx = np.vstack([allidx[pos], allidx[neg]])
+        if a.shape[0] == 0:
+            continue
+        # support value from the faces: plane summands are constant on a, edge
+        # summands are maximal on their chosen edge, the rest need a maximum
+        b = np.zeros(a.shape[0])
+        for j, i in enumerate(free):
+            b += np.einsum("kj,kj->k", a, mapped[i][idx[:, j]])
+        for i in range(n):
+            if pat[i] == 2:
+                b += a @ mapped[i][0]
+            elif pat[i] == 0 and mapped[i].shape[0]:
+                b += (a @ mapped[i].T).max(axis=1)
+        rows_a.append(a)
+        rows_b.append(b)
+    a = np.vstack(rows_a)
+    b = np.concatenate(rows_b)
     nrm = np.linalg.norm(a, axis=1)
     keep = nrm > 1e-12 * max(float(nrm.max(initial=0.0)), 1e-300)
-    a = a[keep] / nrm[keep][:, None]
-    b = np.zeros(a.shape[0])
-    for Q in mapped:
-        b += (a @ Q.T).max(axis=1)
+    a, b = a[keep] / nrm[keep][:, None], b[keep] / nrm[keep]
     return HRep(a, b, True)
 
 

@@ -8,14 +8,21 @@ then the physics advances ``steps_per_autopilot`` timesteps. Periodic tasks
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
+import numpy as np
+
 from sitl.plant.plant import Plant
-from sitl.simapi import SimulatorClient
+from sitl.simapi import HilActuatorControls, SimulatorClient
+
+log = logging.getLogger(__name__)
 
 __all__ = ["Simulation", "PeriodicTask", "run_realtime"]
+
+_ZERO4 = np.zeros(4)
 
 
 @dataclass
@@ -46,6 +53,10 @@ class Simulation:
         if self.steps_per_autopilot < 1 or abs(ratio - self.steps_per_autopilot) > 1e-6:
             raise ValueError(f"autopilot rate {autopilot_rate_hz} Hz is not a divisor of the physics rate")
         self.tasks: list[PeriodicTask] = []
+        #: clients that failed (exception, e.g. a PX4 link timeout) or answered
+        #: garbage; their quadrotor's rotors stop, the others fly on
+        self.disconnected: set[int] = set()
+        self.bad_outputs = 0
 
     @property
     def time_s(self) -> float:
@@ -67,7 +78,20 @@ class Simulation:
                 if t.next_usec <= now:  # a slow task does not pile up calls
                     t.next_usec = now + int(round(t.period_s * 1e6))
         for i, c in enumerate(self.clients):
-            pl.set_actuators(i, c.handle_sensors(pl.hil_sensor(i), pl.hil_state(i), pl.hil_battery(i)))
+            if i in self.disconnected:
+                pl.set_actuators(i, HilActuatorControls(now, _ZERO4, False))
+                continue
+            try:
+                ctl = c.handle_sensors(pl.hil_sensor(i), pl.hil_state(i), pl.hil_battery(i))
+            except Exception as exc:  # noqa: BLE001 - a dead autopilot must not stop the world
+                log.warning("autopilot %d disconnected at t = %.3f s: %s; its rotors stop", i, pl.time_s, exc)
+                self.disconnected.add(i)
+                pl.set_actuators(i, HilActuatorControls(now, _ZERO4, False))
+                continue
+            if not isinstance(ctl, HilActuatorControls):
+                self.bad_outputs += 1
+                ctl = HilActuatorControls(now, _ZERO4, False)
+            pl.set_actuators(i, ctl)
         pl.step(self.steps_per_autopilot)
 
     def run(self, duration_s: float, until: Callable[["Simulation"], bool] | None = None) -> None:

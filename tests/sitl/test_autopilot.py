@@ -132,3 +132,23 @@ def test_offboard_loss_failsafe_lands_then_disarms() -> None:
     assert not any(a.armed for a in aps)
     assert rig.plant.state().q[2] < 1.0  # came down
     assert rig.sim.time_s - t_stop < rig.cfg.autopilot.offboard_loss_timeout_s + rig.cfg.autopilot.land_duration_s + 0.5
+
+
+def test_a_dead_autopilot_stops_its_rotors_and_the_world_goes_on() -> None:
+    """HIL-style bad input: an autopilot that fails mid-flight (exception, e.g. a
+    link timeout) or answers garbage; its quadrotor's rotors stop, no hang."""
+    rig = make_rig()
+    fly_hover(rig.sim, rig.autopilots, rig.model, duration_s=4.0)
+    ap = rig.autopilots[2]
+
+    def dead(*_):
+        raise TimeoutError("no HIL_ACTUATOR_CONTROLS within 1 s")
+
+    ap.handle_sensors = dead  # type: ignore[method-assign]
+    rig.autopilots[1].handle_sensors = lambda *_: "garbage"  # type: ignore[method-assign]
+    rig.sim.run(0.5)
+    assert rig.sim.disconnected == {2}
+    assert rig.sim.bad_outputs > 0
+    assert rig.plant.rotor_thrusts(2).sum() < 0.5  # motor lag 30 ms: spun down
+    assert rig.plant.rotor_thrusts(1).sum() < 0.5
+    assert rig.plant.rotor_thrusts(0).sum() > 5.0

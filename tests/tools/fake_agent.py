@@ -1,5 +1,6 @@
 """Stand-in for fpr-agent in the deployment tests: declares the zenoh liveliness
-token the real agent declares, unless its config says ``fail: true``."""
+token the real agent declares, unless its config has ``theta0_deg: 13.0`` (the
+tests' way of shipping a config that makes the agent die at start)."""
 
 import argparse
 import json
@@ -16,8 +17,8 @@ ap.add_argument("--key", required=True)
 ap.add_argument("--config", required=True)
 a = ap.parse_args()
 cfg = yaml.safe_load(open(a.config)) or {}
-if cfg.get("fail"):
-    print("config says fail", flush=True)
+if cfg.get("theta0_deg") == 13.0:
+    print("refusing this config", flush=True)
     sys.exit(3)
 conf = zenoh.Config()
 conf.insert_json5("mode", '"peer"')

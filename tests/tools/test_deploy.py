@@ -101,7 +101,7 @@ def test_deploy_two_pis_then_rollback_one(tmp_path, sshd, wheel, site, capsys):
     base = base_port()
     rd = {n: site / f"deploy1-{n}" for n in ("pi1", "pi2")}
     hosts = [{"name": n, "host": "127.0.0.1", "index": i, "remote_dir": str(rd[n]),
-              "agent_config": agent_cfg(tmp_path, n, id=i, mavlink="udp://:14540")}
+              "agent_config": agent_cfg(tmp_path, n, agent=i, rate_hz=50.0)}
              for i, n in ((1, "pi1"), (2, "pi2"))]
     cfg = write_cfg(tmp_path / "deploy.yaml", sshd, site, hosts, base)
     assert main(["--config", str(cfg), "--wheel", str(wheel), "--release", "r1"]) == 0
@@ -113,14 +113,18 @@ def test_deploy_two_pis_then_rollback_one(tmp_path, sshd, wheel, site, capsys):
         assert cur.is_symlink() and os.readlink(cur) == str(rd[n] / "releases" / "r1")
         assert (cur / "agent.yaml").read_text() == Path(hosts[i - 1]["agent_config"]).read_text()
         assert (cur / "venv" / "bin" / "fpr-agent").is_file()
+        # the robot and gains configs the agent config names travel with the release
+        for ref in ("config/robot.yaml", "config/gains.yaml"):
+            assert (cur / ref).read_text() == (HERE.parents[1] / ref).read_text()
         unit = (rd[n] / "units" / "fpr-agent.service").read_text()
         assert f"--config {cur}/agent.yaml" in unit and "[Install]" in unit
+        assert f"WorkingDirectory={cur}\n" in unit
         assert (rd[n] / "units" / "fpr-agent.service.enabled").exists()
     calls = (site / "calls.log").read_text()
     assert "daemon-reload" in calls and "restart" in calls
 
     # second release: pi2's new config makes its agent die -> pi2 rolled back, pi1 updated
-    Path(hosts[1]["agent_config"]).write_text("id: 2\nfail: true\n")
+    Path(hosts[1]["agent_config"]).write_text("agent: 2\ntheta0_deg: 13.0\n")
     cfg = write_cfg(tmp_path / "deploy.yaml", sshd, site, hosts, base,
                     liveliness={"kind": "zenoh", "endpoint": f"tcp/127.0.0.1:{base}{{index}}",
                                 "key": "fpr/test/agent/{index}/alive", "timeout_s": 4})
@@ -156,9 +160,9 @@ def test_unreachable_pi_stops_activation_everywhere(tmp_path, sshd, wheel, site,
     dead_port = free_port()
     rd = site / "deploy2-pi1"
     hosts = [{"name": "pi1", "host": "127.0.0.1", "index": 1, "remote_dir": str(rd),
-              "agent_config": agent_cfg(tmp_path, "pi1", id=1)},
+              "agent_config": agent_cfg(tmp_path, "pi1", agent=1)},
              {"name": "pi3", "host": "127.0.0.1", "port": dead_port, "index": 3,
-              "remote_dir": str(site / "deploy2-pi3"), "agent_config": agent_cfg(tmp_path, "pi3", id=3)}]
+              "remote_dir": str(site / "deploy2-pi3"), "agent_config": agent_cfg(tmp_path, "pi3", agent=3)}]
     cfg = write_cfg(tmp_path / "deploy.yaml", sshd, site, hosts, base)
     assert main(["--config", str(cfg), "--wheel", str(wheel), "--release", "r1"]) == 1
     out = capsys.readouterr().out
@@ -180,7 +184,7 @@ def test_wrong_key_and_wrong_host_key_are_one_line(tmp_path, sshd, wheel, site, 
     from tests.tools.sshd import keygen
     keygen(tmp_path / "other")
     hosts = [{"name": "pi1", "host": "127.0.0.1", "index": 1, "remote_dir": str(site / "deploy3"),
-              "agent_config": agent_cfg(tmp_path, "pi1", id=1)}]
+              "agent_config": agent_cfg(tmp_path, "pi1", agent=1)}]
     cfg = write_cfg(tmp_path / "d.yaml", sshd, site, hosts, 3000)
     data = yaml.safe_load(cfg.read_text())
     data["ssh"]["client_keys"] = [str(tmp_path / "other")]
@@ -197,7 +201,7 @@ def test_wrong_key_and_wrong_host_key_are_one_line(tmp_path, sshd, wheel, site, 
 
 
 def test_dry_run_prints_every_step_and_touches_nothing(tmp_path, capsys):
-    hosts = [{"name": "pi1", "host": "192.0.2.1", "index": 1, "agent_config": agent_cfg(tmp_path, "pi1", id=1)}]
+    hosts = [{"name": "pi1", "host": "192.0.2.1", "index": 1, "agent_config": agent_cfg(tmp_path, "pi1", agent=1)}]
     cfg = tmp_path / "d.yaml"
     cfg.write_text(yaml.safe_dump({"robot": "fpr1", "remote_dir": str(tmp_path / "never"), "hosts": hosts}))
     assert main(["--config", str(cfg), "--dry-run"]) == 0
@@ -217,9 +221,14 @@ def test_dry_run_prints_every_step_and_touches_nothing(tmp_path, capsys):
     ("robot: x\nhosts:\n  - {name: a, host: h, index: 1, agent_config: missing.yaml}\n", "a: agent config"),
     ("robot: x\nservice: {manager: command}\nhosts:\n  - {name: a, host: h, index: 1, agent_config: a.yaml}\n",
      "needs templates"),
+    ("robot: x\nhosts:\n  - {name: a, host: h, index: 2, agent_config: a.yaml}\n",
+     "is for agent 1, but the host's index is 2"),
+    ("robot: x\nhosts:\n  - {name: a, host: h, index: 1, agent_config: b.yaml}\n",
+     "field 'rate_hz' = 0.0"),
 ])
 def test_bad_deploy_config_is_one_line(tmp_path, capsys, body, needle):
-    (tmp_path / "a.yaml").write_text("id: 1\n")
+    (tmp_path / "a.yaml").write_text("agent: 1\n")
+    (tmp_path / "b.yaml").write_text("agent: 1\nrate_hz: 0.0\n")
     cfg = tmp_path / "deploy.yaml"
     if body is not None:
         cfg.write_text(body)

@@ -15,7 +15,7 @@ from .liveliness import LivelinessChecker, make_checker
 from .remote import ConnectError, DryRunRemote, Remote, connect_ssh
 from .unit import render_unit
 
-__all__ = ["HostResult", "DeployReport", "deploy", "preflight", "PreflightError"]
+__all__ = ["AgentBundle", "HostResult", "DeployReport", "deploy", "preflight", "PreflightError"]
 
 RemoteFactory = Callable[[DeployConfig, HostSpec], Awaitable[Remote]]
 _CMD_KEYS = ("unit", "unit_path", "remote_dir", "name", "index", "robot", "host")
@@ -118,9 +118,49 @@ def _paths(cfg: DeployConfig, host: HostSpec, home: str, release: str, wheel_nam
                   f"{ud}/{cfg.service.unit_name}", f"{rel}/{wheel_name}")
 
 
-def preflight(cfg: DeployConfig, wheel: Path | None) -> dict[str, str]:
-    """Check every local input first; returns each host's agent config text."""
-    texts: dict[str, str] = {}
+@dataclass
+class AgentBundle:
+    """What one Pi gets besides the wheel: its agent config and the files it names."""
+
+    text: str
+    files: list[tuple[Path, str]] = field(default_factory=list)   # (local path, path in the release)
+
+
+def _agent_bundle(h: HostSpec, p: Path, text: str, data: dict, root: Path) -> AgentBundle:
+    """Validate as the agent's own AgentConfig; collect relative robot/gains configs."""
+    try:
+        from onboard.configfile import ConfigError, convert
+        from onboard.runtime.config import AgentConfig
+    except ImportError:  # agent runtime not available: YAML check only
+        return AgentBundle(text)
+    try:
+        acfg = convert(data, AgentConfig, str(p))
+    except ConfigError as exc:
+        raise PreflightError(f"{h.name}: agent config {exc}") from None
+    if acfg.agent != h.index:
+        raise PreflightError(f"{h.name}: agent config {p} is for agent {acfg.agent}, "
+                             f"but the host's index is {h.index}")
+    files = []
+    for name in ("robot_config", "gains_config"):
+        ref = getattr(acfg, name)
+        if ref is None or Path(ref).is_absolute():
+            continue   # absolute paths must already exist on the Pi
+        local = next((c for c in (p.parent / ref, root / ref, Path.cwd() / ref) if c.is_file()), None)
+        if local is None:
+            raise PreflightError(f"{h.name}: agent config {p}: field '{name}' = {ref!r}: file not "
+                                 f"found next to it or in {root}")
+        if ".." in Path(ref).parts:
+            raise PreflightError(f"{h.name}: agent config {p}: field '{name}' = {ref!r}: must not contain '..'")
+        files.append((local, ref))
+    return AgentBundle(text, files)
+
+
+def preflight(cfg: DeployConfig, wheel: Path | None, root: Path | None = None) -> dict[str, AgentBundle]:
+    """Check every local input first; returns each host's agent bundle."""
+    from .build import project_root
+
+    root = root or project_root()
+    texts: dict[str, AgentBundle] = {}
     for h in cfg.hosts:
         p = Path(h.agent_config)
         try:
@@ -134,7 +174,7 @@ def preflight(cfg: DeployConfig, wheel: Path | None) -> dict[str, str]:
             raise PreflightError(f"{h.name}: agent config {p}: not valid YAML") from None
         if not isinstance(data, dict):
             raise PreflightError(f"{h.name}: agent config {p}: top level is not a mapping")
-        texts[h.name] = text
+        texts[h.name] = _agent_bundle(h, p, text, data, root)
     if wheel is not None and not Path(wheel).is_file():
         raise PreflightError(f"wheel {wheel}: no such file")
     svc = cfg.service
@@ -155,10 +195,10 @@ def preflight(cfg: DeployConfig, wheel: Path | None) -> dict[str, str]:
 
 class _HostRun:
     def __init__(self, cfg: DeployConfig, host: HostSpec, remote: Remote, release: str,
-                 wheel: Path, agent_text: str, emit: Callable[[str], None],
+                 wheel: Path, bundle: AgentBundle, emit: Callable[[str], None],
                  checker: LivelinessChecker) -> None:
         self.cfg, self.host, self.r, self.wheel = cfg, host, remote, wheel
-        self.agent_text, self.emit, self.checker = agent_text, emit, checker
+        self.bundle, self.emit, self.checker = bundle, emit, checker
         self.p = _paths(cfg, host, remote.home, release, wheel.name)
         self.res = HostResult(host.name, release=release)
 
@@ -205,7 +245,12 @@ class _HostRun:
                                  "'import importlib.metadata as m; print(m.version(\"fpr-ground-station\"))'")
             step = "write agent config"
             self._say(step, f"{self.host.agent_config} -> {p.config}")
-            await self.r.write_text(p.config, self.agent_text)
+            await self.r.write_text(p.config, self.bundle.text)
+            for local, rel in self.bundle.files:
+                step = "upload configs"
+                dest = f"{p.rel}/{rel}"
+                await self._sh(step, f"mkdir -p {_q(dest.rsplit('/', 1)[0])}", f"{local} -> {dest}")
+                await self.r.put(local, dest)
             self.res.staged = True
         except StepFailed as exc:
             self._fail(exc.step, exc.reason)
@@ -235,7 +280,7 @@ class _HostRun:
                                c.service.exec_start.format(venv=f"{p.current}/venv", config=f"{p.current}/agent.yaml",
                                                            current=p.current, robot=c.robot, index=self.host.index,
                                                            name=self.host.name, host=self.host.host),
-                               p.remote_dir, c.service.manager != "systemctl")
+                               p.current, c.service.manager != "systemctl")
             await self._sh(step, f"mkdir -p {_q(p.unit_dir)}")
             self._say(step, f"write {p.unit_path}")
             await self.r.write_text(p.unit_path, unit)
@@ -305,7 +350,7 @@ def _one_line(exc: BaseException) -> str:
 async def deploy(cfg: DeployConfig, wheel: Path, release: str, *, dry_run: bool = False,
                  checker: LivelinessChecker | None = None, emit: Callable[[str], None] = print,
                  remote_factory: RemoteFactory = connect_ssh, partial: bool = False,
-                 agent_texts: dict[str, str] | None = None) -> DeployReport:
+                 agent_texts: dict[str, AgentBundle] | None = None) -> DeployReport:
     """Stage on every host concurrently; activate only if all staged (or ``partial``)."""
     texts = agent_texts if agent_texts is not None else preflight(cfg, None if dry_run else wheel)
     checker = checker or make_checker(cfg.robot, cfg.liveliness)

@@ -6,6 +6,12 @@ Pure numpy/scipy. Public API::
     m = capacity_margin(params, q)            # Margins(zeta, zeta_f, zeta_tau, feasible, reason)
     sw = leg_sweep(params, quat)              # LegSweep over 1..89 deg
     rng = admissible_leg_range(params, quat, threshold=1.0)
+
+Modules: ``thrust_set`` (ATS, Table 5.1), ``models`` (Jᵀ/g(q) default, paper,
+paper-literal), ``polytope`` (exact facets of the AWS, any n), ``margins``
+(ζ, ζ_f, ζ_τ), ``batch`` (vectorised sweeps), ``api``, ``maps`` (roll/pitch
+maps), ``sets`` (projections and static sets for plots), ``gaws`` (the paper's
+``A_t W⁻¹`` pipeline for n = 3, a cross-check), ``lp`` (LP reference).
 """
 
 from onboard.wrench.api import (

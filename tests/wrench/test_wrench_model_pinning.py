@@ -157,3 +157,29 @@ def test_zero_gravity_gives_a_flat_set_and_zero_margin(thesis_params) -> None:
 
     m = capacity_margin(dataclasses.replace(thesis_params, g=0.0), make_q([0, 0, 0], [1, 0, 0, 0], [0.2] * 3))
     assert not m.feasible and (m.zeta, m.zeta_f, m.zeta_tau) == (0.0, 0.0, 0.0) and "flat" in m.reason
+
+
+@pytest.mark.parametrize(("rpy", "legs"), CONFIGS)
+@pytest.mark.parametrize("model", ["default", "paper-literal"])
+def test_paper_pipeline_w_inverse_gives_the_same_margins(thesis_params, rpy, legs, model) -> None:
+    """Augmented ATS → GAWS (A_t W⁻¹, eq. 39) → limb equilibrium and projection (40–44)."""
+    from onboard.wrench.gaws import aws_from_gaws, generalized_wrench_matrix
+
+    q = _q(rpy, legs)
+    pb = wrench_problem(thesis_params, q, model)
+    ats = default_thrust_set(thesis_params)
+    if model == "default":
+        assert np.allclose(generalized_wrench_matrix(pb), FPRModel(thesis_params).jacobian(q).T)
+    h = aws_from_gaws(pb, ats)
+    ref = margins_of(wrench_set(pb, ats))
+    assert np.allclose(margins_from_hrep(h, pb.p, pb.r_p), (ref.zeta, ref.zeta_f, ref.zeta_tau), atol=1e-9)
+
+
+def test_w_inverse_refuses_over_actuated() -> None:
+    from onboard.wrench import WrenchInputError
+    from onboard.wrench.gaws import gaws_hrep
+
+    p = params_with(4)
+    pb = wrench_problem(p, make_q([0, 0, 0], [1, 0, 0, 0], [0.7] * 4))
+    with pytest.raises(WrenchInputError, match="n = 3"):
+        gaws_hrep(pb, default_thrust_set(p))

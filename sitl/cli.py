@@ -53,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     sc = sub.add_parser("scenario", help="run a YAML scenario with pass/fail criteria")
     sc.add_argument("file", help="scenario YAML (config/scenarios/*.yaml)")
     sc.add_argument("--json", action="store_true", help="print JSON")
+    sc.add_argument("--mcap", help="record the run to this MCAP file (simulator clock)")
     return ap
 
 
@@ -125,7 +126,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
     model, cfg = _load(args)
     sc = load_scenario(args.file)
-    result = run_scenario(sc, model, cfg)
+    result = run_scenario(sc, model, cfg, mcap_path=args.mcap)
     if args.json:
         print(json.dumps(msgspec.to_builtins(result)))
     else:

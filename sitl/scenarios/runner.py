@@ -185,7 +185,8 @@ def load_scenario(path: str | Path) -> Scenario:
     return load(path, Scenario)
 
 
-def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig) -> ScenarioResult:
+def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str | Path | None = None) -> ScenarioResult:
+    """Fly ``sc``; with ``mcap_path`` the run is recorded (:mod:`sitl.recording`)."""
     world = cfg.world
     world = msgspec.structs.replace(
         world,
@@ -201,6 +202,12 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig) -> ScenarioResu
     aps = [Autopilot(i, model.params, cfg) for i in range(model.n)]
     sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
     attach_world(sim, cfg.world)
+    rec = None
+    if mcap_path is not None:
+        from sitl.recording import McapRecorder
+
+        rec = McapRecorder(mcap_path, model.params.name, model.n)
+        rec.attach(sim, aps)
     if sc.controller == "truth":
         res = fly_hover(
             sim, aps, model, duration_s=sc.duration_s, theta_deg=sc.theta_deg, climb_m=sc.climb_m,
@@ -253,4 +260,7 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig) -> ScenarioResu
         fell_back = float(bool(in_cut) and all(m == "NC" for m in in_cut) and bool(after) and all(m == "C" for m in after))
         out.append(CriterionResult("C->NC fallback during the cut, C after", fell_back, 1.0, fell_back == 1.0))
     passed = res.armed_ok and all(c.passed for c in out)
-    return ScenarioResult(sc.name, passed, res.armed_ok, out, rmse)
+    result = ScenarioResult(sc.name, passed, res.armed_ok, out, rmse)
+    if rec is not None:
+        rec.close(sim.time_s, result)
+    return result

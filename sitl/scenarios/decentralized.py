@@ -61,6 +61,29 @@ class DecentralizedResult:
         }
 
 
+class DirectIO:
+    """The agents talk to the autopilots in-process (deterministic lockstep)."""
+
+    def __init__(self, autopilots: list[Autopilot]) -> None:
+        self.autopilots = autopilots
+
+    def ready(self) -> bool:
+        return all(ap.estimate is not None for ap in self.autopilots)
+
+    def own(self, i: int) -> tuple[Array, Array, float | None]:
+        """Own attitude (FLU → ENU), world velocity, battery voltage, from the autopilot."""
+        ap = self.autopilots[i]
+        return ap.estimate.quat, ap.estimate.velocity_m_s, (ap.battery.voltage_v if ap.battery else None)
+
+    def send(self, i: int, quat: Array, u_f: float, now: float) -> None:
+        self.autopilots[i].offboard_attitude(quat, u_f)
+
+    def start(self, sim: Simulation) -> bool:
+        sim.run(0.1)  # estimates and setpoint stream exist before arming (PX4 rule)
+        ok = all(ap.arm() == MavResult.ACCEPTED for ap in self.autopilots)
+        return ok and all(ap.set_mode(MainMode.OFFBOARD) == MavResult.ACCEPTED for ap in self.autopilots)
+
+
 def _rotvec_quat(v: Array) -> Array:
     a = float(np.linalg.norm(v))
     return quat_from_axis_angle(v / a, a) if a > 1e-12 else np.array([1.0, 0.0, 0.0, 0.0])
@@ -88,6 +111,7 @@ def fly_decentralized(
     operator_target=None,
     operator_gain: float = 0.8,
     operator_max_speed: float = 0.3,
+    io=None,
 ) -> DecentralizedResult:
     """Arm, OFFBOARD, climb at ``climb_speed`` for ``climb_time_s``, then hold.
 
@@ -101,6 +125,8 @@ def fly_decentralized(
     the robot (ground truth) and sends teleop velocities χᵈ towards the target
     (P-law, ``operator_gain`` 1/s, at most ``operator_max_speed``), thesis 4.4.1
     Scenario II; it overrides the climb while it returns a target.
+    ``io``: how agents reach their autopilots (default :class:`DirectIO`;
+    :class:`sitl.scenarios.link_io.LinkIO` goes through ``onboard.link`` and real UDP).
     """
     plant = sim.plant
     n = params.n
@@ -120,8 +146,10 @@ def fly_decentralized(
     prev_ref = [sched(0.0)]
     has_board = plant.cfg.world.board is not None
 
+    io = io or DirectIO(autopilots)
+
     def control(s: Simulation) -> None:
-        if any(ap.estimate is None for ap in autopilots):
+        if not io.ready():
             return  # first step: no estimate yet
         st = plant.state()
         t = s.time_s - t_start
@@ -129,8 +157,8 @@ def fly_decentralized(
         zetas: list[AgentInfo] = []
         own: list[tuple[Array, float, float, float]] = []
         for i, ap in enumerate(autopilots):
-            est = ap.estimate
-            R_i = quat_to_rot(est.quat)  # own attitude (autopilot EKF)
+            q_own, v_own, v_bat_own = io.own(i)
+            R_i = quat_to_rot(q_own)  # own attitude (autopilot EKF)
             R_i_true = quat_to_rot(st.quad_quat[i])
             R_rel = R_p.T @ R_i_true  # ᵖR_bᵢ
             p_rel = R_p.T @ (st.quad_pos[i] - st.q[0:3])  # ᵖp_i
@@ -142,11 +170,11 @@ def fly_decentralized(
             q_p_fp = rot_to_quat(Rf @ R_pi)
             rows = np.tile(p_rel, (n, 1))  # (4.18) row-wise; only row i is agent i's
             theta_i = float(leg_angles_local(params, rows)[i])
-            v_fp = Rf @ est.velocity_m_s
+            v_fp = Rf @ v_own
             q_i_fp = rot_to_quat(Rf @ R_i)
             yaw_local = math.atan2(R_i[1, 0], R_i[0, 0])
             zetas.append(AgentInfo(theta_i, v_fp, q_i_fp, last_thrust[i]))
-            own.append((q_p_fp, yaw_local, ap.battery.voltage_v if ap.battery else None, theta_i))
+            own.append((q_p_fp, yaw_local, v_bat_own, theta_i))
         climbing = 0.3 <= t < 0.3 + climb_time_s
         r_d, p_d, th_d = sched(t)
         r0, p0, th0 = prev_ref[0]
@@ -176,7 +204,7 @@ def fly_decentralized(
                 yaw_local=yaw_local, battery_v=v_bat, mode=step_mode, law=law, contact_force=f_c,
             ))
             last_thrust[i] = out.thrust
-            ap.offboard_attitude(out.quat, out.u_f)
+            io.send(i, out.quat, out.u_f, s.time_s)
             est_sum += out.contact_force_est
             if i == 0:
                 res.modes.append(out.mode.value)
@@ -191,10 +219,8 @@ def fly_decentralized(
         res.targets.append(np.degrees(np.r_[r_d, p_d, th_d]))
 
     task = sim.every(dt, control, offset_s=sim.time_s)
-    sim.run(0.1)
-    ok = all(ap.arm() == MavResult.ACCEPTED for ap in autopilots)
-    ok = ok and all(ap.set_mode(MainMode.OFFBOARD) == MavResult.ACCEPTED for ap in autopilots)
-    res.armed_ok = ok
-    sim.run(duration_s - 0.1)
+    t0 = sim.time_s
+    res.armed_ok = io.start(sim)
+    sim.run(max(0.0, duration_s - (sim.time_s - t0)))
     sim.tasks.remove(task)
     return res

@@ -20,8 +20,11 @@ at ``telemetry_hz``, the telemetry with the loop statistics.
 from __future__ import annotations
 
 import argparse
+import gc
+import json
 import logging
 import math
+import os
 import signal
 import sys
 import time
@@ -403,6 +406,19 @@ def _finite(x: float, default: float = 0.0) -> float:
     return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else default
 
 
+def set_realtime(priority: int) -> bool:
+    """Give the calling (loop) thread SCHED_FIFO ``priority``; False if refused."""
+    if priority <= 0:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError, AttributeError) as exc:
+        log.warning("realtime priority %d refused (%s): running with normal scheduling", priority, exc)
+        return False
+    log.info("loop thread runs SCHED_FIFO priority %d", priority)
+    return True
+
+
 def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_control: bool = False) -> Agent:
     """An agent from its config: model, estimator, controller, link, bus."""
     params = load_robot(cfg.robot_config)
@@ -430,43 +446,55 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--config", required=True, help="agent config YAML (config/agents/uavN.yaml)")
     ap.add_argument("--rate", type=float, default=None, help="override rate_hz (1..250)")
-    ap.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    ap.add_argument("--duration", type=float, default=None, help="stop after this many seconds (after --warmup)")
+    ap.add_argument("--warmup", type=float, default=0.0,
+                    help="reset the loop statistics after this many seconds (benchmarks)")
     ap.add_argument("--placeholder-control", action="store_true",
                     help="use the placeholder hover-thrust controller instead of onboard.control")
+    ap.add_argument("--rt-priority", type=int, default=None,
+                    help="override realtime_priority (SCHED_FIFO 1..99, 0 = off)")
     ap.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     args = ap.parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
         cfg = load_agent_config(args.config)
-        if args.rate is not None:
+        overrides = {k: v for k, v in (("rate_hz", args.rate), ("realtime_priority", args.rt_priority)) if v is not None}
+        if overrides:
             from onboard.configfile import convert
 
             raw = msgspec.to_builtins(cfg)
-            raw["rate_hz"] = args.rate
-            cfg = convert(raw, AgentConfig, f"{args.config} (--rate)")
+            raw.update(overrides)
+            cfg = convert(raw, AgentConfig, f"{args.config} (command line)")
+        # before the bus opens, so zenoh's threads inherit it: a normal-priority
+        # thread holding the GIL would otherwise stall the realtime loop
+        set_realtime(cfg.realtime_priority)
         agent = build_agent(cfg, placeholder_control=args.placeholder_control)
+        gc.freeze()  # startup objects out of the collector's way: shorter GC pauses in the loop
     except (ConfigError, BusError, TransportError, OSError, ValueError) as exc:
         print(f"fpr-agent: {exc}", file=sys.stderr)
         return 2
-    stop_at = None if args.duration is None else time.monotonic() + args.duration
+    stop_at = None if args.duration is None else time.monotonic() + args.warmup + args.duration
 
     def _stop(*_a: object) -> None:
         agent.stop()
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
-    tick: Callable[[float], None] = agent.tick
-    if stop_at is not None:
-        def tick(now: float) -> None:  # noqa: F811
-            agent.tick(now)
-            if time.monotonic() >= stop_at:
-                agent.stop()
+    t_start = time.monotonic()
+    warm = {"pending": args.warmup > 0}
+
+    def tick(now: float) -> None:
+        agent.tick(now)
+        if warm["pending"] and now - t_start >= args.warmup:
+            warm["pending"] = False
+            agent.loop.reset_stats()
+        if stop_at is not None and now >= stop_at:
+            agent.stop()
+
     try:
         agent.loop.run(tick)
     finally:
-        s = agent.loop.stats
-        log.info("agent %d: %d ticks, %.1f Hz, jitter p99 %.3f ms, overruns %d",
-                 cfg.agent, s.ticks, s.rate_hz, s.jitter_p99_s * 1e3, s.overruns)
+        log.info("agent %d: loop stats %s", cfg.agent, json.dumps(agent.loop.stats.summary()))
         agent.close()
     return 0
 

@@ -67,6 +67,9 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     rate_hz: float = 50.0                             # control loop (thesis: 50 Hz)
     telemetry_hz: float = 10.0
     theta0_deg: float = 45.0                          # initial leg angle reference
+    #: SCHED_FIFO priority of the loop thread (1..99; 0 = normal scheduling).
+    #: Needs root or CAP_SYS_NICE; refused -> a warning, the agent still runs.
+    realtime_priority: int = 0
     link: LinkConfig = msgspec.field(default_factory=LinkConfig)
     bus: BusConfig = msgspec.field(default_factory=BusConfig)
     camera: CameraConfig | None = None
@@ -80,6 +83,8 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
             raise FieldError("rate_hz", self.rate_hz, "must be in 1..250 Hz")
         if not (math.isfinite(self.telemetry_hz) and 0 < self.telemetry_hz <= self.rate_hz):
             raise FieldError("telemetry_hz", self.telemetry_hz, "must be in (0, rate_hz]")
+        if not 0 <= self.realtime_priority <= 99:
+            raise FieldError("realtime_priority", self.realtime_priority, "must be in 0..99")
         if not (math.isfinite(self.theta0_deg) and 0 < self.theta0_deg < 90):
             raise FieldError("theta0_deg", self.theta0_deg, "must be in (0, 90) deg")
 

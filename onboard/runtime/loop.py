@@ -16,6 +16,9 @@ from typing import Protocol
 
 __all__ = ["Clock", "MonotonicClock", "ManualClock", "LoopStats", "RateLoop"]
 
+_HIST_BIN_S = 1e-5
+_HIST_BINS = 2000
+
 
 class Clock(Protocol):
     """Time source of the loop: seconds, monotonic."""
@@ -71,10 +74,14 @@ class LoopStats:
         self.ticks = 0
         self.overruns = 0
         self._last_start: float | None = None
+        #: whole-run histogram of lateness, 10 µs bins up to 20 ms (+ overflow bin)
+        self.hist = [0] * (_HIST_BINS + 1)
 
     def record(self, deadline: float, start: float, end: float, overrun: bool) -> None:
         self.ticks += 1
-        self.lateness.append(max(0.0, start - deadline))
+        late = max(0.0, start - deadline)
+        self.lateness.append(late)
+        self.hist[min(_HIST_BINS, int(late / _HIST_BIN_S))] += 1
         self.durations.append(end - start)
         if self._last_start is not None:
             self.intervals.append(start - self._last_start)
@@ -94,7 +101,34 @@ class LoopStats:
         return self._pct(self.lateness, 99.0)
 
     @property
+    def jitter_p99_total_s(self) -> float:
+        """p99 lateness over the whole run (upper edge of its 10 µs bin)."""
+        total = sum(self.hist)
+        if total == 0:
+            return 0.0
+        need = math.ceil(0.99 * total)
+        acc = 0
+        for k, c in enumerate(self.hist):
+            acc += c
+            if acc >= need:
+                return (k + 1) * _HIST_BIN_S if k < _HIST_BINS else math.inf
+        return math.inf
+
+    def summary(self) -> dict[str, float]:
+        return {
+            "ticks": self.ticks,
+            "overruns": self.overruns,
+            "rate_hz": round(self.rate_hz, 3),
+            "period_mean_ms": round(self.period_mean_s * 1e3, 4),
+            "jitter_p99_window_ms": round(self.jitter_p99_s * 1e3, 4),
+            "jitter_p99_total_ms": round(self.jitter_p99_total_s * 1e3, 4),
+            "jitter_max_ms": round(self.jitter_max_s * 1e3, 4),
+            "tick_duration_p99_ms": round(self.duration_p99_s * 1e3, 4),
+        }
+
+    @property
     def jitter_max_s(self) -> float:
+        """Largest lateness in the window."""
         return max(self.lateness, default=0.0)
 
     @property
@@ -124,6 +158,10 @@ class RateLoop:
 
     def stop(self) -> None:
         self._stop = True
+
+    def reset_stats(self) -> None:
+        """Start the statistics afresh (e.g. after a warm-up)."""
+        self.stats = LoopStats(self.period_s, self.stats.lateness.maxlen or 2500)
 
     def run(self, tick: Callable[[float], None], max_ticks: int | None = None) -> None:
         self._stop = False

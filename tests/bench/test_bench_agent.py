@@ -1,0 +1,193 @@
+"""Agent runtime benchmarks (issue 6, deliverable 5).
+
+    .venv/bin/python -m pytest tests/bench/test_bench_agent.py --benchmark-enable -s
+
+- three ``fpr-agent`` processes at 250 Hz, each against its own PX4-like
+  MAVLink peer over UDP and all three exchanging ζ over zenoh on loopback:
+  loop jitter p99 (over the whole window) and overruns. Window:
+  ``FPR_BENCH_AGENT_S`` seconds (default 20 with --benchmark-enable; the
+  issue's target is stated for 60 s), 1.5 s when benchmarks are disabled;
+- ζ one-way latency agent -> agent over zenoh on loopback: a sender process
+  stamps each AgentInfo with CLOCK_MONOTONIC (system-wide on Linux) just
+  before encoding, the receiver takes the arrival time in its callback after
+  decoding and validation;
+- the codec alone (encode + validated decode of one ζ), timed by pytest-benchmark.
+
+Targets (p99 jitter <= 1 ms, zero overruns, p99 latency <= 1 ms) are only
+asserted with ``FPR_BENCH_STRICT=1``: the machine is shared, figures are
+"measured under load" and written to docs/performance.md by hand.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from onboard.bus import keys
+from onboard.bus.codec import Codec
+from onboard.bus.messages import AgentInfo
+from onboard.bus.session import Bus, BusConfig
+from tests.link.px4_peer import Px4Peer, free_udp_port
+
+STRICT = os.environ.get("FPR_BENCH_STRICT") == "1"
+#: SCHED_FIFO priority of the agents' loop threads (0 = normal scheduling)
+RT = os.environ.get("FPR_BENCH_RT", "20")
+
+
+def _tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _window(benchmark, default_enabled: float) -> float:
+    if getattr(benchmark, "disabled", False):
+        return 1.5
+    return float(os.environ.get("FPR_BENCH_AGENT_S", default_enabled))
+
+
+def _p(values, q):
+    s = sorted(values)
+    return s[min(len(s) - 1, int(q * len(s)))]
+
+
+@pytest.mark.parametrize("control", ["onboard.control", "placeholder"])
+def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
+    window = _window(benchmark, 20.0)
+    warmup = "0.5" if getattr(benchmark, "disabled", False) else "2"
+    robot = f"bench{os.getpid()}"
+    zports = [_tcp_port() for _ in range(3)]
+    udps = [free_udp_port() for _ in range(3)]
+    peers = [Px4Peer(remote_port=udps[i], sysid=i + 1, heartbeat_hz=1.0).start() for i in range(3)]
+    cfgs = []
+    for i in range(3):
+        others = [f"tcp/127.0.0.1:{zports[j]}" for j in range(3) if j != i]
+        p = tmp_path / f"uav{i + 1}.yaml"
+        p.write_text(textwrap.dedent(f"""
+            agent: {i}
+            robot_config: config/robot.yaml
+            gains_config: config/gains.yaml
+            rate_hz: 250.0
+            telemetry_hz: 10.0
+            link: {{url: "udp://127.0.0.1:{udps[i]}", sysid: {i + 1}}}
+            bus: {{robot: {robot}, listen: ["tcp/127.0.0.1:{zports[i]}"], connect: {json.dumps(others)}}}
+        """))
+        cfgs.append(p)
+
+    results: dict[str, object] = {}
+
+    def run() -> None:
+        procs = [
+            subprocess.Popen(
+                [sys.executable, "-m", "onboard.agent", "--config", str(c), "--duration", str(window), "--warmup", warmup, "--rt-priority", RT,
+                 "--log-level", "INFO", *(["--placeholder-control"] if control == "placeholder" else [])],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            )
+            for c in cfgs
+        ]
+        stats = []
+        for pr in procs:
+            _, err = pr.communicate(timeout=window + 90)
+            assert pr.returncode == 0, err[-2000:]
+            m = re.search(r"loop stats (\{.*\})", err)
+            assert m, err[-2000:]
+            stats.append(json.loads(m.group(1)))
+        results["agents"] = stats
+
+    try:
+        benchmark.pedantic(run, rounds=1, iterations=1)
+    finally:
+        for p in peers:
+            p.stop()
+    stats = results["agents"]
+    worst_p99 = max(s["jitter_p99_total_ms"] for s in stats)
+    overruns = sum(s["overruns"] for s in stats)
+    benchmark.extra_info.update({"window_s": window, "worst_jitter_p99_ms": worst_p99, "overruns": overruns, "agents": stats})
+    print(f"\n3 agents @250 Hz ({control}) for {window:g} s: worst jitter p99 {worst_p99:.3f} ms, overruns {overruns}")
+    for s in stats:
+        print("  ", s)
+    for s in stats:
+        assert s["ticks"] > 0.9 * 250 * window
+    # each agent's setpoints reached its PX4 peer at about the loop rate
+    for p in peers:
+        assert len(p.rx.setpoints) > 0.5 * 250 * window
+    if STRICT:
+        assert worst_p99 <= 1.0 and overruns == 0
+
+
+SENDER = textwrap.dedent(
+    """
+    import sys, time
+    from onboard.bus import keys
+    from onboard.bus.messages import AgentInfo
+    from onboard.bus.session import Bus, BusConfig
+    robot, listen, n, rate = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
+    bus = Bus(BusConfig(robot=robot, listen=[listen])).open()
+    pub = bus.publisher(keys.agent_info(robot, 1), AgentInfo)
+    print("ready", flush=True)
+    sys.stdin.readline()
+    t0 = time.monotonic()
+    for k in range(n):
+        target = t0 + k / rate
+        while time.monotonic() < target:
+            time.sleep(max(0.0, target - time.monotonic() - 2e-4))
+        pub.put(AgentInfo(agent=1, theta_rad=0.78, v_fp_mps=(0.1, 0.0, -0.2), q_fp=(1.0, 0.0, 0.0, 0.0),
+                          thrust_n=11.4, stamp_s=time.monotonic(), seq=k + 1))
+    time.sleep(0.3)
+    bus.close()
+    """
+)
+
+
+def test_bench_zeta_latency_one_way(benchmark):
+    n = 1000 if getattr(benchmark, "disabled", False) else int(os.environ.get("FPR_BENCH_ZETA_N", 10000))
+    robot = f"lat{os.getpid()}"
+    port = _tcp_port()
+    lat: list[float] = []
+    rx = Bus(BusConfig(robot=robot, listen=[f"tcp/127.0.0.1:{_tcp_port()}"], connect=[f"tcp/127.0.0.1:{port}"]))
+    rx.open()
+    rx.inbox(keys.agent_info(robot, 1), AgentInfo, on_message=lambda r: lat.append(r.t_rx - r.msg.stamp_s))
+    sender = subprocess.Popen(
+        [sys.executable, "-c", SENDER, robot, f"tcp/127.0.0.1:{port}", str(n), "250"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )
+    try:
+        assert sender.stdout.readline().strip() == "ready"
+        end = time.monotonic() + 10
+        while not rx.peers() and time.monotonic() < end:
+            time.sleep(0.01)
+        time.sleep(0.3)
+
+        def run() -> None:
+            sender.stdin.write("go\n")
+            sender.stdin.flush()
+            sender.wait(timeout=n / 250 + 60)
+
+        benchmark.pedantic(run, rounds=1, iterations=1)
+    finally:
+        if sender.poll() is None:
+            sender.kill()
+        rx.close()
+    assert len(lat) >= 0.99 * n
+    p50, p99, pmax = _p(lat, 0.5) * 1e3, _p(lat, 0.99) * 1e3, max(lat) * 1e3
+    benchmark.extra_info.update({"n": len(lat), "p50_ms": p50, "p99_ms": p99, "max_ms": pmax})
+    print(f"\nzeta one-way latency over zenoh loopback, {len(lat)} msgs @250 Hz: p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {pmax:.3f} ms")
+    assert all(x > 0 for x in lat)
+    if STRICT:
+        assert p99 <= 1.0
+
+
+def test_bench_zeta_codec(benchmark):
+    codec = Codec(AgentInfo)
+    msg = AgentInfo(agent=1, theta_rad=0.78, v_fp_mps=(0.1, 0.0, -0.2), thrust_n=11.4, stamp_s=1.0, seq=7)
+    out = benchmark(lambda: codec.decode(codec.encode(msg)))
+    assert out == msg

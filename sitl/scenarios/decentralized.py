@@ -112,6 +112,7 @@ def fly_decentralized(
     operator_gain: float = 0.8,
     operator_max_speed: float = 0.3,
     io=None,
+    battery_regulation: bool = True,
 ) -> DecentralizedResult:
     """Arm, OFFBOARD, climb at ``climb_speed`` for ``climb_time_s``, then hold.
 
@@ -125,6 +126,8 @@ def fly_decentralized(
     the robot (ground truth) and sends teleop velocities χᵈ towards the target
     (P-law, ``operator_gain`` 1/s, at most ``operator_max_speed``), thesis 4.4.1
     Scenario II; it overrides the climb while it returns a target.
+    ``battery_regulation=False``: the agents keep the voltage they saw first,
+    i.e. a fixed f_max (Appendix C without regulation, Fig. 3.5).
     ``io``: how agents reach their autopilots (default :class:`DirectIO`;
     :class:`sitl.scenarios.link_io.LinkIO` goes through ``onboard.link`` and real UDP).
     """
@@ -144,6 +147,7 @@ def fly_decentralized(
         return 0.0, 0.0, np.full(n, math.radians(theta_deg))
 
     prev_ref = [sched(0.0)]
+    v_first: list[float | None] = [None] * n
     has_board = plant.cfg.world.board is not None
 
     io = io or DirectIO(autopilots)
@@ -174,7 +178,9 @@ def fly_decentralized(
             q_i_fp = rot_to_quat(Rf @ R_i)
             yaw_local = math.atan2(R_i[1, 0], R_i[0, 0])
             zetas.append(AgentInfo(theta_i, v_fp, q_i_fp, last_thrust[i]))
-            own.append((q_p_fp, yaw_local, v_bat_own, theta_i))
+            if v_first[i] is None and v_bat_own is not None:
+                v_first[i] = v_bat_own
+            own.append((q_p_fp, yaw_local, v_bat_own if battery_regulation else v_first[i], theta_i))
         climbing = 0.3 <= t < 0.3 + climb_time_s
         r_d, p_d, th_d = sched(t)
         r0, p0, th0 = prev_ref[0]

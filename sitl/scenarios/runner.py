@@ -49,6 +49,10 @@ class Criteria(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     position_rmse_m: float | None = None
     payload_estimate_rel_err: float | None = None
     contact_rmse_n: float | None = None
+    #: the platform stays at least this high over the window [m]
+    height_min_m: float | None = None
+    #: the platform loses at least this much height over the window (expected sag) [m]
+    height_loss_min_m: float | None = None
 
     def __post_init__(self) -> None:
         for f in self.__struct_fields__:
@@ -118,6 +122,8 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     payloads: list[PayloadConfig] = msgspec.field(default_factory=list)  #: attached mid-flight
     board: BoardConfig | None = None  #: stiff board for contact (Exp. IV)
     wind: WindConfig | None = None
+    battery_regulation: bool = True  #: f_max = a_f V + b_f with the live voltage (App. C)
+    battery_capacity_mah: float | None = None  #: override (small: fast sag)
     duration_s: float = 12.0
     theta_deg: float = 45.0  #: leg angle on the ground and in the air
     climb_m: float = 0.6
@@ -195,6 +201,10 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
         wind=sc.wind if sc.wind is not None else world.wind,
     )
     cfg = msgspec.structs.replace(cfg, world=world)
+    if sc.battery_capacity_mah is not None:
+        cfg = msgspec.structs.replace(
+            cfg, battery=msgspec.structs.replace(cfg.battery, capacity_mah=sc.battery_capacity_mah)
+        )
     if sc.joint_offset is not None:
         cfg = msgspec.structs.replace(cfg, physics=msgspec.structs.replace(cfg.physics, joint_offset=sc.joint_offset))
     plant = Plant(model.params, cfg)
@@ -227,6 +237,7 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
             operator_target=_operator(sc.operator),
             operator_gain=sc.operator.gain if sc.operator else 1.5,
             operator_max_speed=sc.operator.max_speed if sc.operator else 0.6,
+            battery_regulation=sc.battery_regulation,
         )
     rmse = res.rmse(sc.criteria.after_s)
     out = []
@@ -253,6 +264,16 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
         e = res.series("contact_true_n", cr.after_s) - res.series("contact_d_n", cr.after_s)
         val = float(np.sqrt(np.mean(e**2))) if e.size else math.inf
         out.append(CriterionResult("contact force rmse [N]", val, cr.contact_rmse_n, val <= cr.contact_rmse_n))
+    if cr.height_min_m is not None or cr.height_loss_min_m is not None:
+        t = np.asarray(res.times_s)
+        z = np.asarray(res.rows)[t >= cr.after_s, 2]
+        rmse["height_min_m"] = float(z.min())
+        rmse["height_loss_m"] = float(z.max() - z[-1])
+        if cr.height_min_m is not None:
+            out.append(CriterionResult("height min [m] at least", float(z.min()), cr.height_min_m, z.min() >= cr.height_min_m))
+        if cr.height_loss_min_m is not None:
+            loss = float(z[0] - z.min())
+            out.append(CriterionResult("height lost [m] at least", loss, cr.height_loss_min_m, loss >= cr.height_loss_min_m))
     if sc.comm_cut is not None and hasattr(res, "modes"):
         t = res.times_s
         in_cut = [m for ti, m in zip(t, res.modes) if sc.comm_cut.start_s + 0.1 <= ti < sc.comm_cut.end_s]

@@ -50,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     rt.add_argument("--duration", type=float, default=3600.0, help="seconds to run (default: %(default)s)")
     rt.add_argument("--speed", type=float, default=1.0, help="x real time (default: %(default)s)")
     rt.add_argument("--theta", type=float, default=45.0, help="initial leg angle on the ground [deg]")
+    rt.add_argument("--remote-port-base", type=int, help="agents listen on this + i (default: config, 14540)")
+    rt.add_argument("--local-port-base", type=int, help="autopilots bind this + i (default: config, 14580)")
     sc = sub.add_parser("scenario", help="run a YAML scenario with pass/fail criteria")
     sc.add_argument("file", help="scenario YAML (config/scenarios/*.yaml)")
     sc.add_argument("--json", action="store_true", help="print JSON")
@@ -99,6 +101,17 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
 
 def cmd_realtime(args: argparse.Namespace) -> int:
     model, cfg = _load(args)
+    ml = cfg.mavlink
+    if args.remote_port_base is not None or args.local_port_base is not None:
+        from sitl.config import MavlinkConfig
+
+        ml = MavlinkConfig(
+            remote_host=ml.remote_host,
+            remote_port_base=args.remote_port_base or ml.remote_port_base,
+            local_port_base=args.local_port_base or ml.local_port_base,
+            sysid_base=ml.sysid_base,
+        )
+        cfg = msgspec.structs.replace(cfg, mavlink=ml)
     plant, aps, sim = _build(model, cfg)
     plant.reset_flat(args.theta)
     eps = [MavlinkEndpoint(a) for a in aps]
@@ -118,6 +131,7 @@ def cmd_realtime(args: argparse.Namespace) -> int:
         for e in eps:
             e.close()
     log.info("stopped at t = %.1f s (%.2fx real time)", sim.time_s, rtf)
+    print(f"fpr-sitl: ran {sim.time_s:.1f} s of simulated time at {rtf:.2f}x real time", flush=True)
     return 0
 
 

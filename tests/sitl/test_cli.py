@@ -56,3 +56,45 @@ def test_bad_scenario_field_names_file_and_field(tmp_path, capsys) -> None:
     rc = main(["--robot", str(ROOT / "config/robot.yaml"), "--sitl", str(ROOT / "config/sitl.yaml"), "scenario", str(p)])
     err = capsys.readouterr().err
     assert rc == 2 and "bad.yaml" in err and "theta_deg" in err
+
+
+def test_realtime_mode_serves_mavlink_and_stops_on_sigint(tmp_path) -> None:
+    """``fpr-sitl realtime`` as a separate process: its autopilots talk on UDP."""
+    import signal
+    import socket
+    import time
+
+    from pymavlink.dialects.v20 import common as mav
+
+    from tests.sitl.helpers import free_port_block
+
+    remote, local = free_port_block(3), free_port_block(3)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", remote + 2))
+    sock.settimeout(0.2)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", "realtime", "--duration", "30",
+         "--remote-port-base", str(remote), "--local-port-base", str(local)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        parser = mav.MAVLink(None)
+        parser.robust_parsing = True
+        hb = None
+        end = time.monotonic() + 20.0
+        while hb is None and time.monotonic() < end:
+            try:
+                data, _ = sock.recvfrom(65535)
+            except socket.timeout:
+                continue
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() == "HEARTBEAT":
+                    hb = m
+        assert hb is not None, "no HEARTBEAT from autopilot 2"
+        assert hb.get_srcSystem() == 3 and hb.autopilot == mav.MAV_AUTOPILOT_PX4
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=15)
+        sock.close()
+    assert proc.returncode == 0, err
+    assert "real time" in out

@@ -113,6 +113,7 @@ def fly_decentralized(
     operator_max_speed: float = 0.3,
     io=None,
     battery_regulation: bool = True,
+    occlusion: tuple[float, float, tuple[int, ...]] | None = None,
 ) -> DecentralizedResult:
     """Arm, OFFBOARD, climb at ``climb_speed`` for ``climb_time_s``, then hold.
 
@@ -128,6 +129,10 @@ def fly_decentralized(
     Scenario II; it overrides the climb while it returns a target.
     ``battery_regulation=False``: the agents keep the voltage they saw first,
     i.e. a fixed f_max (Appendix C without regulation, Fig. 3.5).
+    ``occlusion = (t0, t1, agents)``: the marker is hidden from those agents
+    (all if empty): their relative pose is not measured; they hold the last
+    platform attitude seen and predict ᵖR_bᵢ with their own attitude (what the
+    gyro-driven EKF prediction does, 4.10–4.13), ᵖp_i held.
     ``io``: how agents reach their autopilots (default :class:`DirectIO`;
     :class:`sitl.scenarios.link_io.LinkIO` goes through ``onboard.link`` and real UDP).
     """
@@ -148,6 +153,8 @@ def fly_decentralized(
 
     prev_ref = [sched(0.0)]
     v_first: list[float | None] = [None] * n
+    last_seen: list[tuple[Array, Array] | None] = [None] * n  #: (R_p as seen, ᵖp_i)
+    res_occluded = [0]
     has_board = plant.cfg.world.board is not None
 
     io = io or DirectIO(autopilots)
@@ -168,7 +175,13 @@ def fly_decentralized(
             p_rel = R_p.T @ (st.quad_pos[i] - st.q[0:3])  # ᵖp_i
             R_rel = R_rel @ quat_to_rot(_rotvec_quat(rng.normal(0, math.radians(pose_noise_deg), 3)))
             p_rel = p_rel + rng.normal(0, pose_noise_m, 3)
-            R_pi = R_i @ R_rel.T  # platform attitude as agent i sees it
+            hidden = occlusion is not None and occlusion[0] <= t < occlusion[1] and (not occlusion[2] or i in occlusion[2])
+            if hidden and last_seen[i] is not None:
+                R_pi, p_rel = last_seen[i]  # prediction: platform attitude held, ᵖR_bᵢ from own attitude
+                res_occluded[0] += 1
+            else:
+                R_pi = R_i @ R_rel.T  # platform attitude as agent i sees it
+                last_seen[i] = (R_pi, p_rel)
             yaw_p = math.atan2(R_pi[1, 0], R_pi[0, 0])
             Rf = rot_z(-yaw_p)
             q_p_fp = rot_to_quat(Rf @ R_pi)
@@ -227,6 +240,7 @@ def fly_decentralized(
     task = sim.every(dt, control, offset_s=sim.time_s)
     t0 = sim.time_s
     res.armed_ok = io.start(sim)
+    res.occluded_steps = res_occluded  # type: ignore[attr-defined]
     sim.run(max(0.0, duration_s - (sim.time_s - t0)))
     sim.tasks.remove(task)
     return res

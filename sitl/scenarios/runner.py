@@ -123,6 +123,8 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     board: BoardConfig | None = None  #: stiff board for contact (Exp. IV)
     wind: WindConfig | None = None
     battery_regulation: bool = True  #: f_max = a_f V + b_f with the live voltage (App. C)
+    occlusion: Window | None = None  #: marker hidden from ``occluded_agents`` (all if empty)
+    occluded_agents: list[int] = msgspec.field(default_factory=list)
     battery_capacity_mah: float | None = None  #: override (small: fast sag)
     duration_s: float = 12.0
     theta_deg: float = 45.0  #: leg angle on the ground and in the air
@@ -238,6 +240,7 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
             operator_gain=sc.operator.gain if sc.operator else 1.5,
             operator_max_speed=sc.operator.max_speed if sc.operator else 0.6,
             battery_regulation=sc.battery_regulation,
+            occlusion=None if sc.occlusion is None else (sc.occlusion.start_s, sc.occlusion.end_s, tuple(sc.occluded_agents)),
         )
     rmse = res.rmse(sc.criteria.after_s)
     out = []

@@ -25,6 +25,13 @@ autopilot:
   land_descent_thrust: 0.9
   land_duration_s: 10.0
   max_tilt_deg: 60.0
+  gains:                     # per body axis x, y, z (FLU); PX4 names: MC_*_P = 1/tau, MC_*RATE_P/I/D
+    tau: [0.15, 0.15, 0.35]          # (3.39) [s]
+    rate_max: [3.8, 3.8, 3.5]        # [rad/s]
+    kp: [0.15, 0.15, 0.2]            # (3.40) [N m / (rad/s)]
+    ki: [0.2, 0.2, 0.1]
+    kd: [0.003, 0.003, 0.0]
+    integrator_limit: [0.3, 0.3, 0.3]  # [N m]
 noise:                       # thesis 4.4.1: 2 cm / 2 deg on the camera pose (camera side)
   gyro_rad_s: 0.003
   gyro_bias_rad_s: 0.002
@@ -49,3 +56,8 @@ cameras:                     # synthetic onboard cameras (sitl/camera.py)
   lighting_time_s: 3.0
   occlusions: []             # e.g. [{start_s: 10, end_s: 12, agents: [0]}]
   seed: 7
+world:                       # disturbances and objects (sitl/world.py); scenarios add their own
+  wind: {enabled: false, mean_m_s: [0.0, 0.0, 0.0], gust_std_m_s: 1.0, gust_time_s: 2.0,
+         quad_drag: 0.03, platform_drag: 0.01, seed: 3}
+  payloads: []               # e.g. [{mass_kg: 0.2, attach_s: 10.0, offset_m: [0, 0, -0.1]}]
+  board: null                # e.g. {center_m: [0, 0, 2.0], half_size_m: [0.5, 0.5, 0.01]}

@@ -52,6 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
     rt.add_argument("--theta", type=float, default=45.0, help="initial leg angle on the ground [deg]")
     rt.add_argument("--remote-port-base", type=int, help="agents listen on this + i (default: config, 14540)")
     rt.add_argument("--local-port-base", type=int, help="autopilots bind this + i (default: config, 14580)")
+    rt.add_argument("--robot-name", default="fpr", help="bus robot name for fpr/<robot>/sim/truth (default: %(default)s)")
+    rt.add_argument("--bus-connect", action="append", default=[], metavar="ENDPOINT",
+                    help="publish ground truth on zenoh, connecting to ENDPOINT (e.g. tcp/127.0.0.1:7447)")
+    rt.add_argument("--truth-hz", type=float, default=20.0, help="ground-truth publication rate (default: %(default)s)")
     sc = sub.add_parser("scenario", help="run a YAML scenario with pass/fail criteria")
     sc.add_argument("file", help="scenario YAML (config/scenarios/*.yaml)")
     sc.add_argument("--json", action="store_true", help="print JSON")
@@ -118,6 +122,23 @@ def cmd_realtime(args: argparse.Namespace) -> int:
     sim.every(1.0 / cfg.autopilot.rate_hz, lambda s: [e.poll(s.plant.time_usec) for e in eps])
     for e in eps:
         log.info("autopilot %d: sysid %d, UDP 127.0.0.1:%d -> %s:%d", e.ap.index, e.ap.sysid, e.local_port, *e.remote)
+    bus = None
+    if args.bus_connect:
+        from onboard.bus import keys
+        from onboard.bus.messages import SimTruth
+        from onboard.bus.session import Bus, BusConfig
+        from sitl.recording import sim_truth_message
+
+        bus = Bus(BusConfig(robot=args.robot_name, connect=list(args.bus_connect))).open()
+        pub = bus.publisher(keys.sim_truth(args.robot_name), SimTruth)
+        seq = [0]
+
+        def publish(s: Simulation) -> None:
+            pub.put(sim_truth_message(s, seq[0]))
+            seq[0] += 1
+
+        sim.every(1.0 / args.truth_hz, publish)
+        log.info("ground truth on %s at %.0f Hz", keys.sim_truth(args.robot_name), args.truth_hz)
     stopping = {"flag": False}
 
     def _stop(*_: object) -> None:
@@ -130,6 +151,8 @@ def cmd_realtime(args: argparse.Namespace) -> int:
     finally:
         for e in eps:
             e.close()
+        if bus is not None:
+            bus.close()
     log.info("stopped at t = %.1f s (%.2fx real time)", sim.time_s, rtf)
     print(f"fpr-sitl: ran {sim.time_s:.1f} s of simulated time at {rtf:.2f}x real time", flush=True)
     return 0

@@ -26,7 +26,7 @@ from onboard.bus.messages import SimTruth, json_schema
 from sitl.autopilot.autopilot import Autopilot
 from sitl.lockstep import Simulation
 
-__all__ = ["AutopilotState", "McapRecorder"]
+__all__ = ["AutopilotState", "McapRecorder", "sim_truth_message"]
 
 
 class AutopilotState(msgspec.Struct, frozen=True):
@@ -48,6 +48,19 @@ def _schema(typ: type) -> bytes:
     out: dict[str, Any] = dict(comps[typ.__name__])
     out["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     return json.dumps(out).encode()
+
+
+def sim_truth_message(sim: Simulation, seq: int = 0) -> SimTruth:
+    """The bus' :class:`SimTruth` of the plant now (simulator clock)."""
+    pl = sim.plant
+    st = pl.state()
+    ext = pl.data.xfrc_applied[pl.body_id("platform")]
+    return SimTruth(
+        stamp_s=st.time_s, seq=seq, t_s=st.time_s, q=st.q.tolist(), nu=st.nu.tolist(),
+        quad_pos_m=[tuple(p) for p in st.quad_pos.tolist()], quad_quat=[tuple(q) for q in st.quad_quat.tolist()],
+        thrust_n=[float(pl.rotor_thrusts(i).sum()) for i in range(pl.n)],
+        external_wrench=tuple(float(x) for x in ext),
+    )
 
 
 class McapRecorder:
@@ -80,16 +93,8 @@ class McapRecorder:
         self.messages += 1
 
     def record(self, sim: Simulation, autopilots: list[Autopilot]) -> None:
-        pl = sim.plant
-        st = pl.state()
-        t = st.time_s
-        ext = pl.data.xfrc_applied[pl.body_id("platform")]
-        msg = SimTruth(
-            stamp_s=t, seq=self._seq, t_s=t, q=st.q.tolist(), nu=st.nu.tolist(),
-            quad_pos_m=[tuple(p) for p in st.quad_pos.tolist()], quad_quat=[tuple(q) for q in st.quad_quat.tolist()],
-            thrust_n=[float(pl.rotor_thrusts(i).sum()) for i in range(pl.n)],
-            external_wrench=tuple(float(x) for x in ext),
-        )
+        msg = sim_truth_message(sim, self._seq)
+        t = msg.t_s
         self._add(self._truth, t, msgspec.json.encode(msg))
         for i, ap in enumerate(autopilots):
             s = AutopilotState(

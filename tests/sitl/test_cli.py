@@ -98,3 +98,41 @@ def test_realtime_mode_serves_mavlink_and_stops_on_sigint(tmp_path) -> None:
         sock.close()
     assert proc.returncode == 0, err
     assert "real time" in out
+
+
+def test_realtime_publishes_ground_truth_on_zenoh() -> None:
+    """The GCS sees the simulator's truth on fpr/<robot>/sim/truth (typed SimTruth)."""
+    import signal
+    import socket
+    import time
+
+    from onboard.bus import keys
+    from onboard.bus.messages import SimTruth
+    from onboard.bus.session import Bus, BusConfig
+    from tests.sitl.helpers import free_port_block
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    robot = f"sim{port}"
+    with Bus(BusConfig(robot=robot, listen=[f"tcp/127.0.0.1:{port}"])) as bus:
+        box = bus.inbox(keys.sim_truth(robot), SimTruth)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "sitl.cli", "realtime", "--duration", "30", "--robot-name", robot,
+             "--bus-connect", f"tcp/127.0.0.1:{port}",
+             "--remote-port-base", str(free_port_block(3)), "--local-port-base", str(free_port_block(3))],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
+        try:
+            end = time.monotonic() + 20.0
+            got = None
+            while got is None and time.monotonic() < end:
+                got = box.latest(keys.sim_truth(robot))
+                time.sleep(0.1)
+        finally:
+            proc.send_signal(signal.SIGINT)
+            _, err = proc.communicate(timeout=15)
+        assert got is not None, f"no SimTruth received; stderr: {err[-500:]}"
+        assert len(got.msg.q) == 10 and got.msg.q[2] > 0.5  # standing on its quadrotors
+    assert proc.returncode == 0, err

@@ -10,7 +10,6 @@ import time
 import pytest
 
 from onboard.configfile import ConfigError, convert
-from onboard.link import frames
 from onboard.link.mavlink_link import LinkConfig, MavLink
 from onboard.link.url import SerialUrl, UdpUrl, UrlError, parse_url
 from onboard.model.rotations import euler_zyx_to_quat

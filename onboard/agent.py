@@ -36,10 +36,11 @@ from onboard.bus import keys
 from onboard.bus.messages import AgentInfo, AgentTelemetry, Command, CommandAck, Teleop
 from onboard.bus.session import Bus, BusError
 from onboard.configfile import ConfigError
+from onboard.estimation.camera import CameraError
 from onboard.link.mavlink_link import MavLink, PendingCommand, VehicleState
 from onboard.link.transport import TransportError
 from onboard.model import FPRModel, load_robot
-from onboard.runtime.config import AgentConfig, load_agent_config
+from onboard.runtime.config import AgentConfig, estimation_config, load_agent_config
 from onboard.runtime.failsafe import Supervisor
 from onboard.runtime.interfaces import (
     Controller,
@@ -422,8 +423,18 @@ def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_contro
     """An agent from its config: model, estimator, controller, link, bus."""
     params = load_robot(cfg.robot_config)
     model = FPRModel(params)
-    estimator = PlaceholderEstimator(math.radians(cfg.theta0_deg))
-    log.warning("agent %d: using the %s", cfg.agent, PlaceholderEstimator.label)
+    estimator: StateEstimator
+    est_cfg = estimation_config(cfg)
+    if est_cfg is None:
+        estimator = PlaceholderEstimator(math.radians(cfg.theta0_deg))
+        log.warning("agent %d: no camera configured: using the %s", cfg.agent, PlaceholderEstimator.label)
+    else:
+        from onboard.estimation.camera import QueueCamera, open_camera
+        from onboard.runtime.adapters import EstimationAdapter
+
+        # "sim": frames are pushed into the queue by an in-process simulator
+        camera = QueueCamera(latest_only=True) if est_cfg.camera.source == "sim" else open_camera(est_cfg.camera)
+        estimator = EstimationAdapter(params, cfg.agent, est_cfg, camera)
     controller: Controller
     if cfg.gains_config is not None and not placeholder_control:
         from onboard.control.config import BatteryThrust, load_gains
@@ -469,7 +480,7 @@ def main(argv: list[str] | None = None) -> int:
         set_realtime(cfg.realtime_priority)
         agent = build_agent(cfg, placeholder_control=args.placeholder_control)
         gc.freeze()  # startup objects out of the collector's way: shorter GC pauses in the loop
-    except (ConfigError, BusError, TransportError, OSError, ValueError) as exc:
+    except (ConfigError, BusError, TransportError, CameraError, OSError, ValueError) as exc:
         print(f"fpr-agent: {exc}", file=sys.stderr)
         return 2
     stop_at = None if args.duration is None else time.monotonic() + args.warmup + args.duration

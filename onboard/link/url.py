@@ -43,10 +43,10 @@ def parse_url(url: str) -> UdpUrl | SerialUrl:
     m = _UDP.match(url)
     if m:
         port = int(m.group("port"))
-        if not 1 <= port <= 65535:
-            raise UrlError(f"MAVLink URL {url!r}: port {port} out of 1..65535")
         outgoing = m.group("scheme") == "udpout"
-        host = m.group("host") or ("" if not outgoing else "")
+        if not (1 if outgoing else 0) <= port <= 65535:  # bind to :0 = any free port
+            raise UrlError(f"MAVLink URL {url!r}: port {port} out of {1 if outgoing else 0}..65535")
+        host = m.group("host")
         if outgoing and not host:
             raise UrlError(f"MAVLink URL {url!r}: udpout needs a host")
         return UdpUrl(host or "0.0.0.0", port, outgoing)

@@ -82,3 +82,58 @@ class ControlAdapter:
             comm_mode=out.mode.value,
             flags=flags,
         )
+
+
+class EstimationAdapter:
+    """The onboard estimation pipeline (ArUco + EKF + reconstruction, thesis 4.2)
+    behind the agent's :class:`~onboard.runtime.interfaces.StateEstimator` protocol.
+
+    Each tick: EKF prediction with PX4's gyro (4.10–4.13), every camera frame
+    waiting is detected and corrects the EKF, then θ_i, ^{Fp}v_i, ^{Fp}q_i and
+    the platform roll/pitch are reconstructed (4.17–4.23) from PX4's roll/pitch
+    and body velocity. ``camera`` is any :class:`onboard.estimation.camera.CameraSource`
+    (V4L2, picamera2, or the simulator's queue); frames are read without waiting.
+    """
+
+    label = "onboard.estimation.AgentEstimator"
+
+    def __init__(self, params: RobotParams, index: int, cfg, camera, max_frames_per_tick: int = 4) -> None:
+        from onboard.estimation.pipeline import AgentEstimator
+
+        self.est = AgentEstimator(params, index, cfg)
+        self.camera = camera
+        self.max_frames = max_frames_per_tick
+        self._detections: list[float] = []
+        self.results: dict[str, int] = {}
+
+    def update(self, t: float, vehicle: VehicleState) -> OwnEstimate | None:
+        from onboard.model.rotations import rot_to_quat
+
+        gyro = vehicle.gyro_flu if vehicle.t_imu > -math.inf else vehicle.omega_flu
+        self.est.on_gyro(t, gyro)
+        if self.camera is not None:
+            for _ in range(self.max_frames):
+                frame = self.camera.read()
+                if frame is None:
+                    break
+                res = self.est.on_frame(frame)
+                self.results[res] = self.results.get(res, 0) + 1
+                if res in ("accepted", "initialized", "reinitialized"):
+                    self._detections.append(t)
+        self._detections = [d for d in self._detections if t - d <= 1.0]
+        roll, pitch, _ = (float(a) for a in quat_to_euler_zyx(np.asarray(vehicle.q_enu_flu, float)))
+        st = self.est.agent_state(t, roll, pitch, vehicle.v_body_flu)
+        if st is None:
+            return None
+        out = self.est.output(t)
+        age = t - out.last_accept_s if math.isfinite(out.last_accept_s) else math.inf
+        return OwnEstimate(
+            t=t,
+            theta=float(st.theta_rad),
+            v_fp=tuple(float(c) for c in st.v_fp_mps),  # type: ignore[arg-type]
+            q_fp=tuple(float(c) for c in st.zeta.q_fp),  # type: ignore[arg-type]
+            q_p_fp=tuple(float(c) for c in rot_to_quat(st.R_fp_p)),  # type: ignore[arg-type]
+            marker_age_s=max(0.0, age),
+            detection_rate_hz=float(len(self._detections)),
+            ekf_stale=bool(out.stale),
+        )

@@ -15,10 +15,10 @@ import msgspec
 
 from onboard.bus.session import BusConfig
 from onboard.configfile import FieldError, check_finite, load
-from onboard.estimation.config import CameraConfig
+from onboard.estimation.config import CameraConfig, EkfConfig, EstimationConfig, MarkerConfig
 from onboard.link.mavlink_link import LinkConfig
 
-__all__ = ["AgentConfig", "BatteryConfig", "FailsafeConfig", "load_agent_config"]
+__all__ = ["AgentConfig", "BatteryConfig", "FailsafeConfig", "load_agent_config", "estimation_config"]
 
 
 class BatteryConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
@@ -72,7 +72,11 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     realtime_priority: int = 0
     link: LinkConfig = msgspec.field(default_factory=LinkConfig)
     bus: BusConfig = msgspec.field(default_factory=BusConfig)
+    #: the onboard camera (see config/agents/camera-example.yaml); None: no camera,
+    #: the agent runs the clearly labelled placeholder estimator
     camera: CameraConfig | None = None
+    marker: MarkerConfig = msgspec.field(default_factory=MarkerConfig)
+    ekf: EkfConfig = msgspec.field(default_factory=EkfConfig)
     battery: BatteryConfig = msgspec.field(default_factory=BatteryConfig)
     failsafe: FailsafeConfig = msgspec.field(default_factory=FailsafeConfig)
 
@@ -87,6 +91,13 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
             raise FieldError("realtime_priority", self.realtime_priority, "must be in 0..99")
         if not (math.isfinite(self.theta0_deg) and 0 < self.theta0_deg < 90):
             raise FieldError("theta0_deg", self.theta0_deg, "must be in (0, 90) deg")
+
+
+def estimation_config(cfg: AgentConfig) -> EstimationConfig | None:
+    """The estimation pipeline's config, or None without a camera."""
+    if cfg.camera is None:
+        return None
+    return EstimationConfig(camera=cfg.camera, marker=cfg.marker, ekf=cfg.ekf)
 
 
 def load_agent_config(path: str | Path) -> AgentConfig:

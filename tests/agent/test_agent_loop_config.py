@@ -118,3 +118,27 @@ def test_control_adapter_gives_a_setpoint():
         sp = ctl.step(own.t, own, [None, None, None], ref, VehicleState(battery_v=16.0))
     assert sp.comm_mode == "NC" and 0.0 < sp.thrust_norm < 1.0
     assert 5.0 < sp.thrust_n < 25.0 and abs(np.linalg.norm(sp.q_local) - 1) < 1e-9
+
+
+def test_build_agent_picks_estimator_from_camera_config(tmp_path):
+    from onboard.agent import build_agent
+    from onboard.runtime.adapters import ControlAdapter, EstimationAdapter
+    from onboard.runtime.interfaces import HoverHoldController, PlaceholderEstimator
+    from tests.agent.harness import free_tcp_port
+
+    base = f"""
+        agent: 1
+        link: {{url: "udp://127.0.0.1:0", sysid: 2}}
+        bus: {{robot: b{free_tcp_port()}, listen: ["tcp/127.0.0.1:{free_tcp_port()}"]}}
+    """
+    a = build_agent(load_agent_config(_write(tmp_path, base)), placeholder_control=True)
+    try:
+        assert isinstance(a.estimator, PlaceholderEstimator) and isinstance(a.controller, HoverHoldController)
+    finally:
+        a.close()
+    p = _write(tmp_path, base.replace("agent: 1", "agent: 1\n        camera: {source: sim}"))
+    a = build_agent(load_agent_config(p))
+    try:
+        assert isinstance(a.estimator, EstimationAdapter) and isinstance(a.controller, ControlAdapter)
+    finally:
+        a.close()

@@ -208,7 +208,7 @@ def test_urls_and_config_errors():
     assert parse_url("udpout://10.0.0.2:14580") == UdpUrl("10.0.0.2", 14580, True)
     assert parse_url("serial:///dev/ttyAMA0:921600") == SerialUrl("/dev/ttyAMA0", 921600)
     assert parse_url("serial:///dev/ttyS0") == SerialUrl("/dev/ttyS0", 921600)
-    for bad in ("tcp://x:1", "udp://x", "udpout://:14540", "serial:///dev/x:1234", "udp://:99999"):
+    for bad in ("tcp://x:1", "udp://x", "udpout://:14540", "udpout://h:0", "serial:///dev/x:1234", "udp://:99999"):
         with pytest.raises(UrlError, match="MAVLink URL"):
             parse_url(bad)
     with pytest.raises(ConfigError, match=r"field 'url' = 'tcp://a:1'"):

@@ -49,6 +49,9 @@ class Criteria(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     position_rmse_m: float | None = None
     payload_estimate_rel_err: float | None = None
     contact_rmse_n: float | None = None
+    #: positioning tasks (target + waypoints) whose RMS error over the last 5 s
+    #: of the dwell is below 5 cm (Table 4.3: "stabilises below 0.05 m") — at least
+    positioning_successes_min: int | None = None
     #: the platform stays at least this high over the window [m]
     height_min_m: float | None = None
     #: the platform loses at least this much height over the window (expected sag) [m]
@@ -91,12 +94,24 @@ class Window(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
 
 
 class Operator(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
-    """A scripted teleoperator who sees the robot and steers the platform to ``target_m`` (world)."""
+    """A scripted teleoperator who sees the robot and steers the platform to
+    ``target_m`` (world), then to each of ``waypoints`` for ``dwell_s`` each
+    (thesis 4.4.1 Scenario II: fine positioning to targets)."""
 
     target_m: tuple[float, float, float]
     start_s: float = 4.0
     gain: float = 1.5  #: [1/s]
     max_speed: float = 0.6  #: [m/s]
+    waypoints: list[tuple[float, float, float]] = msgspec.field(default_factory=list)
+    dwell_s: float = 15.0
+
+    def target(self, t: float) -> tuple[float, float, float] | None:
+        if t < self.start_s:
+            return None
+        if not self.waypoints:
+            return self.target_m
+        k = int((t - self.start_s) // self.dwell_s)
+        return self.target_m if k == 0 else self.waypoints[min(k - 1, len(self.waypoints) - 1)]
 
 
 class Contact(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -186,7 +201,11 @@ def _contact(c: Contact | None):
 def _operator(o: Operator | None):
     if o is None:
         return None
-    return lambda t: o.target_m if t >= o.start_s else None
+    return o.target
+
+
+def _crit(name: str, value: float, limit: float, passed: object) -> CriterionResult:
+    return CriterionResult(name, float(value), float(limit), bool(passed))
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -251,7 +270,7 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
         ("position_m", sc.criteria.position_rmse_m),
     ):
         if lim is not None and key in rmse:
-            out.append(CriterionResult(f"{key} rmse", rmse[key], lim, rmse[key] <= lim))
+            out.append(_crit(f"{key} rmse", rmse[key], lim, rmse[key] <= lim))
     cr = sc.criteria
     if cr.payload_estimate_rel_err is not None and hasattr(res, "tau_e_hat"):
         w = 0.0
@@ -261,28 +280,42 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
         est = -float(np.mean(res.series("tau_e_hat", cr.after_s)[:, 2]))
         err = abs(est - w) / w if w > 0 else math.inf
         rmse["payload_estimate_n"] = est
-        out.append(CriterionResult("payload estimate rel. error", err, cr.payload_estimate_rel_err,
+        out.append(_crit("payload estimate rel. error", err, cr.payload_estimate_rel_err,
                                    err <= cr.payload_estimate_rel_err))
     if cr.contact_rmse_n is not None and hasattr(res, "contact_true_n"):
         e = res.series("contact_true_n", cr.after_s) - res.series("contact_d_n", cr.after_s)
         val = float(np.sqrt(np.mean(e**2))) if e.size else math.inf
-        out.append(CriterionResult("contact force rmse [N]", val, cr.contact_rmse_n, val <= cr.contact_rmse_n))
+        out.append(_crit("contact force rmse [N]", val, cr.contact_rmse_n, val <= cr.contact_rmse_n))
     if cr.height_min_m is not None or cr.height_loss_min_m is not None:
         t = np.asarray(res.times_s)
         z = np.asarray(res.rows)[t >= cr.after_s, 2]
         rmse["height_min_m"] = float(z.min())
         rmse["height_loss_m"] = float(z.max() - z[-1])
         if cr.height_min_m is not None:
-            out.append(CriterionResult("height min [m] at least", float(z.min()), cr.height_min_m, z.min() >= cr.height_min_m))
+            out.append(_crit("height min [m] at least", float(z.min()), cr.height_min_m, z.min() >= cr.height_min_m))
         if cr.height_loss_min_m is not None:
             loss = float(z[0] - z.min())
-            out.append(CriterionResult("height lost [m] at least", loss, cr.height_loss_min_m, loss >= cr.height_loss_min_m))
+            out.append(_crit("height lost [m] at least", loss, cr.height_loss_min_m, loss >= cr.height_loss_min_m))
+    if cr.positioning_successes_min is not None and sc.operator is not None:
+        o = sc.operator
+        t = np.asarray(res.times_s)
+        pos = np.asarray(res.rows)[:, 0:3]
+        ok = 0
+        for k, tgt in enumerate([o.target_m, *o.waypoints]):
+            t1 = o.start_s + (k + 1) * o.dwell_s
+            sel = (t >= t1 - 5.0) & (t < t1)
+            err = np.linalg.norm(pos[sel] - np.asarray(tgt), axis=1)
+            if sel.any() and float(np.sqrt(np.mean(err**2))) < 0.05:
+                ok += 1
+        rmse["positioning_successes"] = float(ok)
+        out.append(_crit("positioning successes", float(ok), float(cr.positioning_successes_min),
+                                   ok >= cr.positioning_successes_min))
     if sc.comm_cut is not None and hasattr(res, "modes"):
         t = res.times_s
         in_cut = [m for ti, m in zip(t, res.modes) if sc.comm_cut.start_s + 0.1 <= ti < sc.comm_cut.end_s]
         after = [m for ti, m in zip(t, res.modes) if ti >= sc.comm_cut.end_s + 0.1]
         fell_back = float(bool(in_cut) and all(m == "NC" for m in in_cut) and bool(after) and all(m == "C" for m in after))
-        out.append(CriterionResult("C->NC fallback during the cut, C after", fell_back, 1.0, fell_back == 1.0))
+        out.append(_crit("C->NC fallback during the cut, C after", fell_back, 1.0, fell_back == 1.0))
     passed = res.armed_ok and all(c.passed for c in out)
     result = ScenarioResult(sc.name, passed, res.armed_ok, out, rmse)
     if rec is not None:

@@ -39,3 +39,15 @@ def test_decentralized_scheme_is_really_decentralized() -> None:
         assert set(res.modes) == {mode.value}
         rows[mode] = np.asarray(res.rows)
     assert not np.allclose(rows[Mode.C], rows[Mode.NC])
+
+
+@pytest.mark.parametrize("name", ["battery-sag-regulated", "occlusion-2s-C"])
+def test_json_output_of_every_criterion_kind(name, capsys, monkeypatch) -> None:
+    import json
+
+    from sitl.cli import main
+
+    monkeypatch.chdir(ROOT)
+    assert main(["scenario", f"config/scenarios/{name}.yaml", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["passed"] and all(isinstance(c["passed"], bool) for c in out["criteria"])

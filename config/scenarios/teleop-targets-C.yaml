@@ -1,0 +1,26 @@
+# Fine positioning by teleoperation (thesis 4.4.1 Scenario II, Table 4.3) with the
+# C-controller at theta = 60 deg, flat platform: a scripted operator who sees
+# the platform sends velocity commands to three targets, 15 s each; a task
+# succeeds when its RMS error over the last 5 s is below 5 cm.
+name: teleop-targets-C
+kind: hover
+controller: C
+duration_s: 52.0
+theta_deg: 60.0
+climb_m: 0.75
+climb_time_s: 3.0
+operator:
+  target_m: [0.3, 0.0, 1.75]
+  waypoints: [[-0.2, 0.3, 1.95], [0.0, -0.3, 1.65]]
+  start_s: 4.0
+  dwell_s: 16.0
+  gain: 0.6
+  max_speed: 0.15
+criteria:
+  after_s: 6.0
+  positioning_successes_min: 3
+  # Table 4.2 limits (the issue's targets); Table 4.3 reports 2.4 / 2.1 / 1.8
+  # for this task in real flight — see docs/performance.md for what we measure.
+  roll_rmse_deg: 4.1
+  pitch_rmse_deg: 2.9
+  mean_theta_rmse_deg: 2.8

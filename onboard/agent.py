@@ -125,6 +125,7 @@ class Agent:
         self._teleop_fresh = False
         self.alerts: set[str] = set()
         self.controller_errors = 0
+        self.tick_errors = 0
         self.estimator_errors = 0
         self.mismatched_info = 0
         self.setpoints_sent = 0
@@ -153,6 +154,18 @@ class Agent:
 
     # -- the tick ------------------------------------------------------------
     def tick(self, now: float) -> None:
+        """One step at ``now`` (monotonic or simulator seconds). Never raises:
+        an unexpected error is logged, counted in ``tick_errors`` and the next
+        tick runs normally (PX4's offboard timeout covers a missed setpoint)."""
+        try:
+            self._tick(now)
+        except Exception:  # noqa: BLE001 - a traceback must never end the loop
+            self.tick_errors += 1
+            if self.tick_errors == 1 or self.tick_errors % 100 == 0:
+                log.exception("agent %d: tick failed (%d so far)", self.i, self.tick_errors)
+            self.alerts.add("tick errors")
+
+    def _tick(self, now: float) -> None:
         vs = self.link.poll(now)
         for ev in self.link.take_events():
             self._event(ev)

@@ -60,7 +60,7 @@ class Supervisor:
             want = "NC"
         elif not all_fresh:
             want = "NC"
-        elif self.mode == "NC" and now - (self._fresh_since or now) < self.cfg.c_resume_s:
+        elif self.mode == "NC" and self._fresh_since is not None and now - self._fresh_since < self.cfg.c_resume_s:
             want = "NC"
         else:
             want = "C"

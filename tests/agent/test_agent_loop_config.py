@@ -142,3 +142,52 @@ def test_build_agent_picks_estimator_from_camera_config(tmp_path):
         assert isinstance(a.estimator, EstimationAdapter) and isinstance(a.controller, ControlAdapter)
     finally:
         a.close()
+
+
+def test_cli_process_runs_publishes_and_stops_on_sigterm(tmp_path):
+    """fpr-agent as a real process: PX4 peer over UDP, telemetry over zenoh, clean SIGTERM."""
+    import signal
+    import time
+
+    from onboard.bus import keys
+    from onboard.bus.messages import AgentTelemetry
+    from onboard.bus.session import Bus, BusConfig
+    from tests.agent.harness import free_tcp_port
+    from tests.link.px4_peer import Px4Peer, free_udp_port
+
+    udp, zport, robot = free_udp_port(), free_tcp_port(), f"cli{free_tcp_port()}"
+    p = _write(tmp_path, f"""
+        agent: 0
+        rate_hz: 50
+        link: {{url: "udp://127.0.0.1:{udp}", sysid: 1}}
+        bus: {{robot: {robot}, listen: ["tcp/127.0.0.1:{zport}"]}}
+    """)
+    with Px4Peer(remote_port=udp, sysid=1) as peer:
+        gcs = Bus(BusConfig(robot=robot, listen=[f"tcp/127.0.0.1:{free_tcp_port()}"], connect=[f"tcp/127.0.0.1:{zport}"])).open()
+        tel = gcs.inbox(keys.agent_telemetry(robot, 0), AgentTelemetry)
+        pres = gcs.presence(keys.all_agents(robot, "alive"))
+        proc = subprocess.Popen([sys.executable, "-m", "onboard.agent", "--config", str(p)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            end = time.monotonic() + 30
+            while time.monotonic() < end:
+                r = tel.latest(keys.agent_telemetry(robot, 0))
+                if r is not None and r.msg.state == "ready" and peer.rx.setpoints:
+                    break
+                time.sleep(0.05)
+            r = tel.latest(keys.agent_telemetry(robot, 0))
+            assert r is not None and r.msg.state == "ready" and r.msg.link_ok and r.msg.loop_rate_hz > 0
+            assert pres.is_alive(keys.agent_alive(robot, 0))
+            proc.send_signal(signal.SIGTERM)
+            _, err = proc.communicate(timeout=20)
+            assert proc.returncode == 0, err[-2000:]
+            assert "loop stats" in err and "Traceback" not in err
+            end = time.monotonic() + 5
+            while pres.is_alive(keys.agent_alive(robot, 0)) and time.monotonic() < end:
+                time.sleep(0.05)
+            assert not pres.is_alive(keys.agent_alive(robot, 0))
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            gcs.close()

@@ -124,6 +124,10 @@ class Agent:
         self._holding = False
         self._teleop_fresh = False
         self.alerts: set[str] = set()
+        for part in (estimator, controller):  # make stand-ins visible to the operator
+            label = str(getattr(part, "label", ""))
+            if "placeholder" in label.lower():
+                self.alerts.add(label.split(" (")[0])
         self.controller_errors = 0
         self.tick_errors = 0
         self.estimator_errors = 0
@@ -146,6 +150,10 @@ class Agent:
     def _set_state(self, now: float, new: str, why: str) -> None:
         if new != self.state:
             log.info("agent %d: %s -> %s (%s)", self.i, self.state, new, why)
+            if new == "offboard":
+                reset = getattr(self.controller, "reset", None)
+                if callable(reset):  # no integrator wound up on the ground
+                    reset()
             self.state = new
             self._t_state = now
 

@@ -37,6 +37,11 @@ class ControlAdapter:
         self.ctrl = PureController(params, gains, index, battery)
         self._last_thrust: float | None = None
 
+    def reset(self) -> None:
+        """Forget integrators and observer state (called when OFFBOARD starts)."""
+        self.ctrl.reset()
+        self._last_thrust = None
+
     def step(
         self,
         t: float,

@@ -32,6 +32,7 @@ class RecordingController:
 
     def __init__(self, inner) -> None:
         self.inner = inner
+        self.label = inner.label
         self.refs = []
         self.peers = []
 

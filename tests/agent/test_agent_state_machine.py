@@ -119,3 +119,18 @@ def test_px4_leaving_offboard_is_followed(rig):
     assert rig.tick_until(lambda: a.state == "offboard")
     peer.main_mode = 3  # the pilot switched PX4 to POSCTL
     assert rig.tick_until(lambda: a.state == "armed")
+
+
+def test_placeholders_are_visible_and_controller_reset_on_offboard(rig):
+    a = rig.agent
+    resets = []
+    rig.ctrl.reset = lambda: resets.append(True)
+    assert {"placeholder estimator", "placeholder controller"} <= a.alerts
+    assert rig.tick_until(lambda: a.state == "ready")
+    rig.command(1, "arm")
+    assert rig.tick_until(lambda: a.state == "armed")
+    assert not resets
+    rig.command(2, "offboard")
+    assert rig.tick_until(lambda: a.state == "offboard")
+    assert resets == [True]
+    assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and "placeholder controller" in t.alerts)

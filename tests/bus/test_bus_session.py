@@ -184,3 +184,18 @@ def test_frozen_process_vanishes_by_lease(free_port):
         finally:
             child.kill()
             child.wait()
+
+
+@pytest.mark.parametrize("name", ["loopback.json5", "field-tls.json5"])
+def test_shipped_zenoh_configs_parse_with_short_lease(name, tmp_path):
+    path = f"config/zenoh/{name}"
+    cfg = convert({"zenoh_config": path}, BusConfig, "bus.yaml")
+    z = cfg.to_zenoh()
+    assert json.loads(z.get_json("transport/link/tx/lease")) == 1000
+    assert json.loads(z.get_json("scouting/multicast/enabled")) is False
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{ mode: 'peer', transport: { link: { tx: { lease: 'soon' } } } }")
+    with pytest.raises(BusError, match="invalid zenoh config"):
+        convert({"zenoh_config": str(bad)}, BusConfig, "bus.yaml").to_zenoh()
+    with pytest.raises(ConfigError, match="file not found"):
+        convert({"zenoh_config": "nowhere.json5"}, BusConfig, "bus.yaml")

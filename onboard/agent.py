@@ -339,8 +339,11 @@ class Agent:
                 return self._ack(now, cmd, "accepted")
             if st == "landing":
                 return self._ack(now, cmd, "accepted", "already landing")
-            if st == "armed" and vs.landed_state != _IN_AIR:
+            if st == "armed" and vs.landed_state != _IN_AIR:  # on the ground: just disarm
                 self._actions.append(_Action(cmd, self.link.disarm(now), now, "disarmed"))
+                return None
+            if st == "armed":  # flying but not in OFFBOARD (PX4 took over): PX4 lands itself
+                self._actions.append(_Action(cmd, self.link.land(now), now, "landing"))
                 return None
             return self._ack(now, cmd, "rejected", f"cannot land in state {st}")
         elif a == "disarm":

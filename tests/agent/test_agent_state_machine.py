@@ -134,3 +134,18 @@ def test_placeholders_are_visible_and_controller_reset_on_offboard(rig):
     assert rig.tick_until(lambda: a.state == "offboard")
     assert resets == [True]
     assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and "placeholder controller" in t.alerts)
+
+
+def test_land_when_px4_flies_outside_offboard_asks_px4_to_land(rig):
+    a, peer = rig.agent, rig.peer
+    assert rig.tick_until(lambda: a.state == "ready")
+    rig.command(1, "arm")
+    assert rig.tick_until(lambda: a.state == "armed")
+    peer.landed_state = mav.MAV_LANDED_STATE_IN_AIR
+    assert rig.tick_until(lambda: a.link.state.landed_state == mav.MAV_LANDED_STATE_IN_AIR)
+    rig.command(2, "land")
+    assert rig.tick_until(lambda: rig.ack(2) is not None)
+    assert rig.ack(2).result == "accepted" and a.state == "landing"
+    assert any(c[0] == mav.MAV_CMD_NAV_LAND for c in peer.rx.commands) and peer.mode_name == "AUTO"
+    peer.landed_state = mav.MAV_LANDED_STATE_ON_GROUND
+    assert rig.tick_until(lambda: a.state == "disarmed")

@@ -6,10 +6,10 @@ thrust ``vehicle_thrust_setpoint`` (or ``actuator_controls_0`` control[3]
 in PX4 < 1.14) and, if present, ``vehicle_local_position`` (velocity,
 altitude) for eq. (C.6) and hover detection.
 
-PX4 logs in NED / FRD.  This function is where a ULog's data enter the
-thesis' frames, with the MAVROS convention of DESIGN.md:
-(x, y, z)_NED = (y, x, −z)_ENU and (x, y, z)_FRD = (x, −y, −z)_FLU, so
-q_ENU←FLU = q_ENU←NED ⊗ q_NED←FRD ⊗ q_FRD←FLU.
+PX4 logs in NED / FRD. The conversion to the thesis' z-up frames is the
+agents' link layer's own (:mod:`onboard.link.frames`, the one module that
+knows NED/FRD on the agent side, MAVROS convention of DESIGN.md); this
+reader only applies it row by row.
 """
 
 from __future__ import annotations
@@ -18,28 +18,23 @@ from pathlib import Path
 
 import numpy as np
 
+from onboard.link.frames import frd_to_flu, ned_to_enu, q_ned_frd_to_enu_flu
+
 from .hoverlog import HoverLog, LogError
 
 __all__ = ["read_ulog", "ned_frd_to_enu_flu_quat"]
 
-_S = np.sqrt(0.5)
-_Q_ENU_NED = np.array([0.0, _S, _S, 0.0])   # swaps x/y, flips z
-_Q_FRD_FLU = np.array([0.0, 1.0, 0.0, 0.0])  # rotation by pi about x
-
-
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product, broadcasting over leading axes (w first)."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
-
-
 def ned_frd_to_enu_flu_quat(q_ned_frd: np.ndarray) -> np.ndarray:
-    """PX4 attitude (FRD body in NED, w first) → FLU body in ENU (w first)."""
-    return _qmul(_qmul(_Q_ENU_NED, q_ned_frd), _Q_FRD_FLU)
+    """PX4 attitudes (FRD body in NED, w first), shape (N, 4) → FLU body in ENU."""
+    return np.array([q_ned_frd_to_enu_flu(q) for q in np.atleast_2d(q_ned_frd)]).reshape(np.shape(q_ned_frd))
+
+
+def _ned_to_enu_rows(v: np.ndarray) -> np.ndarray:
+    return np.array([ned_to_enu(row) for row in v]).reshape(v.shape)
+
+
+def _frd_to_flu_rows(v: np.ndarray) -> np.ndarray:
+    return np.array([frd_to_flu(row) for row in v]).reshape(v.shape)
 
 
 def _topic(ulog, name: str, source: str, required: bool = True):
@@ -85,7 +80,8 @@ def read_ulog(path: str | Path, voltage_field: str = "voltage_filtered_v") -> Ho
     thr = _topic(ulog, "vehicle_thrust_setpoint", src, required=False)
     if thr is not None:
         t_u = _field(thr, "timestamp", "vehicle_thrust_setpoint", src)
-        u = -_field(thr, "xyz[2]", "vehicle_thrust_setpoint", src)   # FRD: thrust along -z
+        xyz = np.stack([_field(thr, f"xyz[{i}]", "vehicle_thrust_setpoint", src) for i in range(3)], axis=1)
+        u = _frd_to_flu_rows(xyz)[:, 2]   # collective thrust along +z FLU
     else:
         ac = _topic(ulog, "actuator_controls_0", src, required=False)
         if ac is None:
@@ -99,7 +95,8 @@ def read_ulog(path: str | Path, voltage_field: str = "voltage_filtered_v") -> Ho
     if "accelerometer_timestamp_relative" in sc:
         rel = np.asarray(sc["accelerometer_timestamp_relative"], dtype=float)
         t_acc = t_acc + np.where(np.abs(rel) < 1e6, rel, 0.0)
-    acc_z = -_field(sc, "accelerometer_m_s2[2]", "sensor_combined", src)   # FRD z -> FLU z
+    acc = np.stack([_field(sc, f"accelerometer_m_s2[{i}]", "sensor_combined", src) for i in range(3)], axis=1)
+    acc_z = _frd_to_flu_rows(acc)[:, 2]
 
     t_att = _field(att, "timestamp", "vehicle_attitude", src)
     q_px4 = np.stack([_field(att, f"q[{i}]", "vehicle_attitude", src) for i in range(4)], axis=1)
@@ -133,7 +130,7 @@ def read_ulog(path: str | Path, voltage_field: str = "voltage_filtered_v") -> Ho
 
     if lp is not None:
         v_ned = np.stack([_field(lp, k, "vehicle_local_position", src) for k in ("vx", "vy", "vz")], axis=1)
-        v_enu = np.stack([v_ned[:, 1], v_ned[:, 0], -v_ned[:, 2]], axis=1)
+        v_enu = _ned_to_enu_rows(v_ned)
         v_world = np.stack([np.interp(t, t_lp, v_enu[:, i]) for i in range(3)], axis=1)
         z = np.interp(t, t_lp, -_field(lp, "z", "vehicle_local_position", src))
     else:

@@ -73,6 +73,7 @@ class ControlAdapter:
                 yaw_local=yaw,
                 battery_v=vehicle.battery_v if vehicle.battery_v > 0 and math.isfinite(vehicle.battery_v) else None,
                 wrench_d=wrench,
+                contact_force=float(ref.contact_force_n),
                 mode=Mode(ref.comm_mode),
                 law=_LAW.get(ref.controller),
             )

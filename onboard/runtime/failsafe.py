@@ -89,13 +89,14 @@ class Supervisor:
             if not teleop.theta_rad:
                 chi += [self.theta0] * self.n
                 chi_dot += [0.0] * self.n
-            ref = Reference(chi, chi_dot, tuple(teleop.wrench_d), teleop.controller, teleop.comm_mode)
+            ref = Reference(chi, chi_dot, tuple(teleop.wrench_d), teleop.contact_force_n, teleop.controller,
+                            teleop.comm_mode)
         else:
             if self._teleop_hold is None:
                 self._teleop_hold = self._current_chi(own, peers)
                 self.events.append("teleop silent: holding the current chi")
             ctrl = self._last_ref.controller if self._last_ref else "motion"
-            ref = Reference(list(self._teleop_hold), [0.0] * (6 + self.n), (0.0,) * 6, ctrl, "auto")
+            ref = Reference(list(self._teleop_hold), [0.0] * (6 + self.n), (0.0,) * 6, 0.0, ctrl, "auto")
         self._last_ref = ref
         return ref, fresh
 
@@ -134,13 +135,13 @@ class Supervisor:
         """The last safe reference with zero velocities (latched when the marker went stale)."""
         if self._marker_hold is None:
             self._marker_hold = _zero_rates(ref.chi_d)
-        return Reference(list(self._marker_hold), [0.0] * len(ref.chi_d), (0.0,) * 6, ref.controller, ref.comm_mode)
+        return Reference(list(self._marker_hold), [0.0] * len(ref.chi_d), (0.0,) * 6, 0.0, ref.controller, ref.comm_mode)
 
     def descent_reference(self, ref: Reference) -> Reference:
         """Controlled descent: the held reference sinking at ``descent_rate_mps`` (F_Fp z up)."""
         chi = _zero_rates(self._marker_hold if self._marker_hold is not None else ref.chi_d)
         chi[2] = -self.cfg.descent_rate_mps
-        return Reference(chi, [0.0] * len(chi), (0.0,) * 6, ref.controller, ref.comm_mode)
+        return Reference(chi, [0.0] * len(chi), (0.0,) * 6, 0.0, ref.controller, ref.comm_mode)
 
     @property
     def marker_stale_for(self) -> float:

@@ -58,6 +58,7 @@ class Reference:
     chi_d: list[float]
     chi_d_dot: list[float]
     wrench_d: tuple[float, ...] = (0.0,) * 6
+    contact_force_n: float = 0.0       # desired contact force f_c^d (3.43)
     controller: str = "motion"         # "motion" | "impedance"
     comm_mode: str = "NC"              # "C" | "NC" (decided by the agent's failsafes)
 

@@ -40,13 +40,14 @@ def test_comm_mode_hysteresis():
 
 def test_teleop_hold_latches_current_chi():
     s = sup(teleop_timeout_s=1.0)
-    tel = Teleop(v_p_mps=(0.5, 0.0, 0.0), theta_rad=[0.6, 0.7, 0.8])
+    tel = Teleop(v_p_mps=(0.5, 0.0, 0.0), theta_rad=[0.6, 0.7, 0.8], contact_force_n=5.0, controller="impedance")
     ref, fresh = s.reference(0.0, tel, 0.0, own(0.0), [None, None, None])
-    assert fresh and ref.chi_d[0] == 0.5
+    assert fresh and ref.chi_d[0] == 0.5 and ref.contact_force_n == 5.0 and ref.controller == "impedance"
     ref, fresh = s.reference(1.0, tel, 0.0, own(1.0), [None, None, None])
     assert fresh  # exactly at the limit: still fresh
     ref, fresh = s.reference(1.01, tel, 0.0, own(1.01, theta=0.65), [None, Z, None])
     assert not fresh and ref.chi_d == [0, 0, 0, 0, 0.0, 0.0, 0.65, 0.7, 0.8]
+    assert ref.contact_force_n == 0.0 and ref.controller == "impedance"  # no push while holding
     ref2, _ = s.reference(3.0, tel, 0.0, own(3.0, theta=0.9), [None, None, None])
     assert ref2.chi_d == ref.chi_d  # latched
     ref3, fresh = s.reference(3.1, tel, 3.05, own(3.1), [None, None, None])

@@ -45,7 +45,7 @@ def test_mavsdk_talks_to_the_autopilot_like_to_px4() -> None:
         assert system is not None, "MAVSDK found no autopilot"
         assert system.get_system_id() == 1
         tel, act, off, par = Telemetry(system), Action(system), Offboard(system), Param(system)
-        assert _wait(lambda: tel.battery().voltage_v > 10.0)
+        assert _wait(lambda: tel.battery().voltage_v > 10.0, 10.0)
         bat = tel.battery()
         assert bat.voltage_v == pytest.approx(rig.plant.batteries[0].voltage_v, abs=0.05)
         assert bat.remaining_percent == pytest.approx(100.0, abs=1.0)
@@ -53,20 +53,20 @@ def test_mavsdk_talks_to_the_autopilot_like_to_px4() -> None:
         assert abs(q.w**2 + q.x**2 + q.y**2 + q.z**2 - 1) < 1e-4 and q.timestamp_us > 0
         assert par.get_param_float("COM_OF_LOSS_T") == pytest.approx(1.0)
         assert par.get_param_int("MC_BAT_SCALE_EN") == 0
-        assert tel.flight_mode() == FlightMode.HOLD
+        assert _wait(lambda: tel.flight_mode() == FlightMode.HOLD, 10.0), tel.flight_mode()
 
         act.arm()
-        assert _wait(lambda: tel.armed(), 3.0)
+        assert _wait(lambda: tel.armed(), 10.0)  # heartbeat at 1 Hz of simulated time
         assert rig.autopilots[0].armed
         off.set_attitude(Attitude(0.0, 0.0, 90.0, 0.1))  # NED: level, nose east; low thrust
         off.start()
-        assert _wait(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 3.0)
+        assert _wait(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 10.0), tel.flight_mode()
         assert rig.autopilots[0].main_mode == MainMode.OFFBOARD
         assert rig.endpoints[0].stats.setpoints > 0
         assert rig.autopilots[0].setpoint.thrust == pytest.approx(0.1)
         off.stop()
         act.disarm()
-        assert _wait(lambda: not tel.armed(), 3.0)
+        assert _wait(lambda: not tel.armed(), 10.0)
         assert not rig.autopilots[0].armed
     finally:
         stop.set()

@@ -119,7 +119,6 @@ class Plant:
         for i in range(self.n):
             d.qpos[self._ball_q[i] : self._ball_q[i] + 4] = [1, 0, 0, 0]
         mujoco.mj_kinematics(m, d)
-        Rp = quat_to_rot(d.qpos[3:7])
         for i in range(self.n):
             R_leg = d.xmat[self._leg_body[i]].reshape(3, 3)
             if quad_quats is None:
@@ -131,11 +130,9 @@ class Plant:
             R_zero = R_leg @ leg_base_rotation(float(self.params.alpha[i])).T
             a = self._ball_q[i]
             d.qpos[a : a + 4] = rot_to_quat(R_zero.T @ R_q)
-        del Rp
         d.qvel[self._fpr_dofs] = nu
-        mujoco.mj_kinematics(m, d)
+        mujoco.mj_forward(m, d)
         # ball velocity cancels the leg's angular velocity: quadrotors not spinning
-        mujoco.mj_comVel(m, d)
         for i in range(self.n):
             w_leg = d.cvel[self._leg_body[i], 0:3]  # world frame angular velocity
             R_q = d.xmat[self._quad_body[i]].reshape(3, 3)

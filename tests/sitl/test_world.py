@@ -102,3 +102,23 @@ def test_wind_pushes_and_the_loop_holds() -> None:
     assert np.linalg.norm(world.gust) > 0
     err = res.rmse(t0=6.0)
     assert err["position_m"] < 0.15 and err["roll_deg"] < 3.0, err
+
+
+def test_set_fpr_state_round_trips_and_quadrotors_do_not_spin() -> None:
+    rig = make_rig()
+    pl = rig.plant
+    rng = np.random.default_rng(9)
+    quat = rng.normal(size=4)
+    quat /= np.linalg.norm(quat)
+    q = np.r_[0.1, -0.2, 3.0, quat, 0.7, 0.8, 0.9]
+    nu = rng.normal(size=9)
+    pl.set_fpr_state(q, nu)
+    st = pl.state()
+    np.testing.assert_allclose(st.q, q, atol=1e-12)
+    np.testing.assert_allclose(st.nu, nu, atol=1e-12)
+    for i in range(3):
+        np.testing.assert_allclose(pl.hil_state(i).omega_rad_s, 0.0, atol=1e-9)
+    # leg tips are where the onboard model puts the quadrotors (2.9), moving at J ν (2.20)
+    np.testing.assert_allclose(st.quad_pos, rig.model.igm(q), atol=1e-12)
+    v = np.concatenate([pl.hil_state(i).velocity_m_s for i in range(3)])
+    np.testing.assert_allclose(v, rig.model.inverse_kinematics(q, nu), atol=1e-10)

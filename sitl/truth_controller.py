@@ -16,11 +16,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from onboard.model import FPRModel
-from onboard.model.rotations import quat_conj, quat_mul, quat_to_rot, rot_to_quat
+from onboard.model.rotations import quat_conj, quat_mul, rot_to_quat
 
 Array = NDArray[np.float64]
 
-__all__ = ["TruthController", "ThrustAttitude", "thrust_attitude_setpoint"]
+__all__ = ["TruthController", "ThrustAttitude", "thrust_attitude_setpoint", "flat_target"]
 
 
 @dataclass(frozen=True)
@@ -93,5 +93,3 @@ def flat_target(model: FPRModel, z: float, theta_deg: float, xy: ArrayLike = (0.
     x, y = xy
     return np.r_[x, y, z, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2), np.full(model.n, math.radians(theta_deg))]
 
-
-_ = quat_to_rot

@@ -60,7 +60,8 @@ class Plant:
         self.cfg = cfg or SitlConfig()
         n = params.n
         self.n = n
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(params, self.cfg.physics, self.cfg.rotors, board=self.cfg.world.board))
+        xml = build_mjcf(params, self.cfg.physics, self.cfg.rotors, board=self.cfg.world.board)
+        self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self.dt = self.model.opt.timestep
         m = self.model

@@ -10,7 +10,6 @@ voltage (Appendix C regulation) — with the true a_f, b_f unless given.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -63,7 +62,6 @@ def fly_hover(
 ) -> HoverResult:
     """Arm, enter OFFBOARD, climb ``climb_m`` and hold; returns the trajectory."""
     plant = sim.plant
-    n = model.n
     law = thrust_law or [(b.a_f, b.b_f) for b in plant.batteries]
     ctl = TruthController(model)
     s0 = plant.state()
@@ -95,5 +93,4 @@ def fly_hover(
     res.armed_ok = ok
     sim.run(duration_s - 0.1)
     sim.tasks.remove(task)
-    _ = (math, n)
     return res

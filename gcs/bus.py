@@ -75,6 +75,28 @@ class GcsLink:
             keys.all_agents(robot, "alive"), self._on_alive, history=True
         )
 
+    def refresh_alive(self, timeout_s: float = 0.5) -> list[int]:
+        """Query the liveliness tokens now (self-healing presence: a token declaration
+        racing with our subscription can be missed); marks every answering agent alive."""
+        found: list[int] = []
+        try:
+            replies = self.session.liveliness().get(keys.all_agents(self.robot, "alive"), timeout=timeout_s)
+            for reply in replies:
+                ok = reply.ok
+                if ok is None:
+                    continue
+                parsed = keys.parse_agent_key(str(ok.key_expr))
+                if parsed is not None:
+                    found.append(parsed[1])
+        except Exception:
+            _log.exception("liveliness query failed")
+            return found
+        if self.on_alive is not None:
+            now = self.clock()
+            for i in found:
+                self.on_alive(i, True, now)
+        return sorted(found)
+
     # ---------------------------------------------------------------- outgoing
     def publish_teleop(self, msg: Teleop) -> None:
         self._teleop_pub.put(self.codecs[Teleop].encode(msg))
@@ -88,6 +110,8 @@ class GcsLink:
         if parsed is None:
             return
         alive = sample.kind == zenoh.SampleKind.PUT
+        if self.recorder is not None:  # presence changes are part of the record too
+            self.recorder.record(str(sample.key_expr), b'{"alive": true}' if alive else b'{"alive": false}')
         if self.on_alive is not None:
             self.on_alive(parsed[1], alive, self.clock())
 

@@ -105,11 +105,13 @@ class GroundStation:
         return self
 
     def stop(self) -> None:
+        """Stop every thread, close the link, finish the recording (safe if never started)."""
         self.loop.stop()
         self._stop.set()
         self._jobs.put(None)
-        self._worker.join(5.0)
-        self._health_thread.join(2.0)
+        for th in (self._worker, self._health_thread):
+            if th.is_alive():
+                th.join(5.0)
         self.link.close()
         if self.recorder is not None:
             self.recorder.stop()
@@ -146,7 +148,12 @@ class GroundStation:
                 self.alerts.raise_(Alert(Severity.CRITICAL, "fleet", f"{job[0]} failed: {exc}"))
 
     def _health_loop(self) -> None:
+        k = 0
+        self.link.refresh_alive()
         while not self._stop.wait(0.5):
+            if k % 4 == 0:  # every 2 s, and at start: who holds a liveliness token
+                self.link.refresh_alive()
+            k += 1
             self.health.evaluate(self.clock())
 
     # ---------------------------------------------------------------- snapshot

@@ -158,8 +158,12 @@ class Recorder:
         publish_time_ns: int | None = None,
         sequence: int | None = None,
     ) -> bool:
-        """Queue one JSON-encoded message on ``topic``; False if it was dropped."""
-        if self._failed.is_set() or self._thread is None:
+        """Queue one JSON-encoded message on ``topic``; False if it was dropped.
+
+        Messages queued before :meth:`start` are written once it starts; after
+        :meth:`stop` or a write failure every message is refused (and counted).
+        """
+        if self._failed.is_set():
             with self._lock:
                 self._stats.dropped_after_failure += 1
             return False

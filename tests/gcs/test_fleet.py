@@ -17,6 +17,14 @@ from gcs.recorder import Recorder, RecorderConfig, recover
 from .peers import FakeAgent, free_port
 
 
+def _alive(link: GcsLink, health: HealthModel, want: list[int]) -> bool:
+    """Presence from the liveliness subscription, with the link's explicit query as a backstop."""
+    if health.alive_agents() == want:
+        return True
+    link.refresh_alive(0.2)
+    return health.alive_agents() == want
+
+
 def _wait(cond, timeout: float = 10.0) -> None:
     end = time.monotonic() + timeout
     while not cond():
@@ -48,7 +56,7 @@ def ground(tmp_path):
 def test_every_agent_acks_each_command(ground) -> None:
     endpoint, link, health, fleet, agents, rec = ground
     agents += [FakeAgent("t", i, endpoint) for i in range(3)]
-    _wait(lambda: health.alive_agents() == [0, 1, 2])
+    _wait(lambda: _alive(link, health, [0, 1, 2]))
     for action in ("arm", "offboard", "land", "disarm", "kill"):
         rep = fleet.command(action)
         assert rep.ok, rep.summary()
@@ -65,7 +73,7 @@ def test_every_agent_acks_each_command(ground) -> None:
 def test_silent_agent_is_named_after_timeout(ground) -> None:
     endpoint, link, health, fleet, agents, rec = ground
     agents += [FakeAgent("t", 0, endpoint), FakeAgent("t", 1, endpoint, mute=True), FakeAgent("t", 2, endpoint)]
-    _wait(lambda: health.alive_agents() == [0, 1, 2])
+    _wait(lambda: _alive(link, health, [0, 1, 2]))
     rep = fleet.command("arm", timeout_s=0.8)
     assert not rep.ok and rep.missing == [1]
     assert "no answer from agent 1" in rep.summary()
@@ -75,7 +83,7 @@ def test_silent_agent_is_named_after_timeout(ground) -> None:
 def test_refusal_is_reported(ground) -> None:
     endpoint, link, health, fleet, agents, rec = ground
     agents += [FakeAgent("t", 0, endpoint), FakeAgent("t", 1, endpoint), FakeAgent("t", 2, endpoint, refuse="offboard")]
-    _wait(lambda: health.alive_agents() == [0, 1, 2])
+    _wait(lambda: _alive(link, health, [0, 1, 2]))
     rep = fleet.command("offboard")
     assert not rep.ok and rep.missing == [] and list(rep.refused) == [2]
     assert "agent 2 rejected: test peer refuses" in rep.summary()
@@ -107,7 +115,7 @@ def test_health_from_bus_telemetry_and_liveliness(ground) -> None:
     endpoint, link, health, fleet, agents, rec = ground
     a = FakeAgent("t", 0, endpoint)
     agents.append(a)
-    _wait(lambda: health.alive_agents() == [0])
+    _wait(lambda: _alive(link, health, [0]))
     a.publish_telemetry(link_ok=True, battery_v=13.0, detection_rate_hz=20.0, ekf_stale=False, marker_age_s=0.05,
                         f_max_n=8.0, loop_rate_hz=50.0)
     _wait(lambda: health.evaluate(time.monotonic())[0].telemetry is not None)

@@ -80,7 +80,7 @@ def test_scripted_flight_commands_teleop_and_readable_mcap(tmp_path: Path) -> No
     agents = [FakeAgent("t", i, ep) for i in range(3)]
     station = GroundStation(cfg, session, src)
     try:
-        _wait(lambda: station.health.alive_agents() == [0, 1, 2])
+        _wait(lambda: station.link.refresh_alive(0.2) == [0, 1, 2])
         station.start()
         _wait(lambda: len(station.fleet.history) == 4)
         agents[0].publish_telemetry(link_ok=True, battery_v=16.0, detection_rate_hz=20.0, ekf_stale=False,
@@ -120,7 +120,10 @@ def test_flight_commands_keep_working_when_the_disk_is_full(tmp_path: Path, monk
     station.recorder._opener = lambda path: Full()
     try:
         station.start()
-        _wait(lambda: station.recorder.stats.state == "failed")
+        try:
+            _wait(lambda: station.recorder.stats.state == "failed")
+        except AssertionError:
+            raise AssertionError(f"{station.recorder.stats} {station.alerts.recent()}")
         _wait(lambda: station.health.alive_agents() == [0, 1, 2])
         rep = station.command("arm")
         assert rep.ok, rep.summary()
@@ -230,3 +233,34 @@ def test_cli_bad_config_and_recover(tmp_path: Path) -> None:
     assert r.returncode == 2 and "no such file" in r.stderr
     r = _cli("run", "--input", "gamepad", "--headless", cwd=tmp_path)
     assert r.returncode == 2 and "no gamepad found" in r.stderr
+
+
+def test_cli_run_headless_script(tmp_path: Path) -> None:
+    """fpr-gcs run --headless --script: flies the script against test peers, exits 0, leaves a readable MCAP."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    cfgp = tmp_path / "gcs.yaml"
+    cfgp.write_text(f"robot: t\nzenoh: {{listen: ['{ep}']}}\nrecorder: {{directory: '{tmp_path / 'logs'}'}}\n")
+    script = tmp_path / "s.yaml"
+    script.write_text("- {t: 1.5, event: arm}\n- {t: 2.0, axes: {vx: 0.5}}\n- {t: 2.5, event: land}\n")
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "--config", str(cfgp), "run", "--headless",
+                             "--script", str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path)
+    agents = []
+    for i in range(3):
+        for _ in range(100):
+            try:
+                agents.append(FakeAgent("t", i, ep))
+                break
+            except Exception:
+                time.sleep(0.05)
+    try:
+        out, err = proc.communicate(timeout=60)
+    finally:
+        for a in agents:
+            a.close()
+    assert proc.returncode == 0, (out, err)
+    assert "arm (id" in out and "3/3 accepted" in out and "recorded" in out
+    files = sorted((tmp_path / "logs").glob("*.mcap"))
+    msgs = [m for f in files for m in recover(f)[0]]
+    topics = {m.topic for m in msgs}
+    assert {"fpr/t/teleop", "fpr/t/command", "fpr/t/agent/2/ack", "fpr/t/agent/0/alive"} <= topics

@@ -29,7 +29,7 @@ from sitl.autopilot.estimator import Estimate, Estimator
 from sitl.autopilot.mixer import QuadMixer
 from sitl.autopilot.params import ParamTable
 from sitl.config import SitlConfig
-from sitl.plant.mjcf import quad_rotor_layout
+from sitl.airframe import quad_rotor_layout
 from sitl.simapi import HilActuatorControls, HilBattery, HilSensor, HilState
 
 Array = NDArray[np.float64]

@@ -30,25 +30,13 @@ import numpy as np
 from onboard.model.params import RobotParams
 from onboard.model.rotations import rot_to_quat, rot_x, rot_z
 from onboard.model.rotations import euler_zyx_to_quat
+from sitl.airframe import quad_rotor_layout
 from sitl.config import BoardConfig, PhysicsConfig, RotorConfig
 
 __all__ = ["build_mjcf", "quad_rotor_layout", "com_inertia", "leg_base_rotation", "QUAD_BOX_HALF"]
 
 #: Half-size of the collision box of a quadrotor frame [m] (x, y, z).
 QUAD_BOX_HALF = (0.12, 0.12, 0.03)
-
-
-def quad_rotor_layout(arm_length: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rotor positions (4, 3) in the body frame (FLU) and spin signs (4,).
-
-    PX4 quad-X motor order (``quad_x`` geometry, FRD): 1 front-right CCW,
-    2 rear-left CCW, 3 front-left CW, 4 rear-right CW. A CCW rotor (seen from
-    above) pushes the body about -z (FLU), so its yaw-torque sign is -1.
-    """
-    a = arm_length / math.sqrt(2.0)
-    pos = np.array([[a, -a, 0.0], [-a, a, 0.0], [a, a, 0.0], [-a, -a, 0.0]])
-    spin = np.array([-1.0, -1.0, 1.0, 1.0])
-    return pos, spin
 
 
 def com_inertia(mass: float, ms: np.ndarray, I_O: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -14,7 +14,7 @@ from sitl.autopilot.attitude import rate_setpoint
 from sitl.autopilot.autopilot import MainMode, MavResult, SubMode
 from sitl.autopilot.mixer import QuadMixer
 from sitl.config import BatteryConfig, SitlConfig
-from sitl.plant.mjcf import quad_rotor_layout
+from sitl.airframe import quad_rotor_layout
 from sitl.scenarios.hover import fly_hover
 from sitl.simapi import HilActuatorControls
 from tests.sitl.helpers import make_rig

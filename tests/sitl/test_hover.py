@@ -40,3 +40,21 @@ def test_hover_with_spherical_joint_offset() -> None:
     err = res.rmse(t0=6.0)
     assert err["roll_deg"] < 3.0 and err["pitch_deg"] < 3.0 and err["mean_theta_deg"] < 3.0, err
     assert err["position_m"] < 0.15, err
+
+
+def test_four_legged_robot_hovers() -> None:
+    """Nothing in the simulator assumes n = 3 (thesis: any n >= 3)."""
+    from sitl.config import BatteryConfig
+    from tests.sitl.conftest import skewed_params
+
+    params = skewed_params(4)
+    base = make_rig().cfg
+    cfg = msgspec.structs.replace(
+        base, battery=BatteryConfig(a_f=[8.02, 8.22, 8.15, 8.1], b_f=[-61.66, -64.01, -62.28, -62.0])
+    )
+    rig = make_rig(cfg=cfg, params=params)
+    res = fly_hover(rig.sim, rig.autopilots, rig.model, duration_s=9.0)
+    assert res.armed_ok and len(rig.autopilots) == 4
+    err = res.rmse(t0=6.0)
+    assert err["roll_deg"] < 2.0 and err["pitch_deg"] < 2.0 and err["mean_theta_deg"] < 1.5, err
+    assert err["position_m"] < 0.05, err

@@ -72,8 +72,8 @@ recorder:
 
 health:
   link_timeout_s: 1.0
-  battery_min_v: 14.0
-  f_max_min_n: 5.0
+  battery_min_v: 10.5        # 3-cell LiPo (thesis App. B) at 3.5 V per cell
+  f_max_min_n: 12.0          # N, estimated max thrust per quadrotor (C.2)
   detection_rate_min_hz: 10.0
   marker_age_max_s: 0.5
   loop_jitter_max_s: 0.005

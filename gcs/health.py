@@ -27,8 +27,8 @@ class HealthBounds(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     """Alert thresholds (``health:`` section of config/gcs.yaml)."""
 
     link_timeout_s: float = 1.0          # telemetry older than this: link "stale"
-    battery_min_v: float = 14.0          # 4S: 3.5 V per cell
-    f_max_min_n: float = 5.0             # estimated max thrust per quadrotor
+    battery_min_v: float = 10.5          # 3-cell LiPo (thesis App. B) at 3.5 V per cell
+    f_max_min_n: float = 12.0            # estimated max thrust per quadrotor (~1 kg quad + its share)
     detection_rate_min_hz: float = 10.0  # thesis: 20 Hz nominal ArUco rate
     marker_age_max_s: float = 0.5        # thesis 4.4: detection lost > 0.5 s is unsafe
     loop_jitter_max_s: float = 0.005     # p99 jitter of the 50 Hz loop

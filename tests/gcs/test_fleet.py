@@ -116,12 +116,12 @@ def test_health_from_bus_telemetry_and_liveliness(ground) -> None:
     a = FakeAgent("t", 0, endpoint)
     agents.append(a)
     _wait(lambda: _alive(link, health, [0]))
-    a.publish_telemetry(link_ok=True, battery_v=13.0, detection_rate_hz=20.0, ekf_stale=False, marker_age_s=0.05,
-                        f_max_n=8.0, loop_rate_hz=50.0)
+    a.publish_telemetry(link_ok=True, battery_v=10.0, detection_rate_hz=20.0, ekf_stale=False, marker_age_s=0.05,
+                        f_max_n=20.0, loop_rate_hz=50.0)
     _wait(lambda: health.evaluate(time.monotonic())[0].telemetry is not None)
     row = health.evaluate(time.monotonic())[0]
     assert row.link == "up" and row.alive
-    assert any("battery 13.00 V" in p for p in row.problems)
+    assert any("battery 10.00 V" in p for p in row.problems)
     a.close()
     agents.remove(a)
     _wait(lambda: health.alive_agents() == [])

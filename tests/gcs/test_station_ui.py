@@ -84,7 +84,7 @@ def test_scripted_flight_commands_teleop_and_readable_mcap(tmp_path: Path) -> No
         station.start()
         _wait(lambda: len(station.fleet.history) == 4)
         agents[0].publish_telemetry(link_ok=True, battery_v=16.0, detection_rate_hz=20.0, ekf_stale=False,
-                                    marker_age_s=0.02, f_max_n=8.0, loop_rate_hz=50.0, px4_mode="OFFBOARD")
+                                    marker_age_s=0.02, f_max_n=20.0, loop_rate_hz=50.0, px4_mode="OFFBOARD")
         _wait(lambda: station.snapshot().health[0].telemetry is not None)
     finally:
         station.stop()
@@ -149,8 +149,8 @@ def test_operator_ui_headless(tmp_path: Path) -> None:
 
     def telemetry() -> None:  # the test peer publishes telemetry at 10 Hz
         while not stop.wait(0.1):
-            agents[1].publish_telemetry(link_ok=True, battery_v=12.5, detection_rate_hz=20.0, ekf_stale=False,
-                                        marker_age_s=0.02, f_max_n=8.0, loop_rate_hz=50.0, px4_mode="OFFBOARD",
+            agents[1].publish_telemetry(link_ok=True, battery_v=10.2, detection_rate_hz=20.0, ekf_stale=False,
+                                        marker_age_s=0.02, f_max_n=20.0, loop_rate_hz=50.0, px4_mode="OFFBOARD",
                                         armed=True)
 
     th = threading.Thread(target=telemetry, daemon=True)
@@ -173,12 +173,12 @@ def test_operator_ui_headless(tmp_path: Path) -> None:
             table = app.query_one("#health")
             assert table.row_count == 3
             row1 = [str(c) for c in table.get_row("1")]
-            assert row1[1] == "up" and row1[2] == "OFFBOARD" and row1[4] == "12.50"
+            assert row1[1] == "up" and row1[2] == "OFFBOARD" and row1[4] == "10.20"
             assert "battery" in row1[-1]
             text = str(app.query_one("#setpoints").render())
             assert "margin ζ: 3.00" in text and "input: keyboard" in text
             log_text = "\n".join(str(line.text) for line in app.query_one("#alerts").lines)
-            assert "battery 12.50 V" in log_text
+            assert "battery 10.20 V" in log_text
             assert "arm (id" in log_text
 
     try:

@@ -1,12 +1,15 @@
 # Ground station (fpr-gcs). Every field is optional; these are the defaults.
-robot: fpr
-agents: [0, 1, 2]            # 0-based leg indices expected in the fleet
-
-zenoh:
-  config_file: ""            # a zenoh JSON5 config (TLS, ACL) for the field; empty = the endpoints below
-  listen: ["tcp/127.0.0.1:7447"]
+bus:                         # onboard.bus.session.BusConfig, as in the agents' configs
+  robot: fpr
+  mode: peer
+  listen: ["tcp/127.0.0.1:7447"]   # the agents' configs connect here
   connect: []
+  multicast_scouting: false
+  lease_ms: 1000             # a silent agent is gone (liveliness lost) after 1 s
+  keep_alive: 4
+  zenoh_config: null         # a zenoh JSON5 file (TLS, ACL) for the field, instead of the above
   wire: msgpack              # must match the agents (onboard.bus.codec)
+agents: [0, 1, 2]            # 0-based leg indices expected in the fleet
 
 teleop:                      # thesis 4.3.1: chi^d, chi_dot^d from a low-pass filter with derivative
   rate_hz: 50

@@ -23,6 +23,7 @@ import zenoh
 
 from onboard.bus import keys
 from onboard.bus.codec import Codec, DropCounter, WireFormat
+from onboard.bus.session import BusConfig
 from onboard.bus.messages import AgentInfo, AgentTelemetry, BusMessage, Command, CommandAck, MESSAGE_TYPES, Teleop
 
 from .recorder import Recorder
@@ -33,13 +34,9 @@ _log = logging.getLogger("gcs.bus")
 
 
 def loopback_config(listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Config:
-    """Peer-mode zenoh config on explicit loopback endpoints, multicast scouting off."""
-    c = zenoh.Config()
-    c.insert_json5("mode", '"peer"')
-    c.insert_json5("scouting/multicast/enabled", "false")
-    c.insert_json5("listen/endpoints", json.dumps(listen or []))
-    c.insert_json5("connect/endpoints", json.dumps(connect or []))
-    return c
+    """Peer-mode zenoh config on explicit endpoints (multicast scouting off, 1 s lease),
+    built by the bus package's :class:`~onboard.bus.session.BusConfig`."""
+    return BusConfig(listen=list(listen or []), connect=list(connect or [])).to_zenoh()
 
 
 class GcsLink:

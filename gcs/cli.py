@@ -58,15 +58,9 @@ def _config(path: str | None):
 
 
 def _session(cfg):
-    import zenoh
+    from onboard.bus.session import Bus
 
-    from .bus import loopback_config
-
-    if cfg.zenoh.config_file:
-        zc = zenoh.Config.from_file(cfg.zenoh.config_file)
-    else:
-        zc = loopback_config(cfg.zenoh.listen, cfg.zenoh.connect)
-    return zenoh.open(zc)
+    return Bus(cfg.bus).open().session
 
 
 def _margin_fn(cfg):
@@ -150,7 +144,7 @@ def _command(args, cfg) -> int:
             raise ConfigError(f"--agents {args.agents!r}: must be comma-separated integers") from None
     session = _session(cfg)
     try:
-        link = GcsLink(session, cfg.robot, wire=cfg.zenoh.wire)
+        link = GcsLink(session, cfg.robot, wire=cfg.bus.wire)
         health = HealthModel(cfg.health, expected=cfg.agents)
         link.on_alive = health.set_alive
         fleet = FleetCommander(link.send_command, lambda: sorted(set(cfg.agents) | set(health.alive_agents())),
@@ -175,7 +169,7 @@ def _record(args, cfg) -> int:
 
     session = _session(cfg)
     rec = Recorder(cfg.recorder).start()
-    link = GcsLink(session, cfg.robot, recorder=rec, wire=cfg.zenoh.wire)
+    link = GcsLink(session, cfg.robot, recorder=rec, wire=cfg.bus.wire)
     try:
         t_end = None if args.duration is None else time.monotonic() + args.duration
         while (t_end is None or time.monotonic() < t_end) and rec.recording:
@@ -228,6 +222,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fpr-gcs: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:
+        from onboard.bus.session import BusError
+
+        if isinstance(exc, BusError):
+            print(f"fpr-gcs: {exc}", file=sys.stderr)
+            return 2
         from .teleop import NoGamepadError
 
         if isinstance(exc, NoGamepadError):

@@ -6,30 +6,18 @@ from pathlib import Path
 
 import msgspec
 
+from onboard.bus.session import BusConfig
 from onboard.configfile import FieldError, check_finite, load
 
 from .health import HealthBounds
 from .recorder import RecorderConfig
 from .teleop.config import GamepadMapping, KeyboardMapping, TeleopConfig
 
-__all__ = ["ZenohSettings", "EnvelopeSettings", "FleetSettings", "GcsConfig", "load_gcs_config"]
+__all__ = ["EnvelopeSettings", "FleetSettings", "GcsConfig", "load_gcs_config"]
 
 
 class _S(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     pass
-
-
-class ZenohSettings(_S):
-    """Either a zenoh config file, or explicit endpoints (peer mode, loopback default)."""
-
-    config_file: str = ""
-    listen: list[str] = msgspec.field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
-    connect: list[str] = []
-    wire: str = "msgpack"
-
-    def __post_init__(self) -> None:
-        if self.wire not in ("msgpack", "json"):
-            raise FieldError("wire", self.wire, "must be 'msgpack' or 'json'")
 
 
 class EnvelopeSettings(_S):
@@ -58,10 +46,11 @@ class FleetSettings(_S):
 
 
 class GcsConfig(_S):
-    robot: str = "fpr"
+    #: the zenoh bus, same Struct as the agents' ``bus:`` (onboard.bus.session.BusConfig);
+    #: the GCS listens on the endpoint the agents' configs connect to
+    bus: BusConfig = msgspec.field(default_factory=lambda: BusConfig(listen=["tcp/127.0.0.1:7447"]))
     #: agent indices expected in the fleet (0-based leg index)
     agents: list[int] = msgspec.field(default_factory=lambda: [0, 1, 2])
-    zenoh: ZenohSettings = ZenohSettings()
     teleop: TeleopConfig = TeleopConfig()
     gamepad: GamepadMapping = msgspec.field(default_factory=GamepadMapping)
     keyboard: KeyboardMapping = msgspec.field(default_factory=KeyboardMapping)
@@ -70,6 +59,10 @@ class GcsConfig(_S):
     health: HealthBounds = HealthBounds()
     envelope: EnvelopeSettings = EnvelopeSettings()
     fleet: FleetSettings = FleetSettings()
+
+    @property
+    def robot(self) -> str:
+        return self.bus.robot
 
     def __post_init__(self) -> None:
         if len(set(self.agents)) != len(self.agents) or any(a < 0 for a in self.agents):

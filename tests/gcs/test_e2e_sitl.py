@@ -19,6 +19,8 @@ import yaml
 import zenoh
 from mcap.reader import make_reader
 
+from onboard.bus.session import BusConfig
+
 from gcs.bus import loopback_config
 from gcs.config import GcsConfig
 from gcs.recorder import RecorderConfig, recover
@@ -83,7 +85,7 @@ def test_gcs_arms_flies_script_lands_and_records(tmp_path: Path) -> None:
         (tmp_path / f"uav{i + 1}.yaml").write_text(yaml.safe_dump(c))
     ep = f"tcp/127.0.0.1:{base}"
     cfg = msgspec.structs.replace(
-        GcsConfig(), robot=robot,
+        GcsConfig(), bus=BusConfig(robot=robot, listen=[f"tcp/127.0.0.1:{base}"]),
         recorder=RecorderConfig(directory=str(tmp_path / "logs")),
         fleet=msgspec.structs.replace(GcsConfig().fleet, timeout_s=4.0),
     )

@@ -19,6 +19,7 @@ import pytest
 import zenoh
 
 from onboard.bus.messages import Teleop
+from onboard.bus.session import BusConfig
 from onboard.configfile import ConfigError
 
 from gcs.bus import loopback_config
@@ -52,8 +53,7 @@ def _wait(cond, timeout: float = 15.0) -> None:
 def _cfg(tmp_path: Path, endpoint: str, **kw) -> GcsConfig:
     return msgspec.structs.replace(
         GcsConfig(),
-        robot="t",
-        zenoh=msgspec.structs.replace(GcsConfig().zenoh, listen=[endpoint]),
+        bus=BusConfig(robot="t", listen=[endpoint]),
         recorder=RecorderConfig(directory=str(tmp_path / "logs"), flush_interval_s=0.2),
         **kw,
     )
@@ -203,7 +203,7 @@ def test_cli_command_reports_missing_agent_and_unknown_agent(tmp_path: Path) -> 
     ep = f"tcp/127.0.0.1:{port}"
     # the CLI listens; test peers connect (retrying) once it is up
     cfgp = tmp_path / "gcs.yaml"
-    cfgp.write_text(f"robot: t\nzenoh: {{listen: ['{ep}']}}\nfleet: {{timeout_s: 1.0}}\n")
+    cfgp.write_text(f"bus: {{robot: t, listen: ['{ep}']}}\nfleet: {{timeout_s: 1.0}}\n")
     proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "--config", str(cfgp), "command", "arm", "--wait", "2.0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     time.sleep(0.5)
@@ -239,7 +239,7 @@ def test_cli_run_headless_script(tmp_path: Path) -> None:
     """fpr-gcs run --headless --script: flies the script against test peers, exits 0, leaves a readable MCAP."""
     ep = f"tcp/127.0.0.1:{free_port()}"
     cfgp = tmp_path / "gcs.yaml"
-    cfgp.write_text(f"robot: t\nzenoh: {{listen: ['{ep}']}}\nrecorder: {{directory: '{tmp_path / 'logs'}'}}\n")
+    cfgp.write_text(f"bus: {{robot: t, listen: ['{ep}']}}\nrecorder: {{directory: '{tmp_path / 'logs'}'}}\n")
     script = tmp_path / "s.yaml"
     script.write_text("- {t: 1.5, event: arm}\n- {t: 2.0, axes: {vx: 0.5}}\n- {t: 2.5, event: land}\n")
     proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "--config", str(cfgp), "run", "--headless",

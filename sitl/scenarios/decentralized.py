@@ -75,6 +75,9 @@ class DirectIO:
         ap = self.autopilots[i]
         return ap.estimate.quat, ap.estimate.velocity_m_s, (ap.battery.voltage_v if ap.battery else None)
 
+    def omega(self, i: int) -> Array:
+        return self.autopilots[i].estimate.omega_rad_s
+
     def send(self, i: int, quat: Array, u_f: float, now: float) -> None:
         self.autopilots[i].offboard_attitude(quat, u_f)
 
@@ -82,6 +85,28 @@ class DirectIO:
         sim.run(0.1)  # estimates and setpoint stream exist before arming (PX4 rule)
         ok = all(ap.arm() == MavResult.ACCEPTED for ap in self.autopilots)
         return ok and all(ap.set_mode(MainMode.OFFBOARD) == MavResult.ACCEPTED for ap in self.autopilots)
+
+
+def _vision_inputs(vision, io, t_s: float, last_thrust: list, n: int):
+    """ζᵢ and controller inputs of every agent from its camera + AgentEstimator
+    (``t_s``: simulator clock, the cameras' stamps)."""
+    estimators, cameras = vision
+    states = []
+    for i in range(n):
+        q_own, v_own, v_bat = io.own(i)
+        R_i = quat_to_rot(q_own)
+        est = estimators[i]
+        est.on_gyro(t_s, io.omega(i))
+        while (frame := cameras[i].sink.read()) is not None:
+            est.on_frame(frame)
+        roll = math.atan2(R_i[2, 1], R_i[2, 2])
+        pitch = -math.asin(max(-1.0, min(1.0, R_i[2, 0])))
+        states.append((est.agent_state(t_s, roll, pitch, R_i.T @ v_own, last_thrust[i] or 0.0), R_i, v_bat))
+    if any(st is None for st, _, _ in states):
+        return None
+    zetas = [AgentInfo(st.theta_rad, st.v_fp_mps, st.zeta.q_fp, last_thrust[i]) for i, (st, _, _) in enumerate(states)]
+    own = [(rot_to_quat(st.R_fp_p), math.atan2(R_i[1, 0], R_i[0, 0]), v_bat, st.theta_rad) for st, R_i, v_bat in states]
+    return zetas, own
 
 
 def _rotvec_quat(v: Array) -> Array:
@@ -114,6 +139,7 @@ def fly_decentralized(
     io=None,
     battery_regulation: bool = True,
     occlusion: tuple[float, float, tuple[int, ...]] | None = None,
+    vision=None,
 ) -> DecentralizedResult:
     """Arm, OFFBOARD, climb at ``climb_speed`` for ``climb_time_s``, then hold.
 
@@ -133,6 +159,10 @@ def fly_decentralized(
     (all if empty): their relative pose is not measured; they hold the last
     platform attitude seen and predict ᵖR_bᵢ with their own attitude (what the
     gyro-driven EKF prediction does, 4.10–4.13), ᵖp_i held.
+    ``vision = (estimators, cameras)``: instead of truth + noise, each agent's
+    relative pose comes from its synthetic camera frames through its
+    ``onboard.estimation.pipeline.AgentEstimator`` (ArUco, EKF 4.4–4.16,
+    reconstruction 4.17–4.23): the whole onboard pipeline in the loop.
     ``io``: how agents reach their autopilots (default :class:`DirectIO`;
     :class:`sitl.scenarios.link_io.LinkIO` goes through ``onboard.link`` and real UDP).
     """
@@ -167,7 +197,14 @@ def fly_decentralized(
         R_p = quat_to_rot(st.q[3:7])
         zetas: list[AgentInfo] = []
         own: list[tuple[Array, float, float, float]] = []
+        if vision is not None:
+            got = _vision_inputs(vision, io, s.time_s, last_thrust, n)
+            if got is None:
+                return  # some EKF not initialised yet: keep streaming nothing new
+            zetas, own = got
         for i, ap in enumerate(autopilots):
+            if vision is not None:
+                break
             q_own, v_own, v_bat_own = io.own(i)
             R_i = quat_to_rot(q_own)  # own attitude (autopilot EKF)
             R_i_true = quat_to_rot(st.quad_quat[i])
@@ -239,6 +276,9 @@ def fly_decentralized(
 
     task = sim.every(dt, control, offset_s=sim.time_s)
     t0 = sim.time_s
+    if vision is not None:  # the EKFs initialise from the first detections, on the ground
+        sim.run(0.1)
+        sim.run(3.0, until=lambda _: all(e.ekf.initialized for e in vision[0]))
     res.armed_ok = io.start(sim)
     res.occluded_steps = res_occluded  # type: ignore[attr-defined]
     sim.run(max(0.0, duration_s - (sim.time_s - t0)))

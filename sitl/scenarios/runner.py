@@ -138,6 +138,11 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     board: BoardConfig | None = None  #: stiff board for contact (Exp. IV)
     wind: WindConfig | None = None
     battery_regulation: bool = True  #: f_max = a_f V + b_f with the live voltage (App. C)
+    #: ``truth_noise``: relative pose = truth + 4.4.1 noise; ``vision``: synthetic
+    #: cameras → ArUco → EKF → reconstruction (onboard/estimation) in the loop
+    sensing: Literal["truth_noise", "vision"] = "truth_noise"
+    #: override of robot.yaml's yaw constant β [deg] (the yaw rule 3.37)
+    yaw_constant_deg: float | None = None
     occlusion: Window | None = None  #: marker hidden from ``occluded_agents`` (all if empty)
     occluded_agents: list[int] = msgspec.field(default_factory=list)
     battery_capacity_mah: float | None = None  #: override (small: fast sag)
@@ -156,7 +161,7 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
             raise FieldError("theta_deg", self.theta_deg, "must be in [5, 85]")
         if self.kind == "trajectory" and self.controller == "truth":
             raise FieldError("controller", self.controller, "trajectory scenarios need C or NC")
-        if self.controller == "truth" and (self.contact or self.operator or self.law):
+        if self.controller == "truth" and (self.contact or self.operator or self.law or self.sensing != "truth_noise"):
             raise FieldError("controller", self.controller, "contact, operator and law need C or NC")
         if self.criteria.position_rmse_m is not None and self.controller != "truth":
             raise FieldError("criteria.position_rmse_m", self.criteria.position_rmse_m,
@@ -228,6 +233,10 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
         )
     if sc.joint_offset is not None:
         cfg = msgspec.structs.replace(cfg, physics=msgspec.structs.replace(cfg.physics, joint_offset=sc.joint_offset))
+    if sc.yaw_constant_deg is not None:
+        import dataclasses
+
+        model = FPRModel(dataclasses.replace(model.params, beta=math.radians(sc.yaw_constant_deg)))
     plant = Plant(model.params, cfg)
     plant.reset_flat(sc.theta_deg)
     aps = [Autopilot(i, model.params, cfg) for i in range(model.n)]
@@ -247,6 +256,22 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
     else:
         gains = load_gains(sc.gains)
         schedule = _schedule(sc) if sc.kind == "trajectory" else None
+        vision = None
+        if sc.sensing == "vision":
+            from onboard.estimation.config import EstimationConfig
+            from onboard.estimation.pipeline import AgentEstimator
+            from sitl.camera import attach_cameras
+
+            ec = EstimationConfig()
+            cam_cfg = msgspec.structs.replace(cfg.cameras, enabled=True)
+            if sc.occlusion is not None:
+                from sitl.config import OcclusionWindow
+
+                cam_cfg = msgspec.structs.replace(cam_cfg, occlusions=[
+                    OcclusionWindow(sc.occlusion.start_s + sim.time_s, sc.occlusion.end_s + sim.time_s, list(sc.occluded_agents))
+                ])
+            cams = attach_cameras(sim, [ec.camera] * model.n, ec.marker, cam_cfg)
+            vision = ([AgentEstimator(model.params, i, ec) for i in range(model.n)], cams)
         res = fly_decentralized(
             sim, aps, model.params, gains, mode=Mode(sc.controller), duration_s=sc.duration_s,
             theta_deg=sc.theta_deg, climb_speed=sc.climb_m / sc.climb_time_s, climb_time_s=sc.climb_time_s,
@@ -259,7 +284,9 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
             operator_gain=sc.operator.gain if sc.operator else 1.5,
             operator_max_speed=sc.operator.max_speed if sc.operator else 0.6,
             battery_regulation=sc.battery_regulation,
-            occlusion=None if sc.occlusion is None else (sc.occlusion.start_s, sc.occlusion.end_s, tuple(sc.occluded_agents)),
+            occlusion=None if (sc.occlusion is None or vision is not None)
+            else (sc.occlusion.start_s, sc.occlusion.end_s, tuple(sc.occluded_agents)),
+            vision=vision,
         )
     rmse = res.rmse(sc.criteria.after_s)
     out = []

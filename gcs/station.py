@@ -155,6 +155,10 @@ class GroundStation:
                 self.link.refresh_alive()
             k += 1
             self.health.evaluate(self.clock())
+            if getattr(self.source, "connected", True) is False:
+                self.alerts.raise_(Alert(Severity.CRITICAL, "teleop",
+                                         f"{self.source.name} disconnected: sticks centred, values held",
+                                         key="teleop.disconnected"))
 
     # ---------------------------------------------------------------- snapshot
     def snapshot(self) -> Snapshot:

@@ -356,7 +356,11 @@ class Recorder:
         c, f = self.config, self._file
         if f is None:
             return
-        too_big = c.rotate_size_bytes > 0 and f.tell() >= c.rotate_size_bytes
+        try:
+            size = f.tell() if c.rotate_size_bytes > 0 else 0
+        except (OSError, ValueError):  # an unseekable sink: no size rotation
+            size = 0
+        too_big = c.rotate_size_bytes > 0 and size >= c.rotate_size_bytes
         too_old = c.rotate_interval_s > 0 and (self._clock_ns() - self._file_started_ns) >= c.rotate_interval_s * 1e9
         if too_big or too_old:
             self._close_file()

@@ -63,6 +63,7 @@ class GamepadSource:
         self.js = pg.joystick.Joystick(m.joystick_index)
         self.js.init()
         self.device_name = self.js.get_name()
+        self._instance_id = self.js.get_instance_id()
         naxes, nbut = self.js.get_numaxes(), self.js.get_numbuttons()
         for k, b in m.axes.items():
             if b.index >= naxes:
@@ -76,7 +77,13 @@ class GamepadSource:
         self.connected = True
 
     def read_raw(self) -> tuple[list[float], set[int]]:
-        self.pg.event.pump()
+        pg = self.pg
+        pg.event.pump()
+        for e in pg.event.get():  # drain the queue (state is read below), watch for removal
+            if e.type == pg.JOYDEVICEREMOVED and getattr(e, "instance_id", None) == self._instance_id:
+                self.connected = False
+        if not self.connected:
+            raise RuntimeError(f"gamepad {self.device_name!r} disconnected")
         axes = [self.js.get_axis(i) for i in range(self.js.get_numaxes())]
         held = {i for i in range(self.js.get_numbuttons()) if self.js.get_button(i)}
         return axes, held

@@ -83,6 +83,25 @@ def test_gamepad_nonfinite_axis_is_dropped_and_counted() -> None:
         vj.close()
 
 
+def test_gamepad_unplugged_mid_flight_stops_the_sticks() -> None:
+    vj = VirtualJoystick()
+    src = GamepadSource(GamepadMapping(joystick_index=vj.index))
+    sh = TeleopShaper(TeleopConfig(input_timeout_s=0.2))
+    vj.axis(GamepadMapping().axes["vx"].index, -1.0)
+    t = 0.0
+    for _ in range(100):
+        msg = sh.step(src.poll(t), 0.02, t)
+        t += 0.02
+    assert msg.v_p_mps[0] > 0.4
+    vj.close()  # unplugged
+    for _ in range(300):
+        msg = sh.step(src.poll(t), 0.02, t)
+        t += 0.02
+    assert not src.connected and sh.status.stale
+    assert msg.v_p_mps[0] == pytest.approx(0.0, abs=1e-3)
+    src.close()
+
+
 def test_gamepad_mapping_beyond_device_is_refused() -> None:
     vj = VirtualJoystick(naxes=2, nbuttons=4)
     try:

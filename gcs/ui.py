@@ -11,7 +11,7 @@ import math
 import time
 
 from textual.app import App, ComposeResult
-from textual.containers import Horizontal, Vertical
+from textual.containers import Vertical
 from textual.widgets import DataTable, Footer, Header, RichLog, Static
 
 from .alerts import Severity

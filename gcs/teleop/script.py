@@ -24,7 +24,7 @@ from pathlib import Path
 
 import msgspec
 
-from onboard.configfile import ConfigError, FieldError, convert, load
+from onboard.configfile import ConfigError, FieldError, convert
 
 from .config import EVENTS, RATE_AXES, VALUE_AXES
 from .inputs import OperatorInput

@@ -25,7 +25,6 @@ from onboard.configfile import ConfigError, convert
 
 from gcs.alerts import AlertLog, Severity
 from gcs.recorder import Recorder, RecorderConfig, recover, repair
-from gcs.recorder.recovery import RecoveryReader
 
 HERE = Path(__file__).parent
 

@@ -1,0 +1,83 @@
+"""Configuration of the HIL simulator interface (optional YAML, all defaults usable).
+
+Defaults follow PX4's own simulation set-up: home at PX4's default SITL
+location (``PX4_HOME_LAT/LON/ALT`` = 47.397742°, 8.545594°, 488 m), IMU at
+250 Hz (``px4-rc.simulator``: ``IMU_INTEG_RATE 250``), TCP port 4560 + i
+(``simulator_tcp_port=$((4560+px4_instance))``), serial at 921600 baud
+(PX4 HITL docs, jMAVSim ``-b 921600``).
+
+The magnetic field is a constant vector for the configured location (total
+intensity, declination, inclination); the defaults are the WMM-2020 values
+at the default home rounded to 0.1° / 0.01 G. For another lab set the three
+values from NOAA's WMM calculator so PX4's EKF2, which uses the WMM at the
+GPS position, sees a consistent field.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import msgspec
+
+from onboard.configfile import FieldError, check_finite, load
+
+__all__ = ["HilConfig", "load_hil_config"]
+
+
+class HilConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    home_lat_deg: float = 47.397742
+    home_lon_deg: float = 8.545594
+    home_alt_m: float = 488.0
+    mag_strength_gauss: float = 0.48
+    mag_declination_deg: float = 3.0
+    mag_inclination_deg: float = 63.5
+    mag_rate_hz: float = 125.0  #: fields_updated mag bits set at this rate
+    baro_rate_hz: float = 50.0  #: abs pressure, pressure alt, temperature bits
+    gps_rate_hz: float = 10.0  #: HIL_GPS
+    state_rate_hz: float = 50.0  #: HIL_STATE_QUATERNION until PX4 requests a rate
+    accel_bias_m_s2: float = 0.03  #: std of each quadrotor's constant accelerometer bias
+    mag_noise_gauss: float = 0.002
+    baro_noise_hpa: float = 0.012  #: ≈ 10 cm
+    gps_noise_m: float = 0.3  #: Ornstein–Uhlenbeck position error (std), per axis
+    gps_corr_time_s: float = 5.0
+    gps_vel_noise_m_s: float = 0.05
+    gps_eph_m: float = 0.5
+    gps_epv_m: float = 0.8
+    gps_satellites: int = 12
+    vision_odometry: bool = False  #: also send ODOMETRY (motion capture / external vision)
+    vision_rate_hz: float = 30.0
+    vision_noise_m: float = 0.02  #: thesis 4.4.1: 2 cm
+    tcp_host: str = "127.0.0.1"  #: where the simulator listens for PX4 SITL
+    tcp_port_base: int = 4560
+    serial_baud: int = 921600
+    connect_timeout_s: float = 60.0  #: PX4 must connect within this (wall clock)
+    startup_timeout_s: float = 60.0  #: first HIL_ACTUATOR_CONTROLS after connecting
+    answer_timeout_s: float = 2.0  #: lockstep answer to one HIL_SENSOR
+    seed: int = 11
+
+    def __post_init__(self) -> None:
+        for name in ("home_lat_deg", "home_lon_deg", "home_alt_m", "mag_declination_deg", "mag_inclination_deg"):
+            check_finite(name, getattr(self, name))
+        if not -90.0 < self.home_lat_deg < 90.0:
+            raise FieldError("home_lat_deg", self.home_lat_deg, "must be in (-90, 90)")
+        for name in ("mag_strength_gauss", "mag_rate_hz", "baro_rate_hz", "gps_rate_hz", "state_rate_hz",
+                     "vision_rate_hz", "gps_corr_time_s", "connect_timeout_s", "startup_timeout_s",
+                     "answer_timeout_s"):
+            v = getattr(self, name)
+            check_finite(name, v)
+            if not v > 0:
+                raise FieldError(name, v, "must be > 0")
+        for name in ("accel_bias_m_s2", "mag_noise_gauss", "baro_noise_hpa", "gps_noise_m", "gps_vel_noise_m_s",
+                     "gps_eph_m", "gps_epv_m", "vision_noise_m"):
+            v = getattr(self, name)
+            check_finite(name, v)
+            if v < 0:
+                raise FieldError(name, v, "must be >= 0")
+        if not 1 <= self.tcp_port_base <= 65000:
+            raise FieldError("tcp_port_base", self.tcp_port_base, "must be in 1..65000")
+        if self.serial_baud <= 0:
+            raise FieldError("serial_baud", self.serial_baud, "must be > 0")
+
+
+def load_hil_config(path: str | Path) -> HilConfig:
+    return load(path, HilConfig)

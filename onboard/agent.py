@@ -448,6 +448,7 @@ def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_contro
     params = load_robot(cfg.robot_config)
     model = FPRModel(params)
     estimator: StateEstimator
+    bus_camera = None
     est_cfg = estimation_config(cfg)
     if est_cfg is None:
         estimator = PlaceholderEstimator(math.radians(cfg.theta0_deg))
@@ -456,8 +457,14 @@ def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_contro
         from onboard.estimation.camera import QueueCamera, open_camera
         from onboard.runtime.adapters import EstimationAdapter
 
-        # "sim": frames are pushed into the queue by an in-process simulator
-        camera = QueueCamera(latest_only=True) if est_cfg.camera.source == "sim" else open_camera(est_cfg.camera)
+        # "sim": frames are pushed into the queue by an in-process simulator, or
+        # (device "bus") arrive from the real-time simulator process over zenoh
+        if est_cfg.camera.source == "sim" and est_cfg.camera.device == "bus":
+            from onboard.bus.camera import ZenohCamera
+
+            camera = bus_camera = ZenohCamera(cfg.agent)
+        else:
+            camera = QueueCamera(latest_only=True) if est_cfg.camera.source == "sim" else open_camera(est_cfg.camera)
         estimator = EstimationAdapter(params, cfg.agent, est_cfg, camera)
     controller: Controller
     if cfg.gains_config is not None and not placeholder_control:
@@ -469,7 +476,10 @@ def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_contro
     else:
         controller = HoverHoldController(model, cfg.agent, cfg.battery.a_f, cfg.battery.b_f)
         log.warning("agent %d: using the %s", cfg.agent, HoverHoldController.label)
-    return Agent(cfg, estimator, controller, n_agents=params.n, clock=clock)
+    agent = Agent(cfg, estimator, controller, n_agents=params.n, clock=clock)
+    if bus_camera is not None:  # subscribes on the agent's own zenoh session
+        bus_camera.attach(agent.bus.session, cfg.bus.robot)
+    return agent
 
 
 def main(argv: list[str] | None = None) -> int:

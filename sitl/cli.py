@@ -60,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("file", help="scenario YAML (config/scenarios/*.yaml)")
     sc.add_argument("--json", action="store_true", help="print JSON")
     sc.add_argument("--mcap", help="record the run to this MCAP file (simulator clock)")
+    from sitl.demo import add_parser as add_demo_parser  # fpr-sitl demo (sitl/demo.py)
+
+    add_demo_parser(sub)
     return ap
 
 
@@ -173,11 +176,17 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     return 0 if result.passed else 1
 
 
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from sitl.demo import cmd_demo
+
+    return cmd_demo(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
-        return {"lockstep": cmd_lockstep, "realtime": cmd_realtime, "scenario": cmd_scenario}[args.cmd](args)
+        return {"lockstep": cmd_lockstep, "realtime": cmd_realtime, "scenario": cmd_scenario, "demo": _cmd_demo}[args.cmd](args)
     except (ConfigError, OSError, ValueError) as exc:
         print(f"fpr-sitl: {exc}", file=sys.stderr)
         return 2

@@ -62,6 +62,8 @@ class TcpServerLink(Link):
             self._srv.close()
             raise HilError(f"cannot listen for PX4 on {self.name}: {exc.strerror or exc}") from None
         self._srv.listen(1)
+        self.port = int(self._srv.getsockname()[1])  # port 0: the OS picked one
+        self.name = f"tcp {host}:{self.port}"
         self._sock: socket.socket | None = None
 
     def open(self, timeout_s: float) -> None:
@@ -71,7 +73,7 @@ class TcpServerLink(Link):
         if not r:
             raise HilError(
                 f"no PX4 connected on {self.name} within {timeout_s:g} s "
-                f"(start PX4 SITL instance {self.port - 4560 if self.port >= 4560 else '?'}: see docs/hil.md)"
+                f"(is PX4 SITL instance {self.port - 4560} running? see docs/hil.md)"
             )
         self._sock, peer = self._srv.accept()
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)

@@ -37,7 +37,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from sitl.hil.frames import GeoOrigin, px4_to_attitude, px4_to_body, px4_to_world
-from sitl.hil.sensors import BOOT_USEC, SENSOR_ACCEL, SENSOR_BARO, SENSOR_GYRO, SENSOR_MAG
+from sitl.hil.sensors import BOOT_USEC, GRAVITY_ENU, SENSOR_ACCEL, SENSOR_BARO, SENSOR_GYRO, SENSOR_MAG
 from sitl.simapi import HilBattery, HilSensor, HilState
 
 __all__ = ["Px4Side", "DecodedSensor", "DecodedGps", "DecodedState"]
@@ -213,7 +213,7 @@ class Px4Side:
                     omega_rad_s=px4_to_body(st.rates),
                     position_m=self.origin.to_local(st.lat_deg, st.lon_deg, st.alt_m),
                     velocity_m_s=px4_to_world(st.vel_px4),
-                    accel_m_s2=px4_to_world(st.acc_mg * 9.80665e-3),
+                    accel_m_s2=px4_to_world(st.acc_mg * 9.80665e-3) - GRAVITY_ENU,  # plant convention: a − 𝔤
                 )
         elif mid == mav.MAVLINK_MSG_ID_ODOMETRY:
             if self.keep:

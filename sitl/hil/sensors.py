@@ -54,6 +54,7 @@ __all__ = ["Px4Sensors", "BOOT_USEC", "SENSOR_ACCEL", "SENSOR_GYRO", "SENSOR_MAG
 
 BOOT_USEC = 4000  #: offset of PX4's clock from the simulator's (first sample one period after boot)
 G0 = 9.80665
+GRAVITY_ENU = np.array([0.0, 0.0, -G0])
 #: PX4 ``SensorSource`` bits of ``HIL_SENSOR.fields_updated``
 SENSOR_ACCEL = 0b111
 SENSOR_GYRO = 0b111000
@@ -174,7 +175,9 @@ class Px4Sensors:
         w = body_to_px4(x.omega_rad_s)
         lat, lon, alt = self.origin.to_geodetic(x.position_m)
         v = world_to_px4(x.velocity_m_s) * 100.0  # cm/s
-        a = world_to_px4(x.accel_m_s2) / G0 * 1000.0  # mG (MAVLink units)
+        # HilState.accel_m_s2 is MuJoCo's framelinacc, which includes gravity (it reads
+        # +g up at rest: a − 𝔤); HIL_STATE_QUATERNION carries the kinematic acceleration
+        a = world_to_px4(x.accel_m_s2 + GRAVITY_ENU) / G0 * 1000.0  # mG (MAVLink units)
         i16 = lambda f: int(max(-32768, min(32767, round(float(f)))))  # noqa: E731
         speed = int(min(65535, round(float(np.linalg.norm(x.velocity_m_s)) * 100.0)))
         return self._enc.hil_state_quaternion_encode(

@@ -3,15 +3,13 @@
 # -> relative-pose EKF -> state reconstruction (onboard/estimation) -> C-controller
 # (onboard/control) -> built-in autopilots -> MuJoCo plant. Hover at theta = 45 deg.
 #
-# beta = 0: with robot.yaml's beta = 45 deg the yaw rule (3.37) turns the cameras
-# of Table D.1 (estimation CameraConfig default) so that the marker projects at
-# v ~ 500 px, just below the 480 px image; with beta = 0 it is near the centre.
-# (Reported to the coordinator: beta or the camera extrinsics need checking.)
+# robot.yaml's beta = 45 deg with the yaw rule (3.37): Table D.1's camera angles,
+# composed about static axes (onboard.estimation.config.FixedTransform), point
+# each camera at the marker (about 6 deg off-axis at theta = 45 deg).
 name: vision-hover-C
 kind: hover
 controller: C
 sensing: vision
-yaw_constant_deg: 0.0
 duration_s: 16.0
 theta_deg: 45.0
 climb_m: 0.75

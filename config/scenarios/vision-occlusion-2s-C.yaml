@@ -4,7 +4,6 @@ name: vision-occlusion-2s-C
 kind: hover
 controller: C
 sensing: vision
-yaw_constant_deg: 0.0
 duration_s: 16.0
 climb_m: 0.75
 climb_time_s: 3.0

@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 from functools import cached_property
 
+from typing import Literal
+
 import msgspec
 import numpy as np
 
@@ -39,20 +41,40 @@ class FixedTransform(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     """A calibrated rigid transform ``ᴬT_B`` as stored in Table D.1.
 
     ``translation_cm``: ``ᴬp_B`` in centimetres; ``euler_zxz_rad``:
-    ``[ψ1, φ, ψ2]`` with ``ᴬR_B = Rz(ψ1) Rx(φ) Rz(ψ2)`` (A.44, A.73).
+    ``[ψ1, φ, ψ2]``. ``euler_axes`` says how the three angles compose:
+
+    * ``"static"`` (default): rotations about the fixed axes of F_A in the
+      listed order, ``ᴬR_B = Rz(ψ2) Rx(φ) Rz(ψ1)``;
+    * ``"rotating"``: (A.44) as printed, ``ᴬR_B = Rz(ψ1) Rx(φ) Rz(ψ2)``.
+
+    Why ``static`` for Table D.1: with (A.44) the calibrated camera of a
+    quadrotor hovering at θ = 45° (yaw by (3.37), β = 45°) looks 31° away
+    from the marker and sees it at v ≈ 490 px, outside the 480-px image,
+    although the thesis flew with 88–95 % detections (Table 4.8). Composed
+    about static axes, the same angles point the optical axis 6° from the
+    marker (image point ≈ (264, 254) px), with the camera mounted next to
+    the spherical joint as in Fig. B.1: the calibration tool evidently wrote
+    extrinsic ("zxz" lower-case in SciPy's convention) angles. Pinned by
+    ``tests/estimation/test_table_d1_convention.py``.
     """
 
     translation_cm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     euler_zxz_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    euler_axes: Literal["static", "rotating"] = "static"
 
     def __post_init__(self) -> None:
         check_finite("translation_cm", list(self.translation_cm))
         check_finite("euler_zxz_rad", list(self.euler_zxz_rad))
 
+    def rotation(self) -> np.ndarray:
+        """``ᴬR_B`` from the ZXZ angles (see the class docstring)."""
+        a, b, c = self.euler_zxz_rad
+        return euler_zxz_to_rot(c, b, a) if self.euler_axes == "static" else euler_zxz_to_rot(a, b, c)
+
     def matrix(self) -> np.ndarray:
         """The 4x4 homogeneous matrix (4.1), translation in metres."""
         T = np.eye(4)
-        T[:3, :3] = euler_zxz_to_rot(*self.euler_zxz_rad)
+        T[:3, :3] = self.rotation()
         T[:3, 3] = np.asarray(self.translation_cm, float) / 100.0
         return T
 

@@ -140,12 +140,25 @@ def _draw_marker(img: np.ndarray, marker: MarkerConfig, marker_id: int, size_m: 
     bits = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, marker.dictionary)).markerSize + 2
     z = max(float(T[2, 3]), 1e-3)
     px_per_bit = max(K[0, 0], K[1, 1]) * size_m / bits / z  # approximate projected bit size
-    tex, ratio = _texture(marker.dictionary, marker_id, eff.margin, eff.paper, eff.ink, _mip_level(px_per_bit))
-    return _draw_plane(img, tex, size_m * ratio, K, T)
+    level = _mip_level(px_per_bit * _SUPERSAMPLE)
+    tex, ratio = _texture(marker.dictionary, marker_id, eff.margin, eff.paper, eff.ink, level)
+    return _draw_plane(img, tex, size_m * ratio, K, T, _SUPERSAMPLE)
 
 
-def _draw_plane(img: np.ndarray, tex: np.ndarray, side_m: float, K: np.ndarray, T: np.ndarray) -> np.ndarray | None:
+#: Supersampling factor of the marker warp: each image pixel integrates
+#: ``_SUPERSAMPLE²`` bilinear texture samples (INTER_AREA), like a sensor
+#: pixel integrating light. With plain bilinear warping at ~1 texel per pixel
+#: the rendered corners were biased by ~0.2 px under perspective.
+_SUPERSAMPLE = 4
+
+
+def _draw_plane(
+    img: np.ndarray, tex: np.ndarray, side_m: float, K: np.ndarray, T: np.ndarray, ss: int = 1
+) -> np.ndarray | None:
     """Warp texture ``tex`` (square, ``side_m`` wide, centred on the marker frame) into ``img``.
+
+    ``ss`` > 1 renders the region at ``ss`` times the resolution and
+    area-averages it back (pixel centres: ``x_ss = ss (x + ½) − ½``).
 
     Returns the projected texture corners (4,2) or ``None`` if not drawable
     (behind the camera, seen from the back, or outside the image).
@@ -174,7 +187,14 @@ def _draw_plane(img: np.ndarray, tex: np.ndarray, side_m: float, K: np.ndarray, 
     H = K @ M @ A
     H = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]]) @ H
     roi = img[y0:y1, x0:x1]
-    cv2.warpPerspective(tex, H, (x1 - x0, y1 - y0), dst=roi, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
+    if ss <= 1:
+        cv2.warpPerspective(tex, H, (x1 - x0, y1 - y0), dst=roi, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
+        return uv
+    o = 0.5 * ss - 0.5
+    H = np.array([[ss, 0.0, o], [0.0, ss, o], [0.0, 0.0, 1.0]]) @ H
+    big = cv2.resize(roi, ((x1 - x0) * ss, (y1 - y0) * ss), interpolation=cv2.INTER_NEAREST)
+    cv2.warpPerspective(tex, H, big.shape[::-1], dst=big, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
+    roi[...] = cv2.resize(big, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
     return uv
 
 

@@ -33,7 +33,8 @@ def test_fixed_transforms_follow_table_d1() -> None:
     T = BODY_T_CAM
     assert np.allclose(T[:3, 3], [0.0845, -0.0935, 0.0079])
     Rz = lambda a: np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])  # noqa: E731
-    assert np.allclose(T[:3, :3], Rz(1.561) @ rot_x(0.708) @ Rz(0.829))
+    # static-axes composition of Table D.1's ZXZ angles (see FixedTransform)
+    assert np.allclose(T[:3, :3], Rz(0.829) @ rot_x(0.708) @ Rz(1.561))
     assert np.allclose(PLAT_T_MARKER[:3, 3], [-0.0083, 0.0026, -0.0247])
     # the marker faces down (φ ≈ π): it is glued under the platform
     assert PLAT_T_MARKER[2, 2] < -0.99

@@ -111,7 +111,10 @@ class Px4Client:
     def handle_sensors(self, sensor: HilSensor, state: HilState, battery: HilBattery) -> HilActuatorControls:
         c = self.cfg
         if not self.connected:
-            self.link.open(c.connect_timeout_s)
+            try:
+                self.link.open(c.connect_timeout_s)
+            except HilError as exc:
+                raise HilError(f"autopilot {self.index}: {exc} (is `px4 -i {self.index}` running? see docs/hil.md)") from None
             self.connected = True
             self._connected_at = time.monotonic()
             log.info("autopilot %d: PX4 connected (%s)", self.index, self.link.name)

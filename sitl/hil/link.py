@@ -71,10 +71,7 @@ class TcpServerLink(Link):
             return
         r, _, _ = select.select([self._srv], [], [], timeout_s)
         if not r:
-            raise HilError(
-                f"no PX4 connected on {self.name} within {timeout_s:g} s "
-                f"(is PX4 SITL instance {self.port - 4560} running? see docs/hil.md)"
-            )
+            raise HilError(f"no PX4 connected on {self.name} within {timeout_s:g} s")
         self._sock, peer = self._srv.accept()
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.name = f"{self.name} <- {peer[0]}:{peer[1]}"

@@ -6,9 +6,10 @@ Subcommands::
     fpr-sitl realtime --duration 600               # autopilots on UDP 14580+i → 14540+i for fpr-agent
     fpr-sitl scenario config/scenarios/hover-45.yaml
 
-``--autopilot builtin`` is the only autopilot so far; ``px4-sitl`` and
-``px4-hil:<port>`` (PX4's simulator MAVLink API, hardware-in-the-loop issue)
-are refused with a clear message.
+``--autopilot builtin`` (default, in process), ``px4-sitl`` (PX4 SITL
+instances on TCP 4560+i) or ``px4-hil:/dev/ttyACM0,...`` (Pixhawks with
+SYS_HITL=1): PX4's simulator MAVLink API, ``sitl.hil``, docs/hil.md. An
+external PX4 runs with ``realtime`` (it serves the offboard ports itself).
 """
 
 from __future__ import annotations
@@ -37,7 +38,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="fpr-sitl", description=__doc__.splitlines()[0])
     ap.add_argument("--robot", default="config/robot.yaml", help="robot YAML (default: %(default)s)")
     ap.add_argument("--sitl", default="config/sitl.yaml", help="simulator YAML (default: %(default)s)")
-    ap.add_argument("--autopilot", default="builtin", help="builtin (default); px4-sitl / px4-hil:PORT not yet")
+    ap.add_argument("--autopilot", default="builtin", metavar="builtin|px4-sitl|px4-hil:PORT,...",
+                    help="builtin (default); px4-sitl: PX4 SITL on TCP 4560+i; px4-hil:/dev/ttyACM0,...: "
+                         "Pixhawks with SYS_HITL=1 (docs/hil.md)")
+    ap.add_argument("--hil", metavar="YAML", help="HIL simulator-interface settings (sitl.hil.config.HilConfig)")
     ap.add_argument("--joint-offset", action="store_true", help="model the spherical-joint offset d, beta (2.3.3)")
     ap.add_argument("-v", "--verbose", action="store_true")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -67,10 +71,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load(args: argparse.Namespace) -> tuple[FPRModel, SitlConfig]:
-    if args.autopilot != "builtin":
-        raise ConfigError(
-            f"--autopilot {args.autopilot!r}: only 'builtin' is implemented (PX4 SITL/HIL is the hardware-in-the-loop issue)"
-        )
+    from sitl.hil.factory import parse_autopilot
+
+    args.autopilot_spec = parse_autopilot(args.autopilot)
+    if not args.autopilot_spec.builtin and args.cmd != "realtime":
+        raise ConfigError(f"--autopilot {args.autopilot}: an external PX4 runs with `fpr-sitl realtime` "
+                          f"(`{args.cmd}` commands the built-in autopilot directly)")
     params = load_robot(args.robot)
     cfg = load_sitl_config(args.sitl)
     if args.joint_offset:
@@ -119,9 +125,18 @@ def cmd_realtime(args: argparse.Namespace) -> int:
             sysid_base=ml.sysid_base,
         )
         cfg = msgspec.structs.replace(cfg, mavlink=ml)
-    plant, aps, sim = _build(model, cfg)
+    if args.autopilot_spec.builtin:
+        plant, aps, sim = _build(model, cfg)
+        eps = [MavlinkEndpoint(a) for a in aps]
+    else:  # PX4 serves its offboard ports 14540+i itself (docs/hil.md)
+        from sitl.hil.config import HilConfig, load_hil_config
+        from sitl.hil.factory import make_clients
+
+        hil = load_hil_config(args.hil) if getattr(args, "hil", None) else HilConfig()
+        aps, eps = make_clients(args.autopilot_spec, model.params, cfg, hil), []
+        plant = Plant(model.params, cfg)
+        sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
     plant.reset_flat(args.theta)
-    eps = [MavlinkEndpoint(a) for a in aps]
     sim.every(1.0 / cfg.autopilot.rate_hz, lambda s: [e.poll(s.plant.time_usec) for e in eps])
     for e in eps:
         log.info("autopilot %d: sysid %d, UDP 127.0.0.1:%d -> %s:%d", e.ap.index, e.ap.sysid, e.local_port, *e.remote)
@@ -154,6 +169,9 @@ def cmd_realtime(args: argparse.Namespace) -> int:
     finally:
         for e in eps:
             e.close()
+        from sitl.hil.factory import close_clients
+
+        close_clients(aps)
         if bus is not None:
             bus.close()
     log.info("stopped at t = %.1f s (%.2fx real time)", sim.time_s, rtf)

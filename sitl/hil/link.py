@@ -23,7 +23,7 @@ import time
 __all__ = ["HilError", "LinkClosed", "Link", "TcpServerLink", "SerialLink"]
 
 
-class HilError(RuntimeError):
+class HilError(OSError):
     """A HIL link or autopilot problem, with a one-line message."""
 
 

@@ -23,7 +23,7 @@ import yaml
 
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "FieldError", "load", "convert", "check_finite"]
+__all__ = ["ConfigError", "FieldError", "load", "convert", "check_finite", "check_positive", "check_nonneg"]
 
 
 class ConfigError(ValueError):
@@ -109,3 +109,17 @@ def check_finite(field: str, value: Any) -> None:
             stack.extend(v)
         elif isinstance(v, (int, float)) and not math.isfinite(v):
             raise FieldError(field, value, "must be finite")
+
+
+def check_positive(field: str, value: float) -> None:
+    """Raise :class:`FieldError` unless ``value`` is finite and > 0."""
+    check_finite(field, value)
+    if not value > 0:
+        raise FieldError(field, value, "must be > 0")
+
+
+def check_nonneg(field: str, value: float) -> None:
+    """Raise :class:`FieldError` unless ``value`` is finite and >= 0."""
+    check_finite(field, value)
+    if value < 0:
+        raise FieldError(field, value, "must be >= 0")

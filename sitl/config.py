@@ -13,6 +13,8 @@ from pathlib import Path
 import msgspec
 
 from onboard.configfile import FieldError, check_finite, load
+from onboard.configfile import check_nonneg as _nonneg
+from onboard.configfile import check_positive as _pos
 
 __all__ = [
     "PhysicsConfig",
@@ -31,18 +33,6 @@ __all__ = [
     "SitlConfig",
     "load_sitl_config",
 ]
-
-
-def _pos(field: str, v: float) -> None:
-    check_finite(field, v)
-    if not v > 0:
-        raise FieldError(field, v, "must be > 0")
-
-
-def _nonneg(field: str, v: float) -> None:
-    check_finite(field, v)
-    if v < 0:
-        raise FieldError(field, v, "must be >= 0")
 
 
 class PhysicsConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):

@@ -20,6 +20,8 @@ import msgspec
 import numpy as np
 
 from onboard.configfile import FieldError, check_finite, load
+from onboard.configfile import check_nonneg as _nonneg
+from onboard.configfile import check_positive as _positive
 
 __all__ = [
     "BatteryThrust",
@@ -38,18 +40,6 @@ __all__ = [
     "expand",
     "load_gains",
 ]
-
-
-def _nonneg(field: str, v: float) -> None:
-    check_finite(field, v)
-    if v < 0:
-        raise FieldError(field, v, "must be >= 0")
-
-
-def _positive(field: str, v: float) -> None:
-    check_finite(field, v)
-    if not v > 0:
-        raise FieldError(field, v, "must be > 0")
 
 
 class Law(str, Enum):

@@ -16,15 +16,10 @@ import msgspec
 import numpy as np
 
 from onboard.configfile import FieldError, check_finite, load
+from onboard.configfile import check_positive as _positive
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
-
-
-def _positive(field: str, v: float) -> None:
-    check_finite(field, v)
-    if not v > 0:
-        raise FieldError(field, v, "must be > 0")
 
 
 def _inertia(field: str, m: Mat3) -> None:

@@ -33,7 +33,8 @@ from onboard.model.rotations import euler_zyx_to_quat
 from sitl.airframe import quad_rotor_layout
 from sitl.config import BoardConfig, PhysicsConfig, RotorConfig
 
-__all__ = ["build_mjcf", "quad_rotor_layout", "com_inertia", "leg_base_rotation", "QUAD_BOX_HALF"]
+__all__ = ["build_mjcf", "quad_rotor_layout", "com_inertia", "leg_base_rotation", "QUAD_BOX_HALF",
+           "quad_rotor_sites", "quad_rotor_actuators", "quad_sensors"]
 
 #: Half-size of the collision box of a quadrotor frame [m] (x, y, z).
 QUAD_BOX_HALF = (0.12, 0.12, 0.03)
@@ -58,6 +59,34 @@ def _v(x) -> str:
 def _inertial(mass: float, pos: np.ndarray, I: np.ndarray) -> str:
     full = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
     return f'<inertial pos="{_v(pos)}" mass="{mass:.17g}" fullinertia="{_v(full)}"/>'
+
+
+def quad_rotor_sites(i: int, rotor_pos: np.ndarray) -> str:
+    """Sites ``rotor{i}_{j}`` of quadrotor ``i``'s four rotors (body frame)."""
+    return "".join(f'<site name="rotor{i}_{j}" pos="{_v(rotor_pos[j])}" size="0.02"/>' for j in range(4))
+
+
+def quad_rotor_actuators(i: int, spin: np.ndarray, ro: RotorConfig) -> str:
+    """Rotor motors of quadrotor ``i``: thrust along body z, drag torque (3.41), motor lag."""
+    out = []
+    for j in range(4):
+        k = spin[j] * ro.drag_to_thrust
+        out.append(
+            f'<general name="rotor{i}_{j}" site="rotor{i}_{j}" gear="0 0 1 0 0 {k:.17g}" gainprm="1" '
+            f'dyntype="filterexact" dynprm="{ro.time_constant:.17g}" ctrlrange="0 1000" ctrllimited="true"/>'
+        )
+    return "".join(out)
+
+
+def quad_sensors(i: int) -> str:
+    """IMU (site ``imu{i}``) and ground-truth frame sensors of body ``quad{i}``."""
+    return (
+        f'<accelerometer name="acc{i}" site="imu{i}"/><gyro name="gyro{i}" site="imu{i}"/>'
+        f'<framepos name="pos{i}" objtype="xbody" objname="quad{i}"/>'
+        f'<framequat name="quat{i}" objtype="xbody" objname="quad{i}"/>'
+        f'<framelinvel name="vel{i}" objtype="xbody" objname="quad{i}"/>'
+        f'<framelinacc name="lacc{i}" objtype="xbody" objname="quad{i}"/>'
+    )
 
 
 def build_mjcf(
@@ -104,9 +133,7 @@ def build_mjcf(
         q_rel0 = rot_to_quat(R0.T)  # quad level in F_p at θ = 0
         # Body origin = CoM B_i; the ball centre S_i at the leg tip is r_bs from it.
         b_pos = np.array([params.l, 0.0, 0.0]) - R0.T @ r_bs
-        rotor_sites = "".join(
-            f'<site name="rotor{i}_{j}" pos="{_v(rotor_pos[j])}" size="0.02"/>' for j in range(4)
-        )
+        rotor_sites = quad_rotor_sites(i, rotor_pos)
         legs.append(
             f"""
       <body name="leg{i}" pos="{_v(a_pos)}" quat="{_v(rot_to_quat(R0))}">
@@ -124,19 +151,8 @@ def build_mjcf(
         </body>
       </body>"""
         )
-        for j in range(4):
-            k = spin[j] * ro.drag_to_thrust
-            actuators.append(
-                f'<general name="rotor{i}_{j}" site="rotor{i}_{j}" gear="0 0 1 0 0 {k:.17g}" gainprm="1" '
-                f'dyntype="filterexact" dynprm="{ro.time_constant:.17g}" ctrlrange="0 1000" ctrllimited="true"/>'
-            )
-        sensors.append(
-            f'<accelerometer name="acc{i}" site="imu{i}"/><gyro name="gyro{i}" site="imu{i}"/>'
-            f'<framepos name="pos{i}" objtype="xbody" objname="quad{i}"/>'
-            f'<framequat name="quat{i}" objtype="xbody" objname="quad{i}"/>'
-            f'<framelinvel name="vel{i}" objtype="xbody" objname="quad{i}"/>'
-            f'<framelinacc name="lacc{i}" objtype="xbody" objname="quad{i}"/>'
-        )
+        actuators.append(quad_rotor_actuators(i, spin, ro))
+        sensors.append(quad_sensors(i))
     return f"""<mujoco model="{params.name}">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
   <option timestep="{ph.timestep:.17g}" gravity="0 0 {-g:.17g}" integrator="implicitfast"/>

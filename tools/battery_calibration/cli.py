@@ -4,6 +4,7 @@ Examples::
 
     fpr-calibrate-thrust flight.ulg --mass 1.007 --plot cal.png
     fpr-calibrate-thrust hover.npz --config config/agents/agent1.yaml --dry-run
+    fpr-calibrate-thrust fly --sitl --calibrate          # the calibration flight (fly_cli.py)
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ def build_parser() -> argparse.ArgumentParser:
                "z-up velocity m/s, V, altitude m) and an optional '# mass: KG' line, or NPZ "
                "with the same arrays (quat (N,4) and v_world (N,3) allowed). MCAP recordings "
                "are not read yet (the recorder's telemetry has no accelerometer/velocity).")
-    ap.add_argument("log", help="hover log: PX4 .ulg, or .csv / .npz (see docs)")
+    ap.add_argument("log", help="hover log: PX4 .ulg, or .csv / .npz (see docs); or 'fly' to fly the "
+                    "calibration hover (see 'fpr-calibrate-thrust fly --help')")
     ap.add_argument("--mass", type=float, help="vehicle mass in kg (required unless the log has it)")
     ap.add_argument("--method", choices=["auto", "velocity", "acceleration"], default="auto",
                     help="observer for the fit: velocity = eq. (C.6), acceleration = eq. (C.4); "
@@ -58,6 +60,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["fly"]:  # the calibration flight itself (fly_cli.py)
+        from .fly_cli import fly_main
+        return fly_main(argv[1:])
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(name)s: %(message)s")

@@ -488,9 +488,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(out).resolve()
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
+    # progress on stdout and in logs/demo.log; stderr carries only the one-line failure reason
     fh = logging.FileHandler(logs / "demo.log")
     fh.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
-    logging.getLogger().addHandler(fh)
+    so = logging.StreamHandler(sys.stdout)
+    so.setFormatter(logging.Formatter("%(asctime)s %(message)s", "%H:%M:%S"))
+    for h in (fh, so):
+        log.addHandler(h)
+    log.setLevel(logging.INFO)
+    log.propagate = False
     script = Path(args.script) if args.script else DEMO_DIR / ("script-short.yaml" if args.short else "script.yaml")
     children = Children(logs)
     monitor: Monitor | None = None
@@ -600,7 +606,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
               f" / mean leg {hm.get('hold_mean_theta_rmse_deg', float('nan')):.2f} deg, landed and disarmed", flush=True)
         return 0
     except DemoError as exc:
-        log.error("demo failed at %s", exc)
+        fh.handle(logging.makeLogRecord({"name": log.name, "levelno": logging.ERROR, "levelname": "ERROR",
+                                         "msg": f"demo failed at {exc}"}))
         print(f"fpr-sitl demo: FAILED at {exc}", file=sys.stderr, flush=True)
         return 1
     finally:
@@ -609,5 +616,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         children.stop_all()
         signal.signal(signal.SIGINT, old[0])
         signal.signal(signal.SIGTERM, old[1])
-        logging.getLogger().removeHandler(fh)
+        for h in (fh, so):
+            log.removeHandler(h)
+        log.propagate = True
         fh.close()

@@ -1,0 +1,38 @@
+"""Shared helpers of the end-to-end tests: free port ranges on 127.0.0.1."""
+
+from __future__ import annotations
+
+import random
+import socket
+
+import pytest
+
+
+def _free(kind: int, port: int) -> bool:
+    s = socket.socket(socket.AF_INET, kind)
+    try:
+        s.bind(("127.0.0.1", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def port_base() -> int:
+    """A base B with B..B+3, B+90, B+91 (TCP) and B+100..102, B+200..202 (UDP) free."""
+    for _ in range(100):
+        base = random.randrange(21000, 59000, 300)
+        tcp = [base + k for k in (0, 1, 2, 3, 90, 91)]
+        udp = [base + k for k in (100, 101, 102, 200, 201, 202)]
+        if all(_free(socket.SOCK_STREAM, p) for p in tcp) and all(_free(socket.SOCK_DGRAM, p) for p in udp):
+            return base
+    pytest.skip("no free port range on 127.0.0.1")
+
+
+def free_tcp_port() -> int:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p

@@ -75,8 +75,8 @@ def _load(args: argparse.Namespace) -> tuple[FPRModel, SitlConfig]:
 
     args.autopilot_spec = parse_autopilot(args.autopilot)
     if not args.autopilot_spec.builtin and args.cmd != "realtime":
-        raise ConfigError(f"--autopilot {args.autopilot}: an external PX4 runs with `fpr-sitl realtime` "
-                          f"(`{args.cmd}` commands the built-in autopilot directly)")
+        raise ConfigError(f"--autopilot {args.autopilot}: `{args.cmd}` runs only 'builtin' (it commands the "
+                          f"built-in autopilot directly); an external PX4 runs with `fpr-sitl realtime`")
     params = load_robot(args.robot)
     cfg = load_sitl_config(args.sitl)
     if args.joint_offset:

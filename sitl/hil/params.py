@@ -1,0 +1,103 @@
+"""The PX4 parameters the FPR needs, per quadrotor, generated from the robot model.
+
+``python -m sitl.hil.params --instance i [--hitl] [--vision] [--format qgc|shell]``
+prints them as a QGroundControl parameter file (``sysid compid name value
+type``) or as PX4 shell ``param set`` lines (for a SITL ``etc/extras.txt``
+or the ``pxh>`` console). See docs/hil.md for why each is there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from onboard.model import load_robot
+from onboard.model.params import RobotParams
+from sitl.airframe import quad_rotor_layout
+from sitl.config import SitlConfig, load_sitl_config
+
+__all__ = ["px4_params", "main"]
+
+_INT = {"SYS_HITL", "SYS_AUTOSTART", "MAV_SYS_ID", "MC_BAT_SCALE_EN", "COM_OBL_RC_ACT", "COM_RC_IN_MODE",
+        "COM_RCL_EXCEPT", "NAV_DLL_ACT", "NAV_RCL_ACT", "CA_ROTOR_COUNT", "CA_AIRFRAME", "IMU_INTEG_RATE",
+        "BAT1_N_CELLS", "EKF2_EV_CTRL", "EKF2_HGT_REF", "EKF2_GPS_CTRL", "SIM_BAT_MIN_PCT"} | {
+        f"PWM_MAIN_FUNC{j}" for j in range(1, 5)} | {f"HIL_ACT_FUNC{j}" for j in range(1, 5)}
+
+
+def px4_params(
+    robot: RobotParams, cfg: SitlConfig, instance: int, *, hitl: bool = False, vision: bool = False
+) -> dict[str, float]:
+    """Parameter name → value for PX4 instance ``instance`` (quadrotor ``instance``)."""
+    p: dict[str, float] = {
+        "MAV_SYS_ID": cfg.mavlink.sysid_base + instance,  # the agents expect sysid 1 + i
+        # offboard loss: COM_OF_LOSS_T, then land (our agents' failsafe design, thesis ch. 4)
+        "COM_OF_LOSS_T": cfg.autopilot.offboard_loss_timeout_s,
+        "COM_OBL_RC_ACT": 4,  # Land
+        "COM_RC_IN_MODE": 1,  # no RC transmitter in the loop
+        "COM_RCL_EXCEPT": 4,  # ignore RC loss in Offboard
+        "NAV_RCL_ACT": 0,
+        "NAV_DLL_ACT": 0,
+        # the agents compensate the battery sag in the thrust they send (f_max = a_f V + b_f)
+        "MC_BAT_SCALE_EN": 0,
+        "IMU_INTEG_RATE": 250,  # px4-rc.simulator: simulator IMU at 250 Hz
+        "BAT1_N_CELLS": cfg.battery.cells,
+        "BAT1_V_CHARGED": cfg.battery.cell_full_v,
+        "BAT1_V_EMPTY": cfg.battery.cell_empty_v,
+        "CA_AIRFRAME": 0,  # multirotor
+        "CA_ROTOR_COUNT": 4,
+    }
+    pos, spin = quad_rotor_layout(robot.arm_length)
+    for j in range(4):
+        p[f"CA_ROTOR{j}_PX"] = round(float(pos[j, 0]), 4)  # forward
+        p[f"CA_ROTOR{j}_PY"] = round(float(-pos[j, 1]), 4)  # right (FLU y is left)
+        p[f"CA_ROTOR{j}_KM"] = round(float(-spin[j] * cfg.rotors.drag_to_thrust), 4)  # KM > 0: CCW
+        p[f"PWM_MAIN_FUNC{j + 1}" if not hitl else f"HIL_ACT_FUNC{j + 1}"] = 101 + j  # Motor 1..4
+    tau = cfg.autopilot.gains.tau  # (3.39): MC_*_P = 1 / tau
+    p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"] = (round(1.0 / t, 3) for t in tau)
+    if hitl:
+        p["SYS_HITL"] = 1
+        p["SYS_AUTOSTART"] = 1001  # HIL Quadcopter X
+    else:
+        p["SIM_BAT_MIN_PCT"] = 50  # PX4's own SITL battery must not trigger a low-battery failsafe
+    if vision:
+        p["EKF2_EV_CTRL"] = 15  # horizontal + vertical position, velocity, yaw from ODOMETRY
+        p["EKF2_HGT_REF"] = 3  # vision
+        p["EKF2_GPS_CTRL"] = 0
+    return p
+
+
+def _format(p: dict[str, float], fmt: str, sysid: int) -> str:
+    lines = []
+    for k in sorted(p):
+        v = p[k]
+        if fmt == "shell":
+            lines.append(f"param set {k} {int(v) if k in _INT else v}")
+        else:  # QGC .params: vehicle-id component-id name value type (6 = INT32, 9 = REAL32)
+            lines.append(f"{sysid}\t1\t{k}\t{int(v) if k in _INT else v}\t{6 if k in _INT else 9}")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sitl.hil.params", description="PX4 parameters for FPR quadrotor i")
+    ap.add_argument("--robot", default="config/robot.yaml")
+    ap.add_argument("--sitl", default="config/sitl.yaml")
+    ap.add_argument("--instance", type=int, default=0, help="quadrotor / PX4 instance i")
+    ap.add_argument("--hitl", action="store_true", help="Pixhawk in HIL mode (SYS_HITL=1, airframe 1001)")
+    ap.add_argument("--vision", action="store_true", help="EKF2 fuses ODOMETRY (motion capture) instead of GPS")
+    ap.add_argument("--format", choices=("qgc", "shell"), default="qgc")
+    args = ap.parse_args(argv)
+    try:
+        robot = load_robot(args.robot)
+        cfg = load_sitl_config(args.sitl)
+        if not 0 <= args.instance < robot.n:
+            raise ValueError(f"--instance {args.instance}: the robot has quadrotors 0..{robot.n - 1}")
+    except (OSError, ValueError) as exc:
+        print(f"sitl.hil.params: {exc}", file=sys.stderr)
+        return 2
+    p = px4_params(robot, cfg, args.instance, hitl=args.hitl, vision=args.vision)
+    sys.stdout.write(_format(p, args.format, cfg.mavlink.sysid_base + args.instance))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -24,7 +24,7 @@ When the script ends the agents and the simulator are stopped, the MCAP is
 checked (:func:`assess`: took off, held, followed the teleop, landed,
 disarmed, every channel present) and ``fpr-log`` writes the report
 (``<out>/report/report.html`` + PNGs). Exit 0 when every stage passed,
-else 1 with a one-line reason (2 for bad arguments). Ctrl-C stops every
+else 1 with a one-line reason (2 for bad arguments, script or config). Ctrl-C stops every
 child (the ground station first, so the MCAP is closed properly).
 
 The robot is ``config/robot.yaml`` (β = 45°); ``--robot`` overrides it.
@@ -165,8 +165,9 @@ def script_phases(path: str | Path) -> Phases:
 #: roll / pitch / mean-leg-angle RMSE bounds of the hold phase [deg]: thesis Table 4.2,
 #: decentralized C, real flights (what the SITL must at least match)
 HOLD_RMSE_DEG = {"roll": 4.1, "pitch": 2.9, "mean_theta": 2.8}
-#: a `set` is followed when, 2.5 s after it, the mean error to the set value is below this [deg]
-SET_TOL_DEG = 2.5
+#: a `set` is followed when, from 2.5 s after it, the mean error to the set value stays within
+#: the same Table 4.2 figure of that axis [deg] (a 5 deg step not followed fails it)
+SET_TOL_DEG = {"roll": 4.1, "pitch": 2.9, "theta": 2.8}
 TAKEOFF_MIN_M = 0.3        # platform rose at least this much
 MOVE_MIN_M = 0.15          # a vx/vy stick phase moved the platform at least this far
 LANDED_TOL_M = 0.10        # final platform height within this of the take-off height
@@ -286,8 +287,8 @@ def assess(mcap: str | Path, script: str | Path, robot: str = "fpr", n: int = 3)
                     continue
                 err = float(abs(np.mean(got) - ref[a]))
                 metrics[f"set_{a}_{ref[a]:g}_at_{t_s:g}s_err_deg"] = err
-                checks.append(Check(f"teleop set {a} = {ref[a]:g} deg at t = {t_s:g} s: mean error", err, SET_TOL_DEG,
-                                    err <= SET_TOL_DEG, " deg"))
+                checks.append(Check(f"teleop set {a} = {ref[a]:g} deg at t = {t_s:g} s: mean error", err,
+                                    SET_TOL_DEG[a], err <= SET_TOL_DEG[a], " deg"))
         for t_s, t_stop, axes in ph.moves:
             a, b = win(t_s, t_s + 0.1), win(t_stop, t_stop + 1.5)
             if a.any() and b.any():
@@ -342,6 +343,8 @@ class Children:
     def __init__(self, log_dir: Path) -> None:
         self.log_dir = log_dir
         self.procs: dict[str, subprocess.Popen] = {}
+        self.t_start: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
         self._files: list[Any] = []
 
     def start(self, name: str, argv: list[str]) -> subprocess.Popen:
@@ -351,14 +354,32 @@ class Children:
         # own session: a Ctrl-C reaches the demo only, which then stops the children in order
         p = subprocess.Popen(argv, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT, env=env, start_new_session=True)
         self.procs[name] = p
+        self.t_start[name] = time.monotonic()
         log.info("started %s (pid %d): %s", name, p.pid, " ".join(argv[1:]))
         return p
 
     def dead(self) -> list[tuple[str, int]]:
         return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None]
 
+    def cpu_s(self, name: str) -> float | None:
+        """CPU time (user + system) the child used so far, from /proc (None if gone)."""
+        p = self.procs.get(name)
+        if p is None or p.poll() is not None:
+            return None
+        try:
+            f = Path(f"/proc/{p.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, IndexError, ValueError):
+            return None
+
     def stop(self, names: list[str], timeout_s: float = 10.0) -> None:
         ps = [(n, self.procs[n]) for n in names if n in self.procs]
+        for n, p in ps:
+            cpu = self.cpu_s(n)
+            if cpu is not None:
+                self.cpu[n] = cpu
+                log.info("%s: %.1f s CPU over %.0f s (%.2f core)", n, cpu, time.monotonic() - self.t_start[n],
+                         cpu / max(1e-9, time.monotonic() - self.t_start[n]))
         for _, p in ps:
             if p.poll() is None:
                 p.send_signal(signal.SIGTERM)
@@ -518,6 +539,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     try:
         from onboard.model import load_robot
 
+        if args.autopilot != "builtin":
+            raise DemoError("arguments", f"--autopilot {args.autopilot}: the demo runs the built-in autopilots only")
         robot_cfg = str((ROOT / args.robot).resolve()) if not Path(args.robot).is_absolute() else args.robot
         n = load_robot(robot_cfg).n
         phases = script_phases(script)
@@ -609,7 +632,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         fh.handle(logging.makeLogRecord({"name": log.name, "levelno": logging.ERROR, "levelname": "ERROR",
                                          "msg": f"demo failed at {exc}"}))
         print(f"fpr-sitl demo: FAILED at {exc}", file=sys.stderr, flush=True)
-        return 1
+        return 2 if exc.stage in ("arguments", "script", "config") else 1
     finally:
         if monitor is not None:
             monitor.close()

@@ -29,6 +29,7 @@ import time
 
 import msgspec
 
+from onboard.bus.session import BusError
 from onboard.configfile import ConfigError
 
 log = logging.getLogger("fpr-sitl.demo-sim")
@@ -79,12 +80,20 @@ def run(args: argparse.Namespace) -> int:
     from onboard.runtime.config import load_agent_config
     from sitl.autopilot.mavlink_endpoint import MavlinkEndpoint
     from sitl.camera import attach_cameras
-    from sitl.cli import _build, _load
-    from sitl.config import MavlinkConfig
+    from onboard.model import FPRModel, load_robot
+    from sitl.autopilot.autopilot import Autopilot
+    from sitl.config import MavlinkConfig, load_sitl_config
     from sitl.lockstep import Simulation, run_realtime
+    from sitl.plant.plant import Plant
     from sitl.recording import sim_truth_message
 
-    model, cfg = _load(args)
+    if args.autopilot != "builtin":
+        raise ConfigError(f"--autopilot {args.autopilot}: the demo runs the built-in autopilots only "
+                          "(an external PX4: `fpr-sitl realtime --autopilot ...` and start the agents yourself)")
+    model = FPRModel(load_robot(args.robot))
+    cfg = load_sitl_config(args.sitl)
+    if args.joint_offset:
+        cfg = msgspec.structs.replace(cfg, physics=msgspec.structs.replace(cfg.physics, joint_offset=True))
     ml = cfg.mavlink
     cfg = msgspec.structs.replace(cfg, mavlink=MavlinkConfig(
         remote_host=ml.remote_host,
@@ -92,7 +101,9 @@ def run(args: argparse.Namespace) -> int:
         local_port_base=args.local_port_base or ml.local_port_base,
         sysid_base=ml.sysid_base,
     ))
-    plant, aps, sim = _build(model, cfg)
+    plant = Plant(model.params, cfg)
+    aps = [Autopilot(i, model.params, cfg) for i in range(model.n)]
+    sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
     plant.reset_flat(args.theta)
     eps = [MavlinkEndpoint(a) for a in aps]
     sim.every(1.0 / cfg.autopilot.rate_hz, lambda s: [e.poll(s.plant.time_usec) for e in eps])
@@ -162,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
         return run(args)
-    except (ConfigError, OSError, ValueError) as exc:
+    except (ConfigError, OSError, ValueError, BusError) as exc:
         print(f"fpr-sitl demo-sim: {exc}", file=sys.stderr)
         return 2
 

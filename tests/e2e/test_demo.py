@@ -10,7 +10,8 @@ assessment, plus clean shutdown on Ctrl-C and a clear failure on busy ports.
 Bounds (stated here, generous for a loaded 2-core machine but meaningful):
 take-off >= 0.3 m; hold RMSE roll/pitch/mean θ within thesis Table 4.2
 (decentralized C, real flights: 4.1/2.9/2.8°) and no excursion beyond 10°;
-each `set` followed within 2.5° (mean, from 2.5 s after it); the vx stick
+the roll 5° and leg 53° `set`s followed within 2.5° (mean error from 2.5 s
+after the set; every other set within the Table 4.2 figure); the vx stick
 phase moves the platform >= 0.15 m; final height within 10 cm of the
 take-off height; every agent disarmed; arm/offboard/land accepted by all.
 """

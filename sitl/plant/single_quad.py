@@ -24,7 +24,7 @@ from onboard.model.params import RobotParams
 from sitl.airframe import quad_rotor_layout
 from sitl.config import PhysicsConfig, RotorConfig, SitlConfig
 from sitl.plant.battery import Battery
-from sitl.plant.mjcf import QUAD_BOX_HALF, _inertial, _v, quad_rotor_actuators, quad_rotor_sites, quad_sensors
+from sitl.plant.mjcf import QUAD_BOX_HALF, _inertial, quad_rotor_actuators, quad_rotor_sites, quad_sensors
 from sitl.plant.plant import Plant, PlantState
 
 __all__ = ["build_single_quad_mjcf", "SingleQuadPlant"]

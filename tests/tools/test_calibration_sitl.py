@@ -9,7 +9,6 @@ resulting log must recover the simulator's true a_f, b_f within 3 %.
 
 from __future__ import annotations
 
-import socket
 from pathlib import Path
 
 import msgspec
@@ -25,7 +24,7 @@ from tools.battery_calibration.calibrate import CalibrationOptions
 from tools.battery_calibration.cli import main
 from tools.battery_calibration.flight import FlightProfile
 from tools.battery_calibration.mavlink_vehicle import FlightAborted, fly_over_mavlink
-from tools.battery_calibration.sitl_flight import SitlQuad, fly_sitl
+from tools.battery_calibration.sitl_flight import SitlQuad, fly_sitl, free_port_pair
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOT = ROOT / "config" / "robot.yaml"
@@ -34,23 +33,6 @@ SITL = ROOT / "config" / "sitl.yaml"
 # 8.02, -61.66), so the result cannot be an echo of it; a 1 Ah pack so that 90 s
 # of hover sag ~0.5 V (config/sitl.yaml's 4 Ah pack sags 0.16 V in 120 s).
 TRUE_A_F, TRUE_B_F = 7.6, -55.0
-
-
-def _ports() -> int:
-    """A base port p with p and p+1 free on 127.0.0.1 (link, autopilot)."""
-    for _ in range(100):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as a:
-            a.bind(("127.0.0.1", 0))
-            p = a.getsockname()[1]
-            if p > 65000:
-                continue
-            try:
-                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as b:
-                    b.bind(("127.0.0.1", p + 1))
-                return p
-            except OSError:
-                continue
-    raise RuntimeError("no two consecutive free UDP ports")
 
 
 def _cfg(capacity_mah: float = 1000.0):
@@ -66,7 +48,7 @@ def params():
 
 @pytest.fixture(scope="module")
 def flight(params):
-    return fly_sitl(params, _cfg(), profile=FlightProfile(hover_s=90.0, land_s=6.0), port_base=_ports())
+    return fly_sitl(params, _cfg(), profile=FlightProfile(hover_s=90.0, land_s=6.0), port_base=free_port_pair())
 
 
 def test_single_quad_plant_is_the_robots_quadrotor(params):
@@ -117,7 +99,7 @@ def test_cli_flies_sitl_and_calibrates(tmp_path, capsys):
 
 
 def test_refuses_when_px4_scales_thrust_with_battery(params):
-    with SitlQuad(params, _cfg(), port_base=_ports()) as q:
+    with SitlQuad(params, _cfg(), port_base=free_port_pair()) as q:
         q.autopilot.params.set("MC_BAT_SCALE_EN", 1)
         with pytest.raises(FlightAborted, match="MC_BAT_SCALE_EN=1"):
             fly_over_mavlink(q.vehicle, q.mass)
@@ -125,7 +107,7 @@ def test_refuses_when_px4_scales_thrust_with_battery(params):
 
 
 def test_aborts_and_lands_when_pushed_out_of_the_box(params):
-    with SitlQuad(params, _cfg(), port_base=_ports()) as q:
+    with SitlQuad(params, _cfg(), port_base=free_port_pair()) as q:
         q.sim.every(0.1, lambda s: q.plant.apply_external_wrench("quad0", [4.0, 0.0, 0.0])
                     if s.time_s > 12.0 else None)
         with pytest.raises(FlightAborted, match=r"left the 1.5 m box.*AUTO.LAND"):
@@ -136,7 +118,7 @@ def test_aborts_and_lands_when_pushed_out_of_the_box(params):
 
 
 def test_stops_commanding_when_the_pilot_takes_over(params):
-    with SitlQuad(params, _cfg(), port_base=_ports()) as q:
+    with SitlQuad(params, _cfg(), port_base=free_port_pair()) as q:
         q.sim.every(0.1, lambda s: q.autopilot.set_mode(int(MainMode.POSCTL)) if s.time_s > 10.0 else None)
         with pytest.raises(FlightAborted, match="left OFFBOARD.*pilot has control; nothing commanded"):
             fly_over_mavlink(q.vehicle, q.mass, FlightProfile(hover_s=30.0))
@@ -144,7 +126,7 @@ def test_stops_commanding_when_the_pilot_takes_over(params):
 
 
 def test_robot_flight_needs_confirmation_and_an_autopilot(capsys):
-    port = _ports()
+    port = free_port_pair()
     rc = main(["fly", "--url", f"udp://127.0.0.1:{port}", "--mass", "1.0"])
     assert rc == 2 and "--confirm-flight" in capsys.readouterr().err
     rc = main(["fly", "--url", f"udp://127.0.0.1:{port}", "--confirm-flight"])

@@ -5,9 +5,11 @@ the PD setpoint (:func:`.controller.pd_hover_setpoint`, no integral term,
 thrust normalised by a *fixed* nominal f_max so the battery's effect shows),
 send it, wait one control period — idle, take off, hover, land — and returns
 the recorded :class:`HoverLog`.  The vehicle is anything implementing
-:class:`HoverVehicle`: the synthetic point mass of :mod:`.synthetic` today; a
-SITL single-quadrotor plant or the real robot over MAVLink plug in the same
-way (their ``wait`` steps the lockstep simulator or sleeps on the clock).
+:class:`HoverVehicle`: the synthetic point mass of :mod:`.synthetic`, or a
+PX4 over MAVLink (:class:`.mavlink_vehicle.MavlinkVehicle`, whose ``wait``
+steps the lockstep simulator of :mod:`.sitl_flight` or sleeps on the wall
+clock on the robot; :func:`.mavlink_vehicle.fly_over_mavlink` wraps this loop
+with the checks, arming, OFFBOARD and disarming).
 """
 
 from __future__ import annotations

@@ -148,7 +148,7 @@ def _fly_sitl(args, profile, gains, limits):
     from onboard.model import load_robot
     from sitl.config import load_sitl_config
 
-    from .sitl_flight import fly_sitl
+    from .sitl_flight import fly_sitl, free_port_pair
 
     params = load_robot(args.robot)
     cfg = load_sitl_config(args.sitl_config)
@@ -166,8 +166,10 @@ def _fly_sitl(args, profile, gains, limits):
         cfg = msgspec.structs.replace(cfg, battery=bat)  # re-validated by __post_init__
     except Exception as exc:  # noqa: BLE001 - msgspec raises its own validation errors
         raise ValueError(f"simulator battery override: {exc}") from None
-    r = fly_sitl(params, cfg, index=args.index, profile=profile, f_max_nominal=args.f_max_nominal,
-                 prior=tuple(args.prior), rate_hz=args.rate, gains=gains, limits=limits, log=print)
+    # lockstep and self-contained: ephemeral ports, so a running PX4 SITL or fpr-sitl is not disturbed
+    r = fly_sitl(params, cfg, index=args.index, port_base=free_port_pair(), profile=profile,
+                 f_max_nominal=args.f_max_nominal, prior=tuple(args.prior), rate_hz=args.rate, gains=gains,
+                 limits=limits, log=print)
     if args.mass is not None:
         r.log.mass = args.mass
     print(f"SITL: {r.sim_s:.1f} s simulated, {r.setpoints} SET_ATTITUDE_TARGET received by the autopilot")

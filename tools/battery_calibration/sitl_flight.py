@@ -15,6 +15,7 @@ reproducible up to UDP delivery order on loopback.
 
 from __future__ import annotations
 
+import socket
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -26,7 +27,7 @@ from onboard.model import load_robot
 from onboard.model.params import RobotParams
 from sitl.autopilot.autopilot import Autopilot
 from sitl.autopilot.mavlink_endpoint import MavlinkEndpoint
-from sitl.config import MavlinkConfig, SitlConfig, load_sitl_config
+from sitl.config import SitlConfig, load_sitl_config
 from sitl.lockstep import Simulation
 from sitl.plant.single_quad import SingleQuadPlant
 
@@ -35,7 +36,24 @@ from .flight import FlightProfile
 from .hoverlog import HoverLog
 from .mavlink_vehicle import MavlinkVehicle, SafetyLimits, fly_over_mavlink
 
-__all__ = ["LockstepClock", "SitlQuad", "SitlFlight", "fly_sitl"]
+__all__ = ["LockstepClock", "SitlQuad", "SitlFlight", "fly_sitl", "free_port_pair"]
+
+
+def free_port_pair() -> int:
+    """A port p with p and p + 1 free for UDP on 127.0.0.1 (agent link, autopilot)."""
+    for _ in range(200):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as a:
+            a.bind(("127.0.0.1", 0))
+            p = a.getsockname()[1]
+            if p >= 65000:
+                continue
+            try:
+                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as b:
+                    b.bind(("127.0.0.1", p + 1))
+            except OSError:
+                continue
+            return p
+    raise OSError("no two consecutive free UDP ports on 127.0.0.1")
 
 
 class LockstepClock:
@@ -57,7 +75,11 @@ class LockstepClock:
 
 
 class SitlQuad:
-    """Plant + autopilot + MAVLink endpoint + the agent-side link, on free UDP ports."""
+    """Plant + autopilot + MAVLink endpoint + the agent-side link on UDP 127.0.0.1.
+
+    Ports: the simulator config's (``mavlink.remote_port_base`` / ``local_port_base``,
+    PX4's 14540 / 14580) unless ``port_base`` p is given (link p, autopilot p + 1).
+    """
 
     def __init__(self, params: RobotParams, cfg: SitlConfig, *, index: int = 0, port_base: int | None = None) -> None:
         if port_base is not None:

@@ -150,3 +150,26 @@ def test_bad_arguments(capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert msg in err and err.count("\n") == 1, (argv, err)
+
+
+def test_robot_code_path_wall_clock_against_realtime_sitl(params):
+    """The robot's variant (WallClock, no lockstep) against the simulator paced to real time."""
+    import threading
+
+    from sitl.lockstep import run_realtime
+    from tools.battery_calibration.mavlink_vehicle import MavlinkVehicle, WallClock
+
+    with SitlQuad(params, _cfg(), port_base=free_port_pair()) as q:
+        done = threading.Event()
+        th = threading.Thread(target=run_realtime, args=(q.sim, 60.0, done.is_set), daemon=True)
+        th.start()
+        try:
+            v = MavlinkVehicle(q.link, WallClock())
+            hl = fly_over_mavlink(v, q.mass, FlightProfile(idle_s=1.0, takeoff_s=2.0, hover_s=4.0, land_s=4.0,
+                                                           altitude=1.0))
+        finally:
+            done.set()
+            th.join(5.0)
+        assert hl.duration == pytest.approx(12.0, abs=0.5)
+        assert np.max(hl.z) > 0.7 and hl.z[-1] < 0.2
+        assert not q.autopilot.armed and q.endpoint.stats.setpoints > 800

@@ -38,7 +38,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from sitl.hil.config import HilConfig
-from sitl.hil.link import HilError, Link
+from sitl.hil.link import HilError, Link, UdpGateway
 from sitl.hil.sensors import Px4Sensors
 from sitl.simapi import HilActuatorControls, HilBattery, HilSensor, HilState
 
@@ -53,9 +53,11 @@ LOCKSTEP_FLAG = 1  #: HIL_ACTUATOR_CONTROLS.flags bit 0 (PX4 built with the lock
 class Px4Client:
     """PX4 (SITL over TCP or HITL over serial) as the autopilot of quadrotor ``index``."""
 
-    def __init__(self, index: int, link: Link, cfg: HilConfig | None = None, *, period_s: float = 0.004) -> None:
+    def __init__(self, index: int, link: Link, cfg: HilConfig | None = None, *, period_s: float = 0.004,
+                 gateway: UdpGateway | None = None) -> None:
         self.index = index
         self.link = link
+        self.gateway = gateway  #: HITL: the Pixhawk's other MAVLink traffic <-> UDP 14540+i
         self.cfg = cfg or HilConfig()
         self.sensors = Px4Sensors(index, self.cfg)
         self.period_s = period_s
@@ -99,11 +101,15 @@ class Px4Client:
             self._fresh = True
         elif mid == mav.MAVLINK_MSG_ID_HEARTBEAT:
             self.heartbeats += 1
+            if self.gateway is not None:
+                self.gateway.send(m.get_msgbuf())
         elif mid == mav.MAVLINK_MSG_ID_COMMAND_LONG and m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
             if int(m.param1) == mav.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
                 self.sensors.set_state_interval_us(m.param2)
             else:
                 self.dropped += 1
+        elif self.gateway is not None and not isinstance(m, mav.MAVLink_bad_data):
+            self.gateway.send(m.get_msgbuf())  # telemetry, acks, params ... to the agent
         else:
             self.dropped += 1  # bad data, or a message the simulator interface does not use
 
@@ -119,7 +125,12 @@ class Px4Client:
             self._connected_at = time.monotonic()
             log.info("autopilot %d: PX4 connected (%s)", self.index, self.link.name)
         self._pump(0.0)  # heartbeats, interval requests queued since the last step
+        if self.gateway is not None:
+            for frame in self.gateway.poll():  # the agent's commands and setpoints to the Pixhawk
+                self.link.send(frame)
         self._fresh = False
+        if self.lockstep is False and time.monotonic() - self._last_answer_wall > c.answer_timeout_s:
+            raise self._fail(f"no HIL_ACTUATOR_CONTROLS for {c.answer_timeout_s:g} s")  # a silent Pixhawk
         buf = self.sensors.pack(self.sensors.messages(sensor, state))
         self.link.send(buf)
         now = time.monotonic()
@@ -138,9 +149,9 @@ class Px4Client:
                 raise self._fail(f"PX4 connected but sent no HIL_ACTUATOR_CONTROLS within {c.startup_timeout_s:g} s")
         else:
             self._pump(0.0)  # HITL: PX4 runs its own clock; hold the latest outputs
-            if now - self._last_answer_wall > c.answer_timeout_s:
-                raise self._fail(f"no HIL_ACTUATOR_CONTROLS for {c.answer_timeout_s:g} s")
         return HilActuatorControls(sensor.time_usec, self.controls.copy(), self.armed)
 
     def close(self) -> None:
         self.link.close()
+        if self.gateway is not None:
+            self.gateway.close()

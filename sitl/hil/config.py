@@ -50,6 +50,9 @@ class HilConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     tcp_host: str = "127.0.0.1"  #: where the simulator listens for PX4 SITL
     tcp_port_base: int = 4560
     serial_baud: int = 921600
+    #: HITL: forward the Pixhawk's other MAVLink traffic to UDP mavlink.remote_port_base + i
+    #: and back from mavlink.local_port_base + i (the simulator as gateway, PX4 HITL docs)
+    hitl_gateway: bool = True
     connect_timeout_s: float = 60.0  #: PX4 must connect within this (wall clock)
     startup_timeout_s: float = 60.0  #: first HIL_ACTUATOR_CONTROLS after connecting
     answer_timeout_s: float = 2.0  #: lockstep answer to one HIL_SENSOR

@@ -22,7 +22,7 @@ from onboard.model.params import RobotParams
 from sitl.config import SitlConfig
 from sitl.hil.client import Px4Client
 from sitl.hil.config import HilConfig
-from sitl.hil.link import HilError, Link, SerialLink, TcpServerLink
+from sitl.hil.link import HilError, Link, SerialLink, TcpServerLink, UdpGateway
 from sitl.simapi import SimulatorClient
 
 __all__ = ["AutopilotSpec", "parse_autopilot", "make_clients", "close_clients"]
@@ -73,6 +73,7 @@ def make_clients(
         return [Autopilot(i, params, cfg) for i in range(n)]
     period = 1.0 / cfg.autopilot.rate_hz
     links: list[Link] = []
+    gateways: list[UdpGateway | None] = [None] * n
     try:
         if s.kind == "px4-sitl":
             links = [TcpServerLink(hil.tcp_host, hil.tcp_port_base + i) for i in range(n)]
@@ -81,11 +82,18 @@ def make_clients(
                 raise HilError(f"px4-hil: {len(s.ports)} serial port(s) given for {n} quadrotors (one per quadrotor)")
             for p in s.ports:
                 links.append(_serial(p, hil.serial_baud))
+            if hil.hitl_gateway:  # agents reach each Pixhawk on UDP 14540 + i, as in SITL
+                ml = cfg.mavlink
+                for i in range(n):
+                    gateways[i] = UdpGateway(ml.local_port_base + i, ml.remote_host, ml.remote_port_base + i)
     except HilError:
         for link in links:
             link.close()
+        for g in gateways:
+            if g is not None:
+                g.close()
         raise
-    return [Px4Client(i, link, hil, period_s=period) for i, link in enumerate(links)]
+    return [Px4Client(i, link, hil, period_s=period, gateway=gateways[i]) for i, link in enumerate(links)]
 
 
 def close_clients(clients: list[SimulatorClient]) -> None:

@@ -178,3 +178,54 @@ class SerialLink(Link):
             os.close(self._fd)
         except OSError:
             pass
+
+
+class UdpGateway:
+    """The simulator as MAVLink gateway of a Pixhawk in HITL (PX4 HITL docs: "the
+    simulator acts as gateway to share MAVLink data between PX4 and QGroundControl").
+
+    The Pixhawk's USB port carries the HIL traffic, so its other messages are
+    forwarded to UDP ``remote_host:remote_port`` (the agent's port 14540 + i)
+    and datagrams arriving on ``bind_host:local_port`` (14580 + i, like PX4
+    SITL's onboard link) go to the Pixhawk: an agent connects to a HITL
+    Pixhawk exactly as to PX4 SITL. Peers that send to it are answered too.
+    """
+
+    def __init__(self, local_port: int, remote_host: str, remote_port: int, bind_host: str = "127.0.0.1") -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((bind_host, local_port))
+        except OSError as exc:
+            self.sock.close()
+            raise HilError(f"cannot bind the HITL gateway on udp {bind_host}:{local_port}: {exc.strerror or exc}") from None
+        self.sock.setblocking(False)
+        self.local_port = int(self.sock.getsockname()[1])
+        self.peers: list[tuple[str, int]] = [(remote_host, remote_port)]
+        self.forwarded_out = 0
+        self.forwarded_in = 0
+
+    def send(self, frame: bytes) -> None:
+        for p in self.peers:
+            try:
+                self.sock.sendto(frame, p)
+                self.forwarded_out += 1
+            except OSError:
+                pass  # nobody listening yet (ICMP refused): fine for UDP
+
+    def poll(self) -> list[bytes]:
+        out = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except (BlockingIOError, ConnectionRefusedError):
+                break
+            except OSError:
+                break
+            if addr not in self.peers:
+                self.peers.append(addr)
+            out.append(data)
+            self.forwarded_in += 1
+        return out
+
+    def close(self) -> None:
+        self.sock.close()

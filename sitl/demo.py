@@ -380,9 +380,9 @@ class Children:
                 self.cpu[n] = cpu
                 log.info("%s: %.1f s CPU over %.0f s (%.2f core)", n, cpu, time.monotonic() - self.t_start[n],
                          cpu / max(1e-9, time.monotonic() - self.t_start[n]))
-        for _, p in ps:
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
+        for n, p in ps:
+            if p.poll() is None:  # fpr-gcs closes its MCAP on SIGINT (KeyboardInterrupt), the others on SIGTERM
+                p.send_signal(signal.SIGINT if n == "gcs" else signal.SIGTERM)
         end = time.monotonic() + timeout_s
         for n, p in ps:
             try:
@@ -631,6 +631,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     except DemoError as exc:
         fh.handle(logging.makeLogRecord({"name": log.name, "levelno": logging.ERROR, "levelname": "ERROR",
                                          "msg": f"demo failed at {exc}"}))
+        children.stop_all()  # first, so that the ground station closes its MCAP
+        for m in sorted(out.glob("*.mcap")):
+            print(f"fpr-sitl demo: MCAP so far {m}; logs {logs}/", flush=True)
         print(f"fpr-sitl demo: FAILED at {exc}", file=sys.stderr, flush=True)
         return 2 if exc.stage in ("arguments", "script", "config") else 1
     finally:

@@ -132,11 +132,10 @@ def test_ctrl_c_stops_every_child(tmp_path: Path) -> None:
         log = out / "logs" / "demo.log"
         end = time.monotonic() + 120
         while time.monotonic() < end and p.poll() is None:
-            if log.exists() and "started gcs" in log.read_text():
+            if log.exists() and "agent 0: armed" in log.read_text():  # mid-flight
                 break
             time.sleep(0.2)
         assert p.poll() is None, p.communicate()
-        time.sleep(2.0)  # mid-flight (armed)
         p.send_signal(signal.SIGINT)
         stdout, stderr = p.communicate(timeout=60)
     finally:
@@ -148,6 +147,10 @@ def test_ctrl_c_stops_every_child(tmp_path: Path) -> None:
     pids = _child_pids(out)
     assert {"sim", "agent0", "agent1", "agent2", "gcs"} <= set(pids)
     assert not [n for n, pid in pids.items() if _alive(pid)], "children left running"
+    (mcap,) = out.glob("*.mcap")  # the ground station closed its recording properly
+    with open(mcap, "rb") as f:
+        topics = {ch.topic for _, ch, _ in make_reader(f).iter_messages()}
+    assert "fpr/fpr/command" in topics and str(mcap) in stdout
 
 
 def test_busy_port_fails_with_one_line(tmp_path: Path) -> None:

@@ -44,6 +44,7 @@ class DecentralizedResult:
     contact_est_n: list[float] = field(default_factory=list)  #: mean over agents of (3.45)
     contact_true_n: list[float] = field(default_factory=list)  #: board → platform force along the platform normal
     contact_d_n: list[float] = field(default_factory=list)
+    saturated: list[int] = field(default_factory=list)  #: agents whose own thrust was saturated (3.32), per step
 
     def series(self, name: str, t0: float, t1: float = math.inf) -> np.ndarray:
         t = np.asarray(self.times_s)
@@ -140,6 +141,7 @@ def fly_decentralized(
     battery_regulation: bool = True,
     occlusion: tuple[float, float, tuple[int, ...]] | None = None,
     vision=None,
+    teleop=None,
 ) -> DecentralizedResult:
     """Arm, OFFBOARD, climb at ``climb_speed`` for ``climb_time_s``, then hold.
 
@@ -165,6 +167,10 @@ def fly_decentralized(
     reconstruction 4.17–4.23): the whole onboard pipeline in the loop.
     ``io``: how agents reach their autopilots (default :class:`DirectIO`;
     :class:`sitl.scenarios.link_io.LinkIO` goes through ``onboard.link`` and real UDP).
+    ``teleop(t) -> Teleop | None``: the latest operator reference as the ground
+    station publishes it (``onboard.bus.messages.Teleop``, e.g. from
+    ``gcs.teleop.TeleopShaper``); when it returns one, its χᵈ, χ̇ᵈ (4.25) are
+    used as they are (its velocity added to the climb) instead of ``schedule``.
     """
     plant = sim.plant
     n = params.n
@@ -247,8 +253,14 @@ def fly_decentralized(
             v_cmd = rot_z(-yaw_true) @ v_w  # χᵈ velocity is in F_Fp
         chi = make_chi(v_cmd, 0.0, p_d, r_d, th_d)
         chi_dot = make_chi([0.0, 0.0, 0.0], 0.0, rate[1], rate[0], rate[2:])
+        msg = None if teleop is None else teleop(t)
+        if msg is not None:  # the ground station's χᵈ, χ̇ᵈ (4.25)
+            chi, chi_dot = np.asarray(msg.chi(), float), np.asarray(msg.chi_dot(), float)
+            chi[0:3] += v_cmd
+            p_d, r_d, th_d = float(chi[4]), float(chi[5]), chi[6:].copy()
         f_c = 0.0 if contact_force is None else float(contact_force(t))
         est_sum = 0.0
+        n_sat = 0
         for i, ap in enumerate(autopilots):
             q_p_fp, yaw_local, v_bat, _ = own[i]
             cut = comm_cut is not None and comm_cut[0] <= t < comm_cut[1]
@@ -262,10 +274,12 @@ def fly_decentralized(
             last_thrust[i] = out.thrust
             io.send(i, out.quat, out.u_f, s.time_s)
             est_sum += out.contact_force_est
+            n_sat += int(out.saturated)
             if i == 0:
                 res.modes.append(out.mode.value)
                 res.tau_e_hat.append(out.tau_e_hat)
         res.contact_est_n.append(est_sum / n)
+        res.saturated.append(n_sat)
         res.contact_d_n.append(f_c)
         if has_board:
             res.contact_true_n.append(float(-(R_p[:, 2] @ plant.contact_force("platform", "board"))))

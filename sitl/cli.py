@@ -130,10 +130,19 @@ def cmd_realtime(args: argparse.Namespace) -> int:
         eps = [MavlinkEndpoint(a) for a in aps]
     else:  # PX4 serves its offboard ports 14540+i itself (docs/hil.md)
         from sitl.hil.config import HilConfig, load_hil_config
-        from sitl.hil.factory import make_clients
+        from sitl.hil.factory import close_clients, make_clients
 
         hil = load_hil_config(args.hil) if getattr(args, "hil", None) else HilConfig()
         aps, eps = make_clients(args.autopilot_spec, model.params, cfg, hil), []
+        try:  # before the wall clock starts; Ctrl-C here just stops
+            for c in aps:
+                log.info("autopilot %d: waiting for PX4 on %s", c.index, c.link.name)
+                c.connect()
+        except (KeyboardInterrupt, OSError) as exc:
+            close_clients(aps)
+            if isinstance(exc, KeyboardInterrupt):
+                return 130
+            raise
         plant = Plant(model.params, cfg)
         sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
     plant.reset_flat(args.theta)

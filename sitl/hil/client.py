@@ -113,17 +113,23 @@ class Px4Client:
         else:
             self.dropped += 1  # bad data, or a message the simulator interface does not use
 
+    def connect(self) -> None:
+        """Wait (``connect_timeout_s``) for PX4 to connect; a no-op once connected.
+        Called by the first :meth:`handle_sensors`, or before a real-time run starts."""
+        if self.connected:
+            return
+        try:
+            self.link.open(self.cfg.connect_timeout_s)
+        except HilError as exc:
+            raise HilError(f"autopilot {self.index}: {exc} (is `px4 -i {self.index}` running? see docs/hil.md)") from None
+        self.connected = True
+        self._connected_at = time.monotonic()
+        log.info("autopilot %d: PX4 connected (%s)", self.index, self.link.name)
+
     # -- SimulatorClient -----------------------------------------------------------
     def handle_sensors(self, sensor: HilSensor, state: HilState, battery: HilBattery) -> HilActuatorControls:
         c = self.cfg
-        if not self.connected:
-            try:
-                self.link.open(c.connect_timeout_s)
-            except HilError as exc:
-                raise HilError(f"autopilot {self.index}: {exc} (is `px4 -i {self.index}` running? see docs/hil.md)") from None
-            self.connected = True
-            self._connected_at = time.monotonic()
-            log.info("autopilot %d: PX4 connected (%s)", self.index, self.link.name)
+        self.connect()
         self._pump(0.0)  # heartbeats, interval requests queued since the last step
         if self.gateway is not None:
             for frame in self.gateway.poll():  # the agent's commands and setpoints to the Pixhawk

@@ -7,6 +7,9 @@ Kinds: ``hover`` (take off, climb, hold a flat configuration) and
 controllers of ``onboard/control`` with 4.4.1 pose noise
 (:mod:`sitl.scenarios.decentralized`). Criteria: RMS errors of roll, pitch,
 mean leg angle (and position, ``truth`` only) after ``after_s``.
+``ground_station``: the operator's reference comes from a scripted operator
+through the ground station's shaping (``gcs.teleop``), optionally envelope
+protected (``gcs.envelope``, issue 8 item 2).
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ from sitl.plant.plant import Plant
 from sitl.scenarios.decentralized import fly_decentralized
 from sitl.scenarios.hover import fly_hover
 from sitl.world import attach_world
+
+from gcs.teleop.config import TeleopConfig
+from gcs.teleop.script import ScriptStep
 
 __all__ = ["Criteria", "Scenario", "CriterionResult", "ScenarioResult", "load_scenario", "run_scenario"]
 
@@ -56,6 +62,10 @@ class Criteria(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     height_min_m: float | None = None
     #: the platform loses at least this much height over the window (expected sag) [m]
     height_loss_min_m: float | None = None
+    #: capacity margin ζ (onboard.wrench) at the commanded χᵈ, over the whole flight, at least [N]
+    margin_min_n: float | None = None
+    #: fraction of control steps with some agent's thrust saturated, at most
+    saturated_fraction_max: float | None = None
 
     def __post_init__(self) -> None:
         for f in self.__struct_fields__:
@@ -121,6 +131,18 @@ class Contact(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     start_s: float = 6.0
 
 
+class GroundStation(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """The ground station in the loop: ``script`` (steps of ``gcs.teleop.script``,
+    times from the start) → ``gcs.teleop.TeleopShaper`` (thesis 4.3.1) at
+    ``teleop.rate_hz`` on the simulator clock → χᵈ, χ̇ᵈ to the agents. With
+    ``envelope_threshold_n`` the value setpoints are envelope protected
+    (``gcs.envelope`` on onboard.wrench's ζ, paper 5.1)."""
+
+    script: list[ScriptStep]
+    teleop: TeleopConfig = msgspec.field(default_factory=TeleopConfig)
+    envelope_threshold_n: float | None = None
+
+
 class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     name: str
     kind: Literal["hover", "trajectory"] = "hover"
@@ -151,6 +173,7 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     climb_m: float = 0.6
     climb_time_s: float = 4.0
     joint_offset: bool | None = None  #: override physics.joint_offset
+    ground_station: GroundStation | None = None  #: scripted operator through gcs.teleop (C / NC)
     criteria: Criteria = msgspec.field(default_factory=Criteria)
 
     def __post_init__(self) -> None:
@@ -161,7 +184,8 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
             raise FieldError("theta_deg", self.theta_deg, "must be in [5, 85]")
         if self.kind == "trajectory" and self.controller == "truth":
             raise FieldError("controller", self.controller, "trajectory scenarios need C or NC")
-        if self.controller == "truth" and (self.contact or self.operator or self.law or self.sensing != "truth_noise"):
+        if self.controller == "truth" and (self.contact or self.operator or self.law or self.ground_station
+                                           or self.sensing != "truth_noise"):
             raise FieldError("controller", self.controller, "contact, operator and law need C or NC")
         if self.criteria.position_rmse_m is not None and self.controller != "truth":
             raise FieldError("criteria.position_rmse_m", self.criteria.position_rmse_m,
@@ -211,6 +235,27 @@ def _operator(o: Operator | None):
 
 def _crit(name: str, value: float, limit: float, passed: object) -> CriterionResult:
     return CriterionResult(name, float(value), float(limit), bool(passed))
+
+
+def _ground_station(gs: GroundStation, sim: Simulation, model: FPRModel):
+    """Run the ground station's shaping at its rate on the simulator clock; the
+    agents read its latest :class:`onboard.bus.messages.Teleop` (``teleop`` hook)."""
+    from gcs.envelope import Envelope, wrench_margin_fn
+    from gcs.teleop import Script, ScriptSource, TeleopShaper
+
+    env = None
+    if gs.envelope_threshold_n is not None:
+        env = Envelope(wrench_margin_fn(model.params), gs.envelope_threshold_n)
+    shaper = TeleopShaper(gs.teleop, env)
+    source = ScriptSource(Script(steps=list(gs.script)))
+    t0, dt, latest = sim.time_s, 1.0 / gs.teleop.rate_hz, [None]
+
+    def step(s: Simulation) -> None:
+        t = s.time_s - t0
+        latest[0] = shaper.step(source.poll(t), dt, t)
+
+    sim.every(dt, step, offset_s=t0)
+    return lambda _t: latest[0]
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -272,6 +317,7 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
                 ])
             cams = attach_cameras(sim, [ec.camera] * model.n, ec.marker, cam_cfg)
             vision = ([AgentEstimator(model.params, i, ec) for i in range(model.n)], cams)
+        teleop = _ground_station(sc.ground_station, sim, model) if sc.ground_station else None
         res = fly_decentralized(
             sim, aps, model.params, gains, mode=Mode(sc.controller), duration_s=sc.duration_s,
             theta_deg=sc.theta_deg, climb_speed=sc.climb_m / sc.climb_time_s, climb_time_s=sc.climb_time_s,
@@ -287,6 +333,7 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
             occlusion=None if (sc.occlusion is None or vision is not None)
             else (sc.occlusion.start_s, sc.occlusion.end_s, tuple(sc.occluded_agents)),
             vision=vision,
+            teleop=teleop,
         )
     rmse = res.rmse(sc.criteria.after_s)
     out = []
@@ -337,6 +384,18 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
         rmse["positioning_successes"] = float(ok)
         out.append(_crit("positioning successes", float(ok), float(cr.positioning_successes_min),
                                    ok >= cr.positioning_successes_min))
+    if cr.margin_min_n is not None and hasattr(res, "targets"):
+        from gcs.envelope import wrench_margin_fn
+
+        fn = wrench_margin_fn(model.params)
+        m = min(fn(math.radians(d[0]), math.radians(d[1]), np.radians(d[2:])) for d in res.targets)
+        rmse["margin_min_n"] = float(m)
+        out.append(_crit("margin at the command [N] at least", m, cr.margin_min_n, m >= cr.margin_min_n))
+    if cr.saturated_fraction_max is not None and hasattr(res, "saturated"):
+        frac = float(np.mean(np.asarray(res.saturated, dtype=float) > 0)) if res.saturated else 0.0
+        rmse["saturated_fraction"] = frac
+        out.append(_crit("saturated fraction at most", frac, cr.saturated_fraction_max,
+                         frac <= cr.saturated_fraction_max))
     if sc.comm_cut is not None and hasattr(res, "modes"):
         t = res.times_s
         in_cut = [m for ti, m in zip(t, res.modes) if sc.comm_cut.start_s + 0.1 <= ti < sc.comm_cut.end_s]

@@ -192,6 +192,29 @@ def test_envelope_limit_depends_on_orientation(flights) -> None:
     assert flights["inclined", True].theta_cmd_min > flights["flat", True].theta_cmd_min + 3.0
 
 
+def test_scenario_file_passes_only_with_the_envelope(monkeypatch) -> None:
+    """config/scenarios/envelope-sweep-C.yaml through the scenario runner: the
+    operator asks for θ = 5°; with its envelope the criteria pass, without it
+    (same file, ``envelope_threshold_n: null``) margin and saturation fail."""
+    import msgspec
+
+    from onboard.model import FPRModel
+    from sitl.scenarios.runner import load_scenario, run_scenario
+
+    monkeypatch.chdir(ROOT)
+    sc = load_scenario(ROOT / "config" / "scenarios" / "envelope-sweep-C.yaml")
+    assert sc.ground_station is not None and sc.ground_station.envelope_threshold_n == THRESHOLD
+    off = msgspec.structs.replace(sc, ground_station=msgspec.structs.replace(sc.ground_station,
+                                                                             envelope_threshold_n=None))
+    model = FPRModel(load_robot(ROOT / "config" / "robot.yaml"))
+    cfg = load_sitl_config(ROOT / "config" / "sitl.yaml")
+    r_on, r_off = run_scenario(sc, model, cfg), run_scenario(off, model, cfg)
+    assert r_on.passed, [(c.name, c.value, c.limit) for c in r_on.criteria]
+    assert not r_off.passed
+    failed = {c.name for c in r_off.criteria if not c.passed}
+    assert {"margin at the command [N] at least", "saturated fraction at most", "height min [m] at least"} <= failed
+
+
 if __name__ == "__main__":  # print the figures for docs / the report
     for c, inc in CASES.items():
         for on in (False, True):

@@ -495,8 +495,6 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     d.add_argument("--port-base", type=int, help="use ports BASE.. (zenoh BASE, BASE+1.., MAVLink BASE+100.., BASE+200..) "
                    "instead of the standard 7447/745x/14540/14580")
     d.add_argument("--robot-name", default="fpr", help="bus robot name (default: %(default)s)")
-    d.add_argument("--no-camera", action="store_true",
-                   help="agents without cameras (the labelled placeholder estimator; no vision in the loop)")
     d.add_argument("--ready-timeout", type=float, default=90.0, help="seconds for every agent to be ready")
     d.add_argument("--no-report", action="store_true", help="skip fpr-log")
     return d
@@ -547,26 +545,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
         ports = Ports.from_base(args.port_base, n) if args.port_base else Ports()
         check_ports(ports, n)
         agent_cfgs, gcs_cfg = _write_configs(out, ports, args.robot_name, robot_cfg, n, out)
-        if args.no_camera:
-            for p in agent_cfgs:
-                c = yaml.safe_load(p.read_text())
-                c.pop("camera", None)
-                p.write_text(yaml.safe_dump(c, sort_keys=False))
         log.info("demo: output in %s; script %s (%.0f s)", out, script, phases.end)
         py = sys.executable
+        life_s = phases.end + args.ready_timeout + 120
         sim = [py, "-m", "sitl.demo_sim", "--robot", robot_cfg, "--sitl", str(ROOT / args.sitl), "--autopilot", args.autopilot,
-               "--duration", str(phases.end + args.ready_timeout + 120), "--robot-name", args.robot_name,
+               "--duration", str(life_s), "--robot-name", args.robot_name,
                "--remote-port-base", str(ports.agent_mavlink), "--local-port-base", str(ports.autopilot_mavlink),
                "--bus-listen", _ep(ports.sim_bus), "--bus-connect", _ep(ports.gcs)]
         sim += [x for i in range(n) for x in ("--bus-connect", _ep(ports.agent_bus[i]))]
         sim += [x for p in agent_cfgs for x in ("--agent-config", str(p))]
-        if args.no_camera:
-            sim.append("--no-cameras")
         if args.joint_offset:
             sim.append("--joint-offset")
         children.start("sim", sim)
         for i, p in enumerate(agent_cfgs):
-            children.start(f"agent{i}", [py, "-m", "onboard.agent", "--config", str(p)])
+            # --duration bounds an orphan's life should the demo itself be killed (SIGKILL)
+            children.start(f"agent{i}", [py, "-m", "onboard.agent", "--config", str(p), "--duration", str(life_s)])
         monitor = Monitor(args.robot_name, ports.monitor_bus, [_ep(p) for p in ports.agent_bus], n)
         # ---- stage: every agent ready (PX4 link up, marker tracked by the real pipeline)
         end = time.monotonic() + args.ready_timeout
@@ -574,7 +567,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         while time.monotonic() < end:
             checkpoint("start-up")
             monitor.progress()
-            why = monitor.not_ready(need_marker=not args.no_camera)
+            why = monitor.not_ready(need_marker=True)
             if not why:
                 break
             time.sleep(0.2)

@@ -22,7 +22,10 @@ into
   interval PX4 asks for with ``MAV_CMD_SET_MESSAGE_INTERVAL``
   (``SimulatorMavlink::request_hil_state_quaternion``: 5000 µs).
 * optionally ``ODOMETRY`` (external vision / motion capture, LOCAL_NED pose,
-  position noise ``vision_noise_m``) as ``handle_message_odometry`` parses it.
+  position noise ``vision_noise_m``) as ``handle_message_odometry`` parses it:
+  velocity and rates NaN (skipped by PX4), ``estimator_type`` VISION — PX4
+  publishes VISION to ``vehicle_visual_odometry``, which EKF2 fuses, and
+  MOCAP to ``vehicle_mocap_odometry``, which it does not.
 
 Time: ``time_usec`` = simulator time + :data:`BOOT_USEC` (PX4 sets its
 lockstep clock from it; 0 is PX4's "never" timestamp).

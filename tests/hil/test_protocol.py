@@ -128,6 +128,8 @@ def test_hil_gps_and_ground_truth(recorded) -> None:
             assert np.allclose([m.x, m.y, m.z], T_W @ x.position_m, atol=0.1)
             assert np.allclose(quat_to_rot(np.array(m.q)), T_W @ quat_to_rot(x.quat) @ T_B, atol=1e-6)
             assert m.pose_covariance[0] == pytest.approx(hil.vision_noise_m ** 2)
+            assert m.estimator_type == mav.MAV_ESTIMATOR_TYPE_VISION  # -> vehicle_visual_odometry (EKF2)
+            assert math.isnan(m.vx) and math.isnan(m.rollspeed)  # skipped by PX4's parser
 
 
 def test_actuator_controls_as_px4_sends_them() -> None:

@@ -49,6 +49,8 @@ def test_mavsdk_talks_to_the_autopilot_like_to_px4() -> None:
         bat = tel.battery()
         assert bat.voltage_v == pytest.approx(rig.plant.batteries[0].voltage_v, abs=0.05)
         assert bat.remaining_percent == pytest.approx(100.0, abs=1.0)
+        # Telemetry fields arrive independently: the attitude may lag the battery.
+        assert _wait(lambda: tel.attitude_quaternion().timestamp_us > 0, 10.0)
         q = tel.attitude_quaternion()
         assert abs(q.w**2 + q.x**2 + q.y**2 + q.z**2 - 1) < 1e-4 and q.timestamp_us > 0
         assert par.get_param_float("COM_OF_LOSS_T") == pytest.approx(1.0)

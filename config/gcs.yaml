@@ -84,7 +84,8 @@ health:
 
 envelope:                    # clamp roll/pitch/leg angle where the capacity margin < threshold
   enabled: true
-  threshold: 1.0             # N (margin zeta, onboard.wrench.capacity_margin)
+  threshold: 6.0             # N (margin zeta, onboard.wrench.capacity_margin); SITL: the
+                              # robot.yaml FPR crashes at zeta = 3.4-4 N (tests/gcs/test_envelope_sitl.py)
   margin: zeta               # zeta | zeta_f | zeta_tau
   robot: config/robot.yaml
 

@@ -22,8 +22,10 @@ class _S(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
 
 class EnvelopeSettings(_S):
     enabled: bool = True
-    #: capacity margin ζ threshold [N] (onboard.wrench.capacity_margin; paper 5.1: crash at 0)
-    threshold: float = 1.0
+    #: capacity margin ζ threshold [N] (onboard.wrench.capacity_margin; paper 5.1: crash at 0).
+    #: 6 N: in SITL the thesis robot loses control at ζ = 3.4–4 N already
+    #: (tests/gcs/test_envelope_sitl.py), so 1.5x that.
+    threshold: float = 6.0
     margin: str = "zeta"  # zeta | zeta_f | zeta_tau
     robot: str = "config/robot.yaml"
 

@@ -32,7 +32,7 @@ recorder:
   flush_interval_s: 0.5
 envelope:
   enabled: true
-  threshold: 1.0
+  threshold: 6.0               # N, see config/gcs.yaml
   margin: zeta
   robot: config/robot.yaml
 fleet:

@@ -421,6 +421,8 @@ class Agent:
             comm_mode=self._comm,  # type: ignore[arg-type]
             peers_fresh=[j for j, p in enumerate(peers) if p is not None],
             holding=self._holding, teleop_fresh=self._teleop_fresh, thrust_norm=_finite(self._last_u),
+            quat_enu_flu=_unit_quat(vs.q_enu_flu), acc_z_mps2=_finite(vs.accel_flu[2]),
+            v_enu_mps=_vec3(vs.v_enu), p_enu_m=_vec3(vs.p_enu),
             loop_rate_hz=st.rate_hz, loop_period_mean_s=st.period_mean_s, loop_jitter_p99_s=st.jitter_p99_s,
             loop_overruns=st.overruns, bus_rx_dropped=drops, alerts=alerts, stamp_s=now, seq=self._seq_telem,
         )
@@ -428,6 +430,19 @@ class Agent:
 
 def _finite(x: float, default: float = 0.0) -> float:
     return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else default
+
+
+def _vec3(v: tuple[float, ...]) -> tuple[float, float, float]:
+    return (_finite(v[0]), _finite(v[1]), _finite(v[2]))
+
+
+def _unit_quat(q: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """The link's attitude (w first), normalised; identity if unusable."""
+    c = [_finite(x) for x in q]
+    n = math.sqrt(sum(x * x for x in c))
+    if len(c) != 4 or n < 0.5:
+        return (1.0, 0.0, 0.0, 0.0)
+    return (c[0] / n, c[1] / n, c[2] / n, c[3] / n)
 
 
 def set_realtime(priority: int) -> bool:

@@ -164,6 +164,13 @@ class AgentTelemetry(BusMessage):
     holding: bool = False                # holding last safe reference (failsafe)
     teleop_fresh: bool = False
     thrust_norm: float = 0.0             # last normalised thrust sent to PX4 (0..1)
+    # vehicle state as converted by the link (z-up: world ENU, body FLU), for the
+    # battery thrust calibration from our own logs (thesis App. C, eqs. C.3-C.6).
+    # Added with defaults (schema v1 stays: older payloads decode to these values).
+    quat_enu_flu: Quat = (1.0, 0.0, 0.0, 0.0)  # PX4 attitude, FLU body in ENU, w first
+    acc_z_mps2: float = 0.0              # accelerometer body-z specific force (≈ +g in hover) (C.3)
+    v_enu_mps: Vec3 = (0.0, 0.0, 0.0)    # EKF world velocity (C.6)
+    p_enu_m: Vec3 = (0.0, 0.0, 0.0)      # EKF world position (altitude check)
     # loop statistics (receiver-independent: the agent's own clock)
     loop_rate_hz: float = 0.0
     loop_period_mean_s: float = 0.0
@@ -175,6 +182,7 @@ class AgentTelemetry(BusMessage):
     def _check(self) -> None:
         if self.agent < 0:
             raise ValueError(f"agent must be >= 0, got {self.agent}")
+        _unit("quat_enu_flu", self.quat_enu_flu)
 
 
 class Teleop(BusMessage):

@@ -126,7 +126,7 @@ def test_real_px4_log_has_no_battery_effect(px4_log):
     (None, "missing.ulg", "no such file"),
     (b"", "empty.ulg", "file is empty"),
     (b"this is not a log at all" * 10, "garbage.ulg", "not a ULog"),
-    (b"\x89MCAP0\r\n" + b"\0" * 64, "rec.mcap", "MCAP recordings are not supported yet"),
+    (b"\x89MCAP0\r\n" + b"\0" * 64, "rec.mcap", "no intact MCAP record"),
     (b"PK\x03\x04garbage", "bad.npz", "not a readable NPZ"),
     (b"t,u_f\n0,0.5\n1,0.5\n", "short.csv", "missing signal(s) acc_z, qw"),
     (b"t,u_f,acc_z\n0,x,9\n", "bad.csv", "non-numeric"),

@@ -176,7 +176,7 @@ def calibrate(log: HoverLog, mass: float | None = None,
             continue
         fits[name] = MethodFit(name, fit_line(bv, bf, o.confidence), f_hat, bv, bf)
     fit = fits[method].fit
-    notes: list[str] = []
+    notes: list[str] = list(log.notes)
     if o.require_significant and (fit.a <= 0 or fit.a_ci[0] <= 0 <= fit.a_ci[1]):
         raise CalibrationRefused(
             f"{src}: no significant voltage dependence of f_max: a_f = {fit.a:.3f} N/V, "

@@ -4,6 +4,7 @@ Examples::
 
     fpr-calibrate-thrust flight.ulg --mass 1.007 --plot cal.png
     fpr-calibrate-thrust hover.npz --config config/agents/agent1.yaml --dry-run
+    fpr-calibrate-thrust logs/fpr_20261214-101500_001.mcap --agent 0   # our recording
     fpr-calibrate-thrust fly --sitl --calibrate          # the calibration flight (fly_cli.py)
 """
 
@@ -22,22 +23,31 @@ from .hoverlog import LogError, read_log
 
 log = logging.getLogger("fpr-calibrate-thrust")
 
+#: the agents' default robot config (AgentConfig.robot_config), mass of quadrotor I for .mcap logs
+DEFAULT_ROBOT = Path("config/robot.yaml")
+
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="fpr-calibrate-thrust",
         description="Estimate f_max = a_f V + b_f (thesis eq. C.2) from a hover flight log "
-                    "(PX4 .ulg, or our .csv/.npz) with the observers of eqs. (C.4)/(C.6), "
+                    "(PX4 .ulg, our ground-station .mcap recording, or .csv/.npz) with the observers of eqs. (C.4)/(C.6), "
                     "and write battery: {a_f, b_f} into an agent config.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Our own logs: CSV with columns t,u_f,acc_z,qw,qx,qy,qz,vx,vy,vz,voltage[,z] "
                "(s, 0..1, m/s^2 body-z specific force, body-in-world quaternion w first, world "
                "z-up velocity m/s, V, altitude m) and an optional '# mass: KG' line, or NPZ "
-               "with the same arrays (quat (N,4) and v_world (N,3) allowed). MCAP recordings "
-               "are not read yet (the recorder's telemetry has no accelerometer/velocity).")
-    ap.add_argument("log", help="hover log: PX4 .ulg, or .csv / .npz (see docs); or 'fly' to fly the "
+               "with the same arrays (quat (N,4) and v_world (N,3) allowed). MCAP recordings of "
+               "the ground station: agent I's telemetry channel (--agent I; the mass defaults "
+               "to quadrotor I of --robot). Set telemetry_hz: 50 in the agent config for "
+               "calibration flights.")
+    ap.add_argument("log", help="hover log: PX4 .ulg, our .mcap recording, or .csv / .npz (see docs); or 'fly' to fly the "
                     "calibration hover (see 'fpr-calibrate-thrust fly --help')")
-    ap.add_argument("--mass", type=float, help="vehicle mass in kg (required unless the log has it)")
+    ap.add_argument("--mass", type=float, help="vehicle mass in kg (required unless the log has it; "
+                    "for .mcap default: quadrotor I's mass in --robot)")
+    ap.add_argument("--robot", type=Path, default=None,
+                    help="robot YAML giving the mass of quadrotor I for .mcap logs "
+                         "(default config/robot.yaml if it exists)")
     ap.add_argument("--method", choices=["auto", "velocity", "acceleration"], default="auto",
                     help="observer for the fit: velocity = eq. (C.6), acceleration = eq. (C.4); "
                          "auto picks C.6 when the log has velocity (default)")
@@ -53,7 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--config", type=Path, help="agent config YAML to update (battery: {a_f, b_f})")
     ap.add_argument("--gains", type=Path, help="controller gains YAML to update (setpoints.battery[AGENT], "
                     "e.g. config/gains.yaml); needs --agent")
-    ap.add_argument("--agent", type=int, help="0-based agent index for --gains")
+    ap.add_argument("--agent", type=int, help="0-based agent index: the telemetry channel of a .mcap "
+                    "log (may be omitted if it holds one agent), and the entry for --gains")
     ap.add_argument("--dry-run", action="store_true", help="print the config change, do not write")
     ap.add_argument("-v", "--verbose", action="store_true")
     return ap
@@ -77,8 +88,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not (args.gain > 0):
             raise CalibrationRefused(f"--gain = {args.gain!r}: must be > 0")
-        hl = read_log(args.log, **({"voltage_field": args.voltage_field}
-                                   if str(args.log).lower().endswith(".ulg") else {}))
+        robot = args.robot if args.robot is not None else (
+            DEFAULT_ROBOT if args.mass is None and DEFAULT_ROBOT.is_file() else None)
+        hl = read_log(args.log, mcap_options={"agent": args.agent, "robot_config": robot, "mass": args.mass},
+                      **({"voltage_field": args.voltage_field}
+                         if str(args.log).lower().endswith(".ulg") else {}))
         res = calibrate(hl, args.mass, opts)
     except (LogError, CalibrationRefused) as exc:
         print(f"fpr-calibrate-thrust: {exc}", file=sys.stderr)

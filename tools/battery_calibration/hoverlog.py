@@ -1,11 +1,11 @@
 """The signals a thrust calibration needs, on one time base, and their readers.
 
 :class:`HoverLog` is the reader interface: every log format (PX4 ``.ulg``,
-our CSV / NPZ exports, later the ground station's MCAP recordings) is turned
+the ground station's MCAP recordings, our CSV / NPZ exports) is turned
 into one of these, in the thesis' frames (world z-up ENU, body z-up FLU,
 Hamilton quaternion w first).  Nothing downstream knows the source format.
 
-CSV / NPZ layout (our own logs until the MCAP recorder's schema is settled):
+Our flight recordings (ground-station MCAP): :mod:`.mcap_log`.  CSV / NPZ layout:
 columns / arrays ``t`` [s], ``u_f`` (normalised thrust sent, 0..1),
 ``acc_z`` (accelerometer body-z specific force [m/s²], ≈ +g in hover),
 ``qw qx qy qz`` (attitude body-in-world), ``vx vy vz`` (world velocity
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +47,7 @@ class HoverLog:
     z: np.ndarray | None = None   # (N,) altitude, m (optional)
     mass: float | None = None     # kg, if the log knows it
     source: str = "<memory>"
+    notes: list[str] = field(default_factory=list)   # reader remarks, shown in the summary
 
     def __post_init__(self) -> None:
         n = np.asarray(self.t).shape[0] if np.ndim(self.t) == 1 else -1
@@ -170,8 +171,13 @@ def write_npz(log: HoverLog, path: str | Path) -> None:
                         v_world=log.v_world, voltage=log.voltage, **extra)
 
 
-def read_log(path: str | Path, **ulog_options) -> HoverLog:
-    """Read any supported log, choosing the reader by content (then suffix)."""
+def read_log(path: str | Path, *, mcap_options: dict | None = None, **ulog_options) -> HoverLog:
+    """Read any supported log, choosing the reader by content (then suffix).
+
+    ``ulog_options`` go to :func:`.px4_ulog.read_ulog`, ``mcap_options``
+    (``agent``, ``robot_config``, ``mass``) to :func:`.mcap_log.read_mcap`.
+    """
+    mcap_options = mcap_options or {}
     p = Path(path)
     if not p.exists():
         raise LogError(f"{p}: no such file")
@@ -188,8 +194,8 @@ def read_log(path: str | Path, **ulog_options) -> HoverLog:
         from .px4_ulog import read_ulog
         return read_ulog(p, **ulog_options)
     if head.startswith(b"\x89MCAP"):
-        raise LogError(f"{p}: MCAP recordings are not supported yet (the ground-station "
-                       "recorder's schema is not settled); export the signals to CSV or NPZ")
+        from .mcap_log import read_mcap
+        return read_mcap(p, **mcap_options)
     if head.startswith(b"PK\x03\x04"):
         return read_npz(p)
     suffix = p.suffix.lower()
@@ -199,4 +205,6 @@ def read_log(path: str | Path, **ulog_options) -> HoverLog:
         raise LogError(f"{p}: not a ULog file (bad magic {head[:7]!r})")
     if suffix == ".npz":
         raise LogError(f"{p}: not a readable NPZ archive (bad magic {head[:4]!r})")
-    raise LogError(f"{p}: unknown log format (expected .ulg, .csv or .npz)")
+    if suffix == ".mcap":
+        raise LogError(f"{p}: not an MCAP file (bad magic {head[:8]!r})")
+    raise LogError(f"{p}: unknown log format (expected .mcap, .ulg, .csv or .npz)")

@@ -160,8 +160,7 @@ def test_truncated_recording_calibrates_up_to_the_damage(tmp_path, mcap_50hz, ca
     short.write_bytes(data[: int(len(data) * 0.08)])
     assert main([str(short), "--agent", "1", "--mass", "1.0"]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and ("no usable hover" in err or "voltage variation" in err
-                                or "usable telemetry" in err or "no telemetry" in err)
+    assert "\n" not in err and "no usable hover" in err and "recording damaged, read up to byte" in err
 
 
 @pytest.mark.parametrize("content,needle", [

@@ -85,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.gains is not None and (args.agent is None or args.agent < 0):
         print("fpr-calibrate-thrust: --gains needs --agent I (0-based agent index)", file=sys.stderr)
         return 2
+    hl = None
     try:
         if not (args.gain > 0):
             raise CalibrationRefused(f"--gain = {args.gain!r}: must be > 0")
@@ -95,7 +96,9 @@ def main(argv: list[str] | None = None) -> int:
                          if str(args.log).lower().endswith(".ulg") else {}))
         res = calibrate(hl, args.mass, opts)
     except (LogError, CalibrationRefused) as exc:
-        print(f"fpr-calibrate-thrust: {exc}", file=sys.stderr)
+        damage = [n.removeprefix("note: ") for n in (hl.notes if hl is not None else [])
+                  if "recording damaged" in n]
+        print(f"fpr-calibrate-thrust: {exc}" + "".join(f"; {d}" for d in damage), file=sys.stderr)
         return 2
     print(res.summary())
     if args.plot:

@@ -23,9 +23,18 @@ def project_root() -> Path:
     return Path(__file__).resolve().parents[2]
 
 
+def _has_module(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ImportError:  # parent package missing or not a package
+        return False
+
+
 def build_command(src: Path, out: Path) -> list[str]:
     """``python -m build --wheel`` if installed, else ``pip wheel --no-deps``."""
-    if importlib.util.find_spec("build") is not None:
+    # find_spec("build.__main__"), not "build": a stray build/ folder in the
+    # working directory is found as a namespace package "build" too.
+    if _has_module("build.__main__"):
         return [sys.executable, "-m", "build", "--wheel", "--outdir", str(out), str(src)]
     return [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(src)]
 

@@ -151,21 +151,12 @@ def cmd_realtime(args: argparse.Namespace) -> int:
         log.info("autopilot %d: sysid %d, UDP 127.0.0.1:%d -> %s:%d", e.ap.index, e.ap.sysid, e.local_port, *e.remote)
     bus = None
     if args.bus_connect:
-        from onboard.bus import keys
-        from onboard.bus.messages import SimTruth
         from onboard.bus.session import Bus, BusConfig
-        from sitl.recording import sim_truth_message
+        from sitl.recording import publish_truth
 
         bus = Bus(BusConfig(robot=args.robot_name, connect=list(args.bus_connect))).open()
-        pub = bus.publisher(keys.sim_truth(args.robot_name), SimTruth)
-        seq = [0]
-
-        def publish(s: Simulation) -> None:
-            pub.put(sim_truth_message(s, seq[0]))
-            seq[0] += 1
-
-        sim.every(1.0 / args.truth_hz, publish)
-        log.info("ground truth on %s at %.0f Hz", keys.sim_truth(args.robot_name), args.truth_hz)
+        key = publish_truth(sim, bus, args.robot_name, args.truth_hz)
+        log.info("ground truth on %s at %.0f Hz", key, args.truth_hz)
     stopping = {"flag": False}
 
     def _stop(*_: object) -> None:

@@ -72,9 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from onboard.bus import keys
     from onboard.bus.camera import CameraPublisher
-    from onboard.bus.messages import SimTruth
     from onboard.bus.session import Bus, BusConfig
     from onboard.estimation.config import CameraConfig, MarkerConfig
     from onboard.runtime.config import load_agent_config
@@ -85,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     from sitl.config import MavlinkConfig, load_sitl_config
     from sitl.lockstep import Simulation, run_realtime
     from sitl.plant.plant import Plant
-    from sitl.recording import sim_truth_message
+    from sitl.recording import publish_truth
 
     if args.autopilot != "builtin":
         raise ConfigError(f"--autopilot {args.autopilot}: the demo runs the built-in autopilots only "
@@ -111,15 +109,8 @@ def run(args: argparse.Namespace) -> int:
         log.info("autopilot %d: sysid %d, UDP 127.0.0.1:%d -> %s:%d", e.ap.index, e.ap.sysid, e.local_port, *e.remote)
     bus = Bus(BusConfig(robot=args.robot_name, connect=list(args.bus_connect),
                         listen=list(args.bus_listen) or ["tcp/127.0.0.1:0"])).open()
-    truth = bus.publisher(keys.sim_truth(args.robot_name), SimTruth)
-    seq = [0]
-
-    def publish_truth(s: Simulation) -> None:
-        truth.put(sim_truth_message(s, seq[0]))
-        seq[0] += 1
-
-    sim.every(1.0 / args.truth_hz, publish_truth)
-    log.info("ground truth on %s at %.0f Hz", keys.sim_truth(args.robot_name), args.truth_hz)
+    key = publish_truth(sim, bus, args.robot_name, args.truth_hz)
+    log.info("ground truth on %s at %.0f Hz", key, args.truth_hz)
     pubs: list[CameraPublisher] = []
     cams = []
     if not args.no_cameras:

@@ -63,6 +63,22 @@ def sim_truth_message(sim: Simulation, seq: int = 0) -> SimTruth:
     )
 
 
+def publish_truth(sim: Simulation, bus: Any, robot: str, rate_hz: float) -> str:
+    """Publish :func:`sim_truth_message` on ``fpr/<robot>/sim/truth`` every
+    ``1/rate_hz`` s of simulated time through ``bus`` (an open
+    ``onboard.bus.session.Bus``); returns the key."""
+    key = keys.sim_truth(robot)
+    pub = bus.publisher(key, SimTruth)
+    seq = [0]
+
+    def publish(s: Simulation) -> None:
+        pub.put(sim_truth_message(s, seq[0]))
+        seq[0] += 1
+
+    sim.every(1.0 / rate_hz, publish)
+    return key
+
+
 class McapRecorder:
     """Writes the simulation to ``path`` at ``rate_hz`` of simulated time."""
 

@@ -44,6 +44,7 @@ from onboard.control.pid import PidLaw
 from onboard.control.reference import teleop_reference
 from onboard.control.setpoints import saturate_thrusts, setpoint
 from onboard.control.tracking import tracking_error
+from onboard.model import dynamics_spatial
 from onboard.model.params import RobotParams
 from onboard.model.rotations import QUAT_NORM_TOL, quat_to_rot
 
@@ -113,6 +114,7 @@ class Controller:
         if not 0 <= index < n:
             raise ValueError(f"agent index {index} out of range for n = {n} legs")
         self.params = params
+        self._spatial = dynamics_spatial.spatial_constants(params)
         self.gains = gains
         self.index = index
         self.n = n
@@ -311,7 +313,7 @@ class Controller:
             v = J @ ref.nu_d  # ᶠᵖvᵈ = J νᵈ (4.32)
             v[3 * i : 3 * i + 3] = x.V[i]
         nu, singular_fkm = allocation.forward_kinematics(J, v)  # (2.21)
-        tm = terms.dynamics_terms(p, fr, J, nu)
+        tm = terms.dynamics_terms(p, fr, J, nu, self._spatial)
 
         # 3. Observer (4.35) with the applied wrench rebuilt from attitudes/thrusts (4.37).
         if dt > 0.0 or self._first:

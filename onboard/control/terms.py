@@ -47,9 +47,18 @@ def frames_and_jacobian(params: RobotParams, q: Array) -> tuple[Frames, Array]:
     return fr, kinematics.jacobian(params, fr)
 
 
-def dynamics_terms(params: RobotParams, fr: Frames, J: Array, nu: Array) -> ControlTerms:
-    """M, C, c, g and Cᵀν at the frames ``fr`` and velocity ``nu``."""
-    M, C = dynamics_spatial.inertia_coriolis(params, fr, nu)
+def dynamics_terms(
+    params: RobotParams,
+    fr: Frames,
+    J: Array,
+    nu: Array,
+    sc: dynamics_spatial.SpatialConstants | None = None,
+) -> ControlTerms:
+    """M, C, c, g and Cᵀν at the frames ``fr`` and velocity ``nu``.
+
+    ``sc``: the robot's precomputed spatial inertias (pass them in a loop).
+    """
+    M, C = dynamics_spatial.inertia_coriolis(params, fr, nu, sc)
     g = params.g * M[:, 2]
     c = C @ nu + g
     return ControlTerms(frames=fr, J=J, M=M, C=C, c=c, g=g, Ct_nu=C.T @ nu)

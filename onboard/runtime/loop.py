@@ -28,9 +28,15 @@ class Clock(Protocol):
 
 
 class MonotonicClock:
-    """Wall monotonic clock; sleeps, then spins the last ``spin_s`` for precision."""
+    """Wall monotonic clock; sleeps, then spins the last ``spin_s`` for precision.
 
-    def __init__(self, spin_s: float = 0.0003) -> None:
+    The default is not to spin: three agents spinning at real-time priority
+    on two cores took CPU from each other's ticks (overruns at 250 Hz), and a
+    plain ``time.sleep`` wakes within ~0.1 ms here, well inside the 1 ms
+    jitter budget.
+    """
+
+    def __init__(self, spin_s: float = 0.0) -> None:
         self.spin_s = spin_s
 
     def now(self) -> float:

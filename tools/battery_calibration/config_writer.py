@@ -125,21 +125,27 @@ def diff(old: str, new: str, path: str) -> str:
                                         fromfile=f"{path} (current)", tofile=f"{path} (calibrated)"))
 
 
-def write_battery(path: str | Path, a_f: float, b_f: float, note: str | None = None,
-                  dry_run: bool = False) -> str:
-    """Update the file in place (atomically) unless ``dry_run``; returns the diff."""
+def _rewrite(path: str | Path, what: str, update, dry_run: bool) -> str:
+    """Read ``path``, apply ``update(text, path_str)``, write it atomically unless
+    ``dry_run``; returns the unified diff. ``what`` names the file in errors."""
     p = Path(path)
     try:
         old = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigWriteError(f"{p}: agent config not found") from None
+        raise ConfigWriteError(f"{p}: {what} not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigWriteError(f"{p}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
-    new = update_battery_text(old, a_f, b_f, note, str(p))
+    new = update(old, str(p))
     d = diff(old, new, str(p))
     if not dry_run and new != old:
         _atomic_write(p, new)
     return d
+
+
+def write_battery(path: str | Path, a_f: float, b_f: float, note: str | None = None,
+                  dry_run: bool = False) -> str:
+    """Update the file in place (atomically) unless ``dry_run``; returns the diff."""
+    return _rewrite(path, "agent config", lambda text, src: update_battery_text(text, a_f, b_f, note, src), dry_run)
 
 
 _ITEM_FLOW = re.compile(r"^(?P<ind>\s*)-\s*\{[^}]*\}\s*(?P<com>#.*)?$")
@@ -227,18 +233,7 @@ def update_gains_text(text: str, agent: int, a_f: float, b_f: float, source: str
 
 def write_gains(path: str | Path, agent: int, a_f: float, b_f: float, dry_run: bool = False) -> str:
     """Update ``setpoints.battery[agent]`` of a gains file (atomically) unless ``dry_run``."""
-    p = Path(path)
-    try:
-        old = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigWriteError(f"{p}: gains config not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigWriteError(f"{p}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
-    new = update_gains_text(old, agent, a_f, b_f, str(p))
-    d = diff(old, new, str(p))
-    if not dry_run and new != old:
-        _atomic_write(p, new)
-    return d
+    return _rewrite(path, "gains config", lambda text, src: update_gains_text(text, agent, a_f, b_f, src), dry_run)
 
 
 def _atomic_write(p: Path, text: str) -> None:

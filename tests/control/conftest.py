@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import msgspec
 import numpy as np
 import pytest
 
 from onboard.control import ControlGains, load_gains
-from onboard.model import FPRModel, RobotParams, load_robot, load_robot_config
+from onboard.model import FPRModel, RobotParams, load_robot
+from tests.model.conftest import params_for as _model_params_for
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOT_YAML = ROOT / "config" / "robot.yaml"
@@ -17,11 +17,8 @@ GAINS_YAML = ROOT / "config" / "gains.yaml"
 
 
 def params_for(n: int) -> RobotParams:
-    """The thesis robot with ``n`` legs (masses cycled from Table B.1)."""
-    cfg = load_robot_config(ROBOT_YAML)
-    base = cfg.quadrotors.masses
-    quads = msgspec.structs.replace(cfg.quadrotors, masses=[base[i % len(base)] for i in range(n)])
-    return RobotParams.from_config(msgspec.structs.replace(cfg, n_legs=n, quadrotors=quads))
+    """The thesis robot with ``n`` legs, masses cycled from Table B.1 unperturbed."""
+    return _model_params_for(n, spread_kg=0.0)
 
 
 @pytest.fixture(scope="session")

@@ -15,11 +15,14 @@ ROOT = Path(__file__).resolve().parents[2]
 ROBOT_YAML = ROOT / "config" / "robot.yaml"
 
 
-def params_for(n: int) -> RobotParams:
-    """The thesis robot with ``n`` legs (masses cycled from Table B.1, perturbed so legs differ)."""
+def params_for(n: int, spread_kg: float = 0.01) -> RobotParams:
+    """The thesis robot with ``n`` legs: masses cycled from Table B.1, leg i
+    heavier by ``i · spread_kg`` so that legs differ."""
     cfg = load_robot_config(ROBOT_YAML)
     base = cfg.quadrotors.masses
-    quads = msgspec.structs.replace(cfg.quadrotors, masses=[base[i % len(base)] + 0.01 * i for i in range(n)])
+    quads = msgspec.structs.replace(
+        cfg.quadrotors, masses=[base[i % len(base)] + spread_kg * i for i in range(n)]
+    )
     return RobotParams.from_config(msgspec.structs.replace(cfg, n_legs=n, quadrotors=quads))
 
 

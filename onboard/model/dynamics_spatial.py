@@ -109,25 +109,30 @@ def leg_motion_transforms(fr: Frames, sc: SpatialConstants) -> Array:
     return D @ sc.shift
 
 
+def _platform_S(R_p: Array) -> Array:
+    """``S_p = [[0, 1], [R_pᵀ, 0]]`` (2.61)."""
+    S = np.zeros((6, 6))
+    S[0:3, 3:6] = np.eye(3)
+    S[3:6, 0:3] = R_p.T
+    return S
+
+
 def _platform_subspace(R_p: Array, nu_p: Array) -> tuple[Array, Array]:
     """``S_p`` (2.61) and its derivative ``Ṡ_p = (d/dt)S_p + ṽ_p x S_p``.
 
     ``Ṡ_p = [[0, [ω]x], [0, [R_pᵀ v_p]x]]`` (see module docstring).
     """
-    S = np.zeros((6, 6))
-    S[0:3, 3:6] = np.eye(3)
-    S[3:6, 0:3] = R_p.T
     Sd = np.zeros((6, 6))
     Sd[0:3, 3:6] = skew_rows(nu_p[3:6])
     Sd[3:6, 3:6] = skew_rows(R_p.T @ nu_p[0:3])
-    return S, Sd
+    return _platform_S(R_p), Sd
 
 
 def inertia_crba(params: RobotParams, fr: Frames, sc: SpatialConstants | None = None) -> Array:
     """``M(q)`` by the composite-rigid-body algorithm (2.53–2.63)."""
     sc = sc or spatial_constants(params)
     n = params.n
-    S_p, _ = _platform_subspace(fr.R_p, np.zeros(6))
+    S_p = _platform_S(fr.R_p)
     X = leg_motion_transforms(fr, sc)  # ⁱX_p
     Xt = np.swapaxes(X, -1, -2)  # ᵖX_i* = ⁱX_pᵀ
     I_l = sc.I_l

@@ -24,7 +24,6 @@ import gc
 import json
 import logging
 import math
-import os
 import signal
 import sys
 import time
@@ -51,6 +50,7 @@ from onboard.runtime.interfaces import (
     StateEstimator,
 )
 from onboard.runtime.loop import Clock, MonotonicClock, RateLoop
+from onboard.runtime.realtime import limit_blas_threads, lock_memory, set_realtime
 
 __all__ = ["Agent", "main", "STATES"]
 
@@ -102,9 +102,10 @@ class Agent:
         self.robot = cfg.bus.robot
         r = self.robot
         self._info_keys = [keys.agent_info(r, j) for j in range(n_agents)]
-        self.peers_in = self.bus.inbox(keys.all_agents(r, "info"), AgentInfo)
-        self.teleop_in = self.bus.inbox(keys.teleop(r), Teleop)
-        self.cmd_in = self.bus.inbox(keys.command(r), Command, queue=64, restart_after_s=0.0)
+        # polled: decoded on this thread each tick, no zenoh thread takes the GIL
+        self.peers_in = self.bus.inbox(keys.all_agents(r, "info"), AgentInfo, polled=True)
+        self.teleop_in = self.bus.inbox(keys.teleop(r), Teleop, polled=True)
+        self.cmd_in = self.bus.inbox(keys.command(r), Command, polled=True, queue=64, restart_after_s=0.0)
         self.info_out = self.bus.publisher(keys.agent_info(r, self.i), AgentInfo)
         self.telem_out = self.bus.publisher(keys.agent_telemetry(r, self.i), AgentTelemetry)
         self.ack_out = self.bus.publisher(keys.agent_ack(r, self.i), CommandAck)
@@ -445,19 +446,6 @@ def _unit_quat(q: tuple[float, ...]) -> tuple[float, float, float, float]:
     return (c[0] / n, c[1] / n, c[2] / n, c[3] / n)
 
 
-def set_realtime(priority: int) -> bool:
-    """Give the calling (loop) thread SCHED_FIFO ``priority``; False if refused."""
-    if priority <= 0:
-        return False
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (PermissionError, OSError, AttributeError) as exc:
-        log.warning("realtime priority %d refused (%s): running with normal scheduling", priority, exc)
-        return False
-    log.info("loop thread runs SCHED_FIFO priority %d", priority)
-    return True
-
-
 def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_control: bool = False) -> Agent:
     """An agent from its config: model, estimator, controller, link, bus."""
     params = load_robot(cfg.robot_config)
@@ -524,11 +512,14 @@ def main(argv: list[str] | None = None) -> int:
             raw = msgspec.to_builtins(cfg)
             raw.update(overrides)
             cfg = convert(raw, AgentConfig, f"{args.config} (command line)")
-        # before the bus opens, so zenoh's threads inherit it: a normal-priority
-        # thread holding the GIL would otherwise stall the realtime loop
+        # process set-up for a steady loop (onboard.runtime.realtime); the
+        # priority is set before the bus opens, so zenoh's threads inherit it
+        limit_blas_threads(cfg.blas_threads)
         set_realtime(cfg.realtime_priority)
         agent = build_agent(cfg, placeholder_control=args.placeholder_control)
         gc.freeze()  # startup objects out of the collector's way: shorter GC pauses in the loop
+        if cfg.lock_memory:
+            lock_memory()
     except (ConfigError, BusError, TransportError, CameraError, OSError, ValueError) as exc:
         print(f"fpr-agent: {exc}", file=sys.stderr)
         return 2

@@ -12,8 +12,12 @@
   sample with the *receiver's* clock at arrival; :meth:`Bus.presence` tracks
   liveliness tokens.
 
-Callbacks run on zenoh threads; the control loop only reads snapshots
-(:meth:`Inbox.latest`, :meth:`Inbox.drain`), never blocks on the bus.
+An inbox either decodes in a callback on a zenoh thread (ground station,
+tools) or, *polled*, leaves the samples in a zenoh ring buffer that the
+reading thread empties when it reads (:meth:`Inbox.latest`, ``fresh``,
+``drain``). The agent's loop uses polled inboxes: no zenoh thread ever needs
+the GIL, so none can stall a tick (three agents on two cores at 250 Hz
+otherwise lost several ms per GIL hand-over). Neither way blocks the loop.
 """
 
 from __future__ import annotations
@@ -142,6 +146,18 @@ class Inbox(Generic[M]):
         self._queue: deque[Received[M]] = deque(maxlen=queue)
         self._lock = threading.Lock()
         self._on_message = on_message
+        self._sub: zenoh.Subscriber | None = None  # set when polled
+
+    def _poll(self) -> None:
+        """Polled mode: decode what waits in the zenoh ring buffer (arrival = now)."""
+        sub = self._sub
+        if sub is None:
+            return
+        try:
+            while (sample := sub.try_recv()) is not None:
+                self._on_sample(sample)
+        except Exception:  # noqa: BLE001 - undeclared/closed: nothing more arrives
+            self._sub = None
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         """zenoh callback: never raises."""
@@ -178,20 +194,24 @@ class Inbox(Generic[M]):
         return rec
 
     def latest(self, key: str) -> Received[M] | None:
+        self._poll()
         return self._latest.get(key)
 
     def latest_all(self) -> dict[str, Received[M]]:
+        self._poll()
         with self._lock:
             return dict(self._latest)
 
     def fresh(self, key: str, now: float, max_age_s: float) -> M | None:
         """Newest message on ``key`` if it arrived within ``max_age_s`` of ``now``."""
+        self._poll()
         rec = self._latest.get(key)
         if rec is None or now - rec.t_rx > max_age_s:
             return None
         return rec.msg
 
     def drain(self) -> list[Received[M]]:
+        self._poll()
         with self._lock:
             out = list(self._queue)
             self._queue.clear()
@@ -335,11 +355,26 @@ class Bus:
         key_expr: str,
         typ: type[M],
         on_message: Callable[[Received[M]], None] | None = None,
+        *,
+        polled: bool = False,
+        buffer: int = 256,
         **kw: float | int,
     ) -> Inbox[M]:
-        """Subscribe ``key_expr``, validating arrivals as ``typ``."""
+        """Subscribe ``key_expr``, validating arrivals as ``typ``.
+
+        ``polled``: samples wait in a zenoh ring buffer of ``buffer`` samples
+        (oldest overwritten) and are decoded by the thread that reads the
+        inbox, stamped with its clock at that read; no callback, no zenoh
+        thread touching Python. ``on_message`` then runs on the reading thread.
+        """
         box: Inbox[M] = Inbox(typ, self.clock, self.cfg.wire, on_message=on_message, **kw)  # type: ignore[arg-type]
-        sub = self.session.declare_subscriber(key_expr, box._on_sample)
+        if polled:
+            if buffer < 1:
+                raise ValueError(f"buffer = {buffer!r}: must be >= 1")
+            sub = self.session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(buffer))
+            box._sub = sub
+        else:
+            sub = self.session.declare_subscriber(key_expr, box._on_sample)
         self._keep(sub)
         return box
 

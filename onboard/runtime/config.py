@@ -70,6 +70,10 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     #: SCHED_FIFO priority of the loop thread (1..99; 0 = normal scheduling).
     #: Needs root or CAP_SYS_NICE; refused -> a warning, the agent still runs.
     realtime_priority: int = 0
+    #: mlockall: no page of the agent is paged out under the loop (refused -> a warning)
+    lock_memory: bool = True
+    #: threads of numpy's BLAS pool; 1: no hand-over to a worker inside a tick
+    blas_threads: int = 1
     link: LinkConfig = msgspec.field(default_factory=LinkConfig)
     bus: BusConfig = msgspec.field(default_factory=BusConfig)
     #: the onboard camera (see config/agents/camera-example.yaml); None: no camera,
@@ -89,6 +93,8 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
             raise FieldError("telemetry_hz", self.telemetry_hz, "must be in (0, rate_hz]")
         if not 0 <= self.realtime_priority <= 99:
             raise FieldError("realtime_priority", self.realtime_priority, "must be in 0..99")
+        if not 1 <= self.blas_threads <= 64:
+            raise FieldError("blas_threads", self.blas_threads, "must be in 1..64")
         if not (math.isfinite(self.theta0_deg) and 0 < self.theta0_deg < 90):
             raise FieldError("theta0_deg", self.theta0_deg, "must be in (0, 90) deg")
 

@@ -14,6 +14,8 @@ from collections import deque
 from collections.abc import Callable
 from typing import Protocol
 
+import numpy as np
+
 __all__ = ["Clock", "MonotonicClock", "ManualClock", "LoopStats", "RateLoop"]
 
 _HIST_BIN_S = 1e-5
@@ -69,16 +71,48 @@ class ManualClock:
         self.t += dt
 
 
+class _Ring:
+    """Fixed-size window of floats in a numpy buffer (cheap to append, to rank)."""
+
+    def __init__(self, size: int) -> None:
+        self.buf = np.zeros(max(1, size))
+        self.n = 0  # values ever appended
+
+    def append(self, x: float) -> None:
+        self.buf[self.n % len(self.buf)] = x
+        self.n += 1
+
+    def values(self) -> np.ndarray:
+        return self.buf[: min(self.n, len(self.buf))]
+
+    def pct(self, p: float) -> float:
+        """The ``p`` percentile by rank (the value below which p % of the window lie)."""
+        v = self.values()
+        if len(v) == 0:
+            return 0.0
+        k = min(len(v) - 1, int(math.ceil(p / 100.0 * len(v))) - 1)
+        return float(np.partition(v, k)[k])
+
+
 class LoopStats:
-    """Period, jitter and overruns over a sliding window of ticks."""
+    """Period, jitter and overruns over a sliding window of ticks.
+
+    Cheap enough to read every telemetry tick (a partition of the window, no
+    sort); the whole-run p99 comes from a 10 µs histogram, and the start and
+    length of the last overruns are kept so a benchmark can tell them apart
+    from stalls of the machine itself.
+    """
 
     def __init__(self, period_s: float, window: int = 2500) -> None:
         self.period_s = period_s
-        self.lateness: deque[float] = deque(maxlen=window)
-        self.intervals: deque[float] = deque(maxlen=window)
-        self.durations: deque[float] = deque(maxlen=window)
+        self.window = window
+        self.lateness = _Ring(window)
+        self.intervals = _Ring(window)
+        self.durations = _Ring(window)
         self.ticks = 0
         self.overruns = 0
+        #: (start, duration, lateness) [s] of the latest overrun ticks, on the loop's clock
+        self.overrun_log: deque[tuple[float, float, float]] = deque(maxlen=256)
         self._last_start: float | None = None
         #: whole-run histogram of lateness, 10 µs bins up to 20 ms (+ overflow bin)
         self.hist = [0] * (_HIST_BINS + 1)
@@ -94,17 +128,12 @@ class LoopStats:
         self._last_start = start
         if overrun:
             self.overruns += 1
-
-    @staticmethod
-    def _pct(values: deque[float], p: float) -> float:
-        if not values:
-            return 0.0
-        s = sorted(values)
-        return s[min(len(s) - 1, int(math.ceil(p / 100.0 * len(s))) - 1)]
+            self.overrun_log.append((start, end - start, late))
 
     @property
     def jitter_p99_s(self) -> float:
-        return self._pct(self.lateness, 99.0)
+        """p99 lateness over the window."""
+        return self.lateness.pct(99.0)
 
     @property
     def jitter_p99_total_s(self) -> float:
@@ -120,7 +149,7 @@ class LoopStats:
                 return (k + 1) * _HIST_BIN_S if k < _HIST_BINS else math.inf
         return math.inf
 
-    def summary(self) -> dict[str, float]:
+    def summary(self) -> dict[str, object]:
         return {
             "ticks": self.ticks,
             "overruns": self.overruns,
@@ -130,20 +159,24 @@ class LoopStats:
             "jitter_p99_total_ms": round(self.jitter_p99_total_s * 1e3, 4),
             "jitter_max_ms": round(self.jitter_max_s * 1e3, 4),
             "tick_duration_p99_ms": round(self.duration_p99_s * 1e3, 4),
+            #: [start s, duration ms, lateness ms] of the latest overruns
+            "overruns_at": [[round(t, 6), round(d * 1e3, 3), round(lt * 1e3, 3)] for t, d, lt in self.overrun_log],
         }
 
     @property
     def jitter_max_s(self) -> float:
         """Largest lateness in the window."""
-        return max(self.lateness, default=0.0)
+        v = self.lateness.values()
+        return float(v.max()) if len(v) else 0.0
 
     @property
     def period_mean_s(self) -> float:
-        return sum(self.intervals) / len(self.intervals) if self.intervals else 0.0
+        v = self.intervals.values()
+        return float(v.mean()) if len(v) else 0.0
 
     @property
     def duration_p99_s(self) -> float:
-        return self._pct(self.durations, 99.0)
+        return self.durations.pct(99.0)
 
     @property
     def rate_hz(self) -> float:
@@ -167,7 +200,7 @@ class RateLoop:
 
     def reset_stats(self) -> None:
         """Start the statistics afresh (e.g. after a warm-up)."""
-        self.stats = LoopStats(self.period_s, self.stats.lateness.maxlen or 2500)
+        self.stats = LoopStats(self.period_s, self.stats.window)
 
     def run(self, tick: Callable[[float], None], max_ticks: int | None = None) -> None:
         self._stop = False

@@ -42,6 +42,9 @@ def test_loop_counts_overruns_and_reanchors():
 
     loop.run(tick, max_ticks=6)
     assert loop.stats.overruns == 1
+    # the overrun is logged with its start, duration and lateness, for matching to machine stalls
+    assert loop.stats.overrun_log[0] == pytest.approx((0.02, 0.035, 0.0))
+    assert loop.stats.summary()["overruns_at"] == [[0.02, 35.0, 0.0]]
     # the missed deadlines (0.03, 0.04, 0.05) are skipped, not caught up in a burst
     assert starts == pytest.approx([0.0, 0.01, 0.02, 0.06, 0.07, 0.08])
 
@@ -81,6 +84,8 @@ def _write(tmp_path: Path, text: str) -> Path:
         ("agent: 0\nlink: {url: 'tcp://x:1'}\n", r"field 'link.url'"),
         ("agent: 0\nbus: {lease_ms: 10}\n", r"field 'bus.lease_ms' = 10"),
         ("agent: 0\nfailsafe: {teleop_timeout_s: -1}\n", r"field 'failsafe.teleop_timeout_s' = -1"),
+        ("agent: 0\nblas_threads: 0\n", r"field 'blas_threads' = 0: must be in 1..64"),
+        ("agent: 0\nlock_memory: maybe\n", r"field 'lock_memory' = 'maybe'"),
         ("agent: 0\nrobot_config: nowhere.yaml\n", r"field 'robot_config' = 'nowhere.yaml': file not found"),
         ("rate_hz: 50\n", r"field 'agent' is missing"),
     ],

@@ -13,9 +13,16 @@
   decoding and validation;
 - the codec alone (encode + validated decode of one ζ), timed by pytest-benchmark.
 
-Targets (p99 jitter <= 1 ms, zero overruns, p99 latency <= 1 ms) are only
-asserted with ``FPR_BENCH_STRICT=1``: the machine is shared, figures are
-"measured under load" and written to docs/performance.md by hand.
+While the agents run, one stall probe per CPU (:mod:`onboard.runtime.stallprobe`,
+SCHED_FIFO above the agents, pinned) records every time the machine itself
+kept a top-priority thread off its CPU for more than 1 ms (the hypervisor of
+this VM does, idle or not). Each overrun is reported as *during a machine
+stall* or *unexplained*.
+
+Targets (p99 jitter <= 1 ms, no overrun that a machine stall does not
+explain, p99 latency <= 1 ms) are only asserted with ``FPR_BENCH_STRICT=1``:
+the machine is shared, figures are "measured under load" and written to
+docs/performance.md by hand.
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ from onboard.bus import keys
 from onboard.bus.codec import Codec
 from onboard.bus.messages import AgentInfo
 from onboard.bus.session import Bus, BusConfig
+from onboard.runtime.stallprobe import during_stalls
 from tests.link.px4_peer import Px4Peer, free_udp_port
 
 STRICT = os.environ.get("FPR_BENCH_STRICT") == "1"
@@ -84,8 +92,17 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
         cfgs.append(p)
 
     results: dict[str, object] = {}
+    cpus = sorted(os.sched_getaffinity(0))
 
     def run() -> None:
+        probes = [
+            subprocess.Popen(
+                [sys.executable, "-m", "onboard.runtime.stallprobe", "--duration", str(window + float(warmup) + 15),
+                 "--cpu", str(c), "--priority", str(int(RT) + 20 if int(RT) > 0 else 0)],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            )
+            for c in cpus
+        ]
         procs = [
             subprocess.Popen(
                 [sys.executable, "-m", "onboard.agent", "--config", str(c), "--duration", str(window), "--warmup", warmup, "--rt-priority", RT,
@@ -102,26 +119,46 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
             assert m, err[-2000:]
             stats.append(json.loads(m.group(1)))
         results["agents"] = stats
+        machine = []
+        for pr in probes:
+            pr.terminate()
+            out, err = pr.communicate(timeout=30)
+            assert out.strip(), err[-2000:]
+            machine.append(json.loads(out.strip().splitlines()[-1]))
+        results["machine"] = machine
 
     try:
         benchmark.pedantic(run, rounds=1, iterations=1)
     finally:
         for p in peers:
             p.stop()
-    stats = results["agents"]
+    stats, machine = results["agents"], results["machine"]
     worst_p99 = max(s["jitter_p99_total_ms"] for s in stats)
     overruns = sum(s["overruns"] for s in stats)
-    benchmark.extra_info.update({"window_s": window, "worst_jitter_p99_ms": worst_p99, "overruns": overruns, "agents": stats})
-    print(f"\n3 agents @250 Hz ({control}) for {window:g} s: worst jitter p99 {worst_p99:.3f} ms, overruns {overruns}")
+    stalls = [tuple(x) for m in machine for x in m["stalls"]]
+    at = [x for s in stats for x in s["overruns_at"]]  # [start s, duration ms, late ms], the last 256 per agent
+    # from the tick's deadline to its end: a stall may delay the wake-up or the work
+    explained = during_stalls([(t - lt * 1e-3, (d + lt) * 1e-3) for t, d, lt in at], stalls)
+    unexplained = overruns - sum(explained)
+    others = [x for x, e in zip(at, explained) if not e]
+    big = [late for _, late in stalls if late >= 1e-3]
+    benchmark.extra_info.update({"window_s": window, "worst_jitter_p99_ms": worst_p99, "overruns": overruns,
+                                 "overruns_unexplained": unexplained, "agents": stats, "machine": machine})
+    print(f"\n3 agents @250 Hz ({control}) for {window:g} s: worst jitter p99 {worst_p99:.3f} ms, overruns {overruns}"
+          f" ({overruns - unexplained} during machine stalls, {unexplained} unexplained)")
+    print(f"   machine stalls >= 1 ms: {len(big)} on {len(machine)} CPUs, >= 4 ms: {sum(x >= 4e-3 for x in big)},"
+          f" worst {1e3 * max(big, default=0.0):.1f} ms")
+    if others:
+        print("   unexplained overruns [start s, duration ms, late ms]:", others[:20])
     for s in stats:
-        print("  ", s)
+        print("  ", {k: v for k, v in s.items() if k != "overruns_at"})
     for s in stats:
         assert s["ticks"] > 0.9 * 250 * window
     # each agent's setpoints reached its PX4 peer at about the loop rate
     for p in peers:
         assert len(p.rx.setpoints) > 0.5 * 250 * window
     if STRICT:
-        assert worst_p99 <= 1.0 and overruns == 0
+        assert worst_p99 <= 1.0 and unexplained == 0
 
 
 SENDER = textwrap.dedent(
@@ -130,6 +167,7 @@ SENDER = textwrap.dedent(
     from onboard.bus import keys
     from onboard.bus.messages import AgentInfo
     from onboard.bus.session import Bus, BusConfig
+from onboard.runtime.stallprobe import during_stalls
     robot, listen, n, rate = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
     bus = Bus(BusConfig(robot=robot, listen=[listen])).open()
     pub = bus.publisher(keys.agent_info(robot, 1), AgentInfo)

@@ -199,3 +199,35 @@ def test_shipped_zenoh_configs_parse_with_short_lease(name, tmp_path):
         convert({"zenoh_config": str(bad)}, BusConfig, "bus.yaml").to_zenoh()
     with pytest.raises(ConfigError, match="file not found"):
         convert({"zenoh_config": "nowhere.json5"}, BusConfig, "bus.yaml")
+
+
+def test_polled_inbox_decodes_on_the_reading_thread(pair):
+    """Polled: samples wait in zenoh's ring buffer; reading decodes them,
+    stamps them with the reader's clock and keeps the newest ``buffer``."""
+    import threading
+
+    a, b, _ = pair
+    key = keys.agent_info(ROBOT, 1)
+    box = a.inbox(keys.all_agents(ROBOT, "info"), AgentInfo, polled=True, buffer=8)
+    seen_on = []
+    cmds = a.inbox(keys.all_agents(ROBOT, "info"), AgentInfo, polled=True, buffer=4,
+                   on_message=lambda r: seen_on.append(threading.get_ident()))
+    pub = b.publisher(key, AgentInfo)
+    time.sleep(0.2)
+    t_sent = time.monotonic()
+    for s in range(1, 21):
+        pub.put(info(1, s))
+    b.session.put(key, b"\xff\x00garbage")
+    time.sleep(0.3)  # everything has arrived; nothing is decoded until we read
+    assert box.received == 0 and box.drops.total == 0
+    rec = box.latest(key)
+    assert rec is not None and rec.msg.seq == 20
+    assert rec.t_rx >= t_sent + 0.3  # stamped at the read, on the reader's clock
+    # the ring kept the newest 8 samples: 7 messages and the garbage (dropped, counted)
+    assert [r.msg.seq for r in box.drain()] == list(range(14, 21))
+    assert box.drops.total == 1
+    assert box.received == 7
+    assert [r.msg.seq for r in cmds.drain()] == [18, 19, 20]
+    assert seen_on and set(seen_on) == {threading.get_ident()}  # callbacks ran here, not on zenoh's threads
+    with pytest.raises(ValueError, match="buffer"):
+        a.inbox("x/y", AgentInfo, polled=True, buffer=0)

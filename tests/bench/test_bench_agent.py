@@ -7,6 +7,7 @@
   loop jitter p99 (over the whole window) and overruns. Window:
   ``FPR_BENCH_AGENT_S`` seconds (default 20 with --benchmark-enable; the
   issue's target is stated for 60 s), 1.5 s when benchmarks are disabled;
+  ``FPR_BENCH_AGENT_HZ`` sets another loop rate (50 Hz is the agents' default);
 - ζ one-way latency agent -> agent over zenoh on loopback: a sender process
   stamps each AgentInfo with CLOCK_MONOTONIC (system-wide on Linux) just
   before encoding, the receiver takes the arrival time in its callback after
@@ -49,6 +50,8 @@ from tests.link.px4_peer import Px4Peer, free_udp_port
 STRICT = os.environ.get("FPR_BENCH_STRICT") == "1"
 #: SCHED_FIFO priority of the agents' loop threads (0 = normal scheduling)
 RT = os.environ.get("FPR_BENCH_RT", "20")
+#: loop rate of the three-agent benchmark (the issue's target is for 250 Hz; 50 Hz is the default rate)
+HZ = float(os.environ.get("FPR_BENCH_AGENT_HZ", "250"))
 
 
 def _tcp_port() -> int:
@@ -84,7 +87,7 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
             agent: {i}
             robot_config: config/robot.yaml
             gains_config: config/gains.yaml
-            rate_hz: 250.0
+            rate_hz: {HZ}
             telemetry_hz: 10.0
             link: {{url: "udp://127.0.0.1:{udps[i]}", sysid: {i + 1}}}
             bus: {{robot: {robot}, listen: ["tcp/127.0.0.1:{zports[i]}"], connect: {json.dumps(others)}}}
@@ -144,7 +147,7 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
     big = [late for _, late in stalls if late >= 1e-3]
     benchmark.extra_info.update({"window_s": window, "worst_jitter_p99_ms": worst_p99, "overruns": overruns,
                                  "overruns_unexplained": unexplained, "agents": stats, "machine": machine})
-    print(f"\n3 agents @250 Hz ({control}) for {window:g} s: worst jitter p99 {worst_p99:.3f} ms, overruns {overruns}"
+    print(f"\n3 agents @{HZ:g} Hz ({control}) for {window:g} s: worst jitter p99 {worst_p99:.3f} ms, overruns {overruns}"
           f" ({overruns - unexplained} during machine stalls, {unexplained} unexplained)")
     print(f"   machine stalls >= 1 ms: {len(big)} on {len(machine)} CPUs, >= 4 ms: {sum(x >= 4e-3 for x in big)},"
           f" worst {1e3 * max(big, default=0.0):.1f} ms")
@@ -153,10 +156,10 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
     for s in stats:
         print("  ", {k: v for k, v in s.items() if k != "overruns_at"})
     for s in stats:
-        assert s["ticks"] > 0.9 * 250 * window
+        assert s["ticks"] > 0.9 * HZ * window
     # each agent's setpoints reached its PX4 peer at about the loop rate
     for p in peers:
-        assert len(p.rx.setpoints) > 0.5 * 250 * window
+        assert len(p.rx.setpoints) > 0.5 * HZ * window
     if STRICT:
         assert worst_p99 <= 1.0 and unexplained == 0
 

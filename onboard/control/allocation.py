@@ -10,12 +10,18 @@ which is also the one every agent computes identically from the same J, τ.
 Near a singular configuration (legs at 0 or 90°) ``JᵀJ`` is ill-conditioned;
 the solve then falls back to an SVD least-squares solution (finite, never
 NaN), and the returned flag says so.
+
+The square solves call LAPACK's ``dgesv`` (LU with partial pivoting, the
+routine ``np.linalg.solve`` wraps) directly through SciPy: same algorithm,
+without numpy's per-call checks and error-state setup (~4 µs of a 5 µs
+solve on these 9x9 systems).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 Array = NDArray[np.float64]
 
@@ -25,19 +31,23 @@ __all__ = ["distribute", "forward_kinematics"]
 COND_MAX = 1e8
 
 
+def _solve(A: Array, b: Array) -> Array | None:
+    """``A⁻¹ b`` for square A by LU (``dgesv``); None if A is exactly singular."""
+    x, info = lapack.dgesv(A, b)[2:]
+    return x if info == 0 else None
+
+
 def distribute(J: Array, tau: Array) -> tuple[Array, bool]:
     """``f = [Jᵀ]† τ`` (3.32); returns ``(f, singular)``."""
     m, k = J.shape
-    try:
-        if m == k:
-            f = np.linalg.solve(J.T, tau)
-        else:
-            f = J @ np.linalg.solve(J.T @ J, tau)
-        ff = float(f @ f)  # finite iff every entry is (an inf/NaN entry makes it inf/NaN)
-        if ff < 1e12:  # (NaN compares False)
-            return f, False
-    except np.linalg.LinAlgError:
-        pass
+    if m == k:
+        f = _solve(J.T, tau)
+    else:
+        y = _solve(J.T @ J, tau)
+        f = None if y is None else J @ y
+    # finite iff every entry is (an inf/NaN entry makes f·f inf/NaN; NaN compares False)
+    if f is not None and float(f @ f) < 1e12:
+        return f, False
     f = np.linalg.lstsq(J.T, tau, rcond=1.0 / COND_MAX)[0]
     return f, True
 
@@ -45,10 +55,7 @@ def distribute(J: Array, tau: Array) -> tuple[Array, bool]:
 def forward_kinematics(J: Array, v: Array) -> tuple[Array, bool]:
     """``ν = J⁺ v`` (2.21): exact for n = 3, least squares for n > 3; ``(ν, singular)``."""
     m, k = J.shape
-    try:
-        nu = np.linalg.solve(J, v) if m == k else np.linalg.solve(J.T @ J, J.T @ v)
-        if float(nu @ nu) < 1e12:
-            return nu, False
-    except np.linalg.LinAlgError:
-        pass
+    nu = _solve(J, v) if m == k else _solve(J.T @ J, J.T @ v)
+    if nu is not None and float(nu @ nu) < 1e12:
+        return nu, False
     return np.linalg.lstsq(J, v, rcond=1.0 / COND_MAX)[0], True

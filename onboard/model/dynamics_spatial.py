@@ -14,6 +14,15 @@ quasi-velocity ``ᵖω_p`` (checked in the tests). (2.82) as printed lacks the
 ``R_pᵀ`` and the ``[ω]x`` block, so it is exact only at ``R_p = 1``.
 The base term is ``F₁,p = I_pᶜ Ṡ_p + B_pᶜ S_p`` (Echeandia's algorithm; the
 thesis' listing repeats ``S_p`` in the first product).
+
+Speed (the control loop calls :func:`inertia_coriolis` every step, on 6x6
+matrices where numpy's per-call overhead dominates): everything linear in a
+vector is one product with a constant map computed once in
+:class:`SpatialConstants` — the cross-product matrices (2.48–2.49, 2.69),
+``ⁱX_p`` as a function of ``ᵖR_li`` (2.60), and the body Coriolis factor
+``B̃(ṽ, Ĩ) = Σ_k ṽ_k B̃(e_k, Ĩ)`` (2.68), bilinear in (ṽ, Ĩ) and so linear in
+ṽ for a body's fixed Ĩ. The results equal the direct formulas to rounding
+(pinned in ``tests/model/test_spatial_fast.py``).
 """
 
 from __future__ import annotations
@@ -24,12 +33,25 @@ import numpy as np
 from numpy.typing import NDArray
 
 from onboard.model.geometry import Frames
-from onboard.model.vec import skew_rows
 from onboard.model.params import RobotParams
+from onboard.model.vec import skew_map, skew_rows
 
 Array = NDArray[np.float64]
 
 _S_LEG = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])  # revolute about z (2.62)
+
+# Constant maps v ↦ flattened 6x6 matrix (see onboard.model.vec.skew_map).
+_CRM = skew_map((6, 6), 6, [(0, 0, 0, 1.0), (3, 0, 3, 1.0), (3, 3, 0, 1.0)])  # ṽx (2.49)
+_CRF = skew_map((6, 6), 6, [(0, 0, 0, 1.0), (0, 3, 3, 1.0), (3, 3, 0, 1.0)])  # ṽx* = -(ṽx)ᵀ (2.48)
+_CFB = skew_map((6, 6), 6, [(0, 0, 0, -1.0), (0, 3, 3, -1.0), (3, 0, 3, -1.0)])  # f̃x̄* (2.69–2.70)
+#: ṽ_p ↦ Ṡ_p = [[0, [ω]x], [0, [R_pᵀ v_p]x]] with ṽ_p = [ω; R_pᵀ v_p] (module docstring)
+_SD_P = skew_map((6, 6), 6, [(0, 3, 0, 1.0), (3, 3, 3, 1.0)])
+_S_P0 = np.zeros((6, 6))
+_S_P0[0:3, 3:6] = np.eye(3)
+
+
+def _cross6(v: Array, K: Array) -> Array:
+    return (v @ K).reshape(v.shape[:-1] + (6, 6))
 
 
 def spatial_inertia(m: Array, ms: Array, I: Array) -> Array:
@@ -45,34 +67,24 @@ def spatial_inertia(m: Array, ms: Array, I: Array) -> Array:
 
 
 def cross_motion(v: Array) -> Array:
-    """``ṽ x`` (2.49), batched."""
-    W, V = skew_rows(v[..., 0:3]), skew_rows(v[..., 3:6])
-    X = np.zeros(v.shape[:-1] + (6, 6))
-    X[..., 0:3, 0:3] = W
-    X[..., 3:6, 0:3] = V
-    X[..., 3:6, 3:6] = W
-    return X
+    """``ṽ x = [[[ω]x, 0], [[v]x, [ω]x]]`` (2.49), batched."""
+    return _cross6(v, _CRM)
 
 
 def cross_force(v: Array) -> Array:
-    """``ṽ x*`` (2.48) = ``-(ṽ x)ᵀ``, batched."""
-    return -np.swapaxes(cross_motion(v), -1, -2)
+    """``ṽ x*`` (2.48) = ``-(ṽ x)ᵀ = [[[ω]x, [v]x], [0, [ω]x]]``, batched."""
+    return _cross6(v, _CRF)
 
 
 def cross_force_bar(f: Array) -> Array:
-    """``f̃ x̄*`` with ``(f̃ x̄*) ṽ = (ṽ x*) f̃`` (2.69–2.70), batched."""
-    Mt = -skew_rows(f[..., 0:3])  # [m]xᵀ
-    Ft = -skew_rows(f[..., 3:6])  # [f]xᵀ
-    X = np.zeros(f.shape[:-1] + (6, 6))
-    X[..., 0:3, 0:3] = Mt
-    X[..., 0:3, 3:6] = Ft
-    X[..., 3:6, 0:3] = Ft
-    return X
+    """``f̃ x̄*`` with ``(f̃ x̄*) ṽ = (ṽ x*) f̃`` (2.69–2.70), batched:
+    ``[[[m]xᵀ, [f]xᵀ], [[f]xᵀ, 0]]`` for ``f̃ = [m; f]``."""
+    return _cross6(f, _CFB)
 
 
 def coriolis_factor(v: Array, Ihat: Array) -> Array:
     """Body-level ``B̃(ṽ, Ĩ) = ½((ṽx*)Ĩ + (Ĩṽ)x̄* − Ĩ(ṽx))`` (2.68), batched."""
-    Iv = np.einsum("...ij,...j->...i", Ihat, v)
+    Iv = (Ihat @ v[..., None])[..., 0]
     return 0.5 * (cross_force(v) @ Ihat + cross_force_bar(Iv) - Ihat @ cross_motion(v))
 
 
@@ -83,6 +95,13 @@ class SpatialConstants:
     I_p: Array  #: (6,6) platform spatial inertia (2.51)
     I_l: Array  #: (n,6,6) leg + multirotor spatial inertias (2.52)
     shift: Array  #: (n,6,6) ``[[1, 0], [-[ᵖr_PAi]x, 1]]``, the translation part of ⁱX_p
+    #: (n,9,36) ``ⁱX_p = (ᵖR_li.ravel() @ X_map[i]).reshape(6, 6)`` (2.60)
+    X_map: Array
+    B_p_map: Array  #: (6,36) ``B̃(ṽ, Ĩ_p) = (ṽ @ B_p_map).reshape(6, 6)`` (2.68)
+    #: (n,6,42) per leg ``ṽ ↦ [B̃(ṽ, Ĩ_i) (36), Ĩ_i Ṡ_i + B̃(ṽ, Ĩ_i) S_i (6)]`` (2.68, 2.81)
+    leg_map: Array
+    M_legs: Array  #: (6+n, 6+n) zeros but the constant leg diagonal ``S_iᵀ Ĩ_i S_i``
+    leg_diag: Array  #: (n,) flat indices of the leg diagonal (6+i, 6+i)
 
 
 def spatial_constants(params: RobotParams) -> SpatialConstants:
@@ -90,62 +109,68 @@ def spatial_constants(params: RobotParams) -> SpatialConstants:
     n = params.n
     shift = np.tile(np.eye(6), (n, 1, 1))
     shift[:, 3:6, 0:3] = -skew_rows(params.r_pa)
+    I_p = spatial_inertia(np.asarray(params.m_p), params.ms_p, params.I_p)
+    I_l = spatial_inertia(params.m, params.ms, params.I)
+
+    # ⁱX_p = diag(E, E) shift_i with E = ᵖR_liᵀ is linear in ᵖR_li: its image of
+    # the unit matrix e_c e_dᵀ (E = e_d e_cᵀ) is row 3c + d of the map.
+    X_map = np.empty((n, 9, 36))
+    for c in range(3):
+        for d in range(3):
+            D = np.zeros((6, 6))
+            D[d, c] = D[3 + d, 3 + c] = 1.0
+            X_map[:, 3 * c + d, :] = (D @ shift).reshape(n, 36)
+
+    unit = np.eye(6)
+    B_p_map = coriolis_factor(unit, I_p).reshape(6, 36)  # row k: B̃(e_k, Ĩ_p)
+    B_l = coriolis_factor(unit[None, :, :], I_l[:, None, :, :])  # (n, 6 (k), 6, 6)
+    F1 = (I_l[:, None, :, :] @ cross_motion(unit)[None])[..., 2] + B_l[..., 2]  # Ĩ (e_k x) S + B̃ S
+    leg_map = np.concatenate([B_l.reshape(n, 6, 36), F1], axis=-1)
+
+    M_legs = np.zeros((6 + n, 6 + n))
+    leg_diag = (6 + np.arange(n)) * (7 + n)
+    M_legs.reshape(-1)[leg_diag] = I_l[:, 2, 2]  # S_iᵀ Ĩ_i S_i (2.63)
     return SpatialConstants(
-        I_p=spatial_inertia(np.asarray(params.m_p), params.ms_p, params.I_p),
-        I_l=spatial_inertia(params.m, params.ms, params.I),
-        shift=shift,
+        I_p=I_p, I_l=I_l, shift=shift, X_map=X_map, B_p_map=B_p_map, leg_map=leg_map, M_legs=M_legs,
+        leg_diag=leg_diag,
     )
 
 
 def leg_motion_transforms(fr: Frames, sc: SpatialConstants) -> Array:
     """``ⁱX̃_p`` (motion, F_p → F_li), shape (n, 6, 6) (2.60).
 
-    ``ⁱX_p = diag(E, E) [[1, 0], [-[ᵖr_PAi]x, 1]]`` with ``E = ᵖR_liᵀ``.
+    ``ⁱX_p = diag(E, E) [[1, 0], [-[ᵖr_PAi]x, 1]]`` with ``E = ᵖR_liᵀ``,
+    linear in ``ᵖR_li`` (``SpatialConstants.X_map``).
     """
-    E = np.swapaxes(fr.R_l, -1, -2)
-    D = np.zeros((E.shape[0], 6, 6))
-    D[:, 0:3, 0:3] = E
-    D[:, 3:6, 3:6] = E
-    return D @ sc.shift
+    n = fr.R_l.shape[0]
+    return (fr.R_l.reshape(n, 1, 9) @ sc.X_map).reshape(n, 6, 6)
 
 
 def _platform_S(R_p: Array) -> Array:
     """``S_p = [[0, 1], [R_pᵀ, 0]]`` (2.61)."""
-    S = np.zeros((6, 6))
-    S[0:3, 3:6] = np.eye(3)
+    S = _S_P0.copy()
     S[3:6, 0:3] = R_p.T
     return S
 
 
-def _platform_subspace(R_p: Array, nu_p: Array) -> tuple[Array, Array]:
-    """``S_p`` (2.61) and its derivative ``Ṡ_p = (d/dt)S_p + ṽ_p x S_p``.
-
-    ``Ṡ_p = [[0, [ω]x], [0, [R_pᵀ v_p]x]]`` (see module docstring).
-    """
-    Sd = np.zeros((6, 6))
-    Sd[0:3, 3:6] = skew_rows(nu_p[3:6])
-    Sd[3:6, 3:6] = skew_rows(R_p.T @ nu_p[0:3])
-    return _platform_S(R_p), Sd
+def _composite_inertia(sc: SpatialConstants, S_p: Array, X: Array, Xt: Array) -> tuple[Array, Array, Array]:
+    """``M`` (2.63), ``I_pᶜ`` (2.59) and ``ᵖF₂,i = ᵖX_i* Ĩ_i S_i`` (2.57), shape (n, 6)."""
+    XtI = Xt @ sc.I_l
+    pF2 = XtI[:, :, 2]  # ᵖF_i (2.57)
+    Ic = sc.I_p + (XtI @ X).sum(axis=0)  # (2.59)
+    M = sc.M_legs.copy()  # S_iᵀ Ĩ_i S_i on the leg diagonal
+    Mpl = pF2 @ S_p  # row i: (S_pᵀ ᵖF_i)ᵀ (2.63)
+    M[6:, 0:6] = Mpl
+    M[0:6, 6:] = Mpl.T
+    M[0:6, 0:6] = (S_p.T @ Ic) @ S_p
+    return M, Ic, pF2
 
 
 def inertia_crba(params: RobotParams, fr: Frames, sc: SpatialConstants | None = None) -> Array:
     """``M(q)`` by the composite-rigid-body algorithm (2.53–2.63)."""
     sc = sc or spatial_constants(params)
-    n = params.n
-    S_p = _platform_S(fr.R_p)
     X = leg_motion_transforms(fr, sc)  # ⁱX_p
-    Xt = np.swapaxes(X, -1, -2)  # ᵖX_i* = ⁱX_pᵀ
-    I_l = sc.I_l
-    F2 = I_l[:, :, 2]  # Ĩ_i S_i, (n,6)
-    M = np.zeros((6 + n, 6 + n))
-    idx = np.arange(n)
-    M[6 + idx, 6 + idx] = F2[:, 2]  # S_iᵀ Ĩ_i S_i
-    pF2 = np.einsum("kij,kj->ki", Xt, F2)  # ᵖF_i (2.57)
-    M[0:6, 6:] = (S_p.T @ pF2.T)  # (2.63)
-    M[6:, 0:6] = M[0:6, 6:].T
-    Ic = sc.I_p + (Xt @ I_l @ X).sum(axis=0)  # (2.59)
-    M[0:6, 0:6] = S_p.T @ Ic @ S_p
-    return M
+    return _composite_inertia(sc, _platform_S(fr.R_p), X, np.swapaxes(X, -1, -2))[0]
 
 
 def inertia_coriolis(
@@ -154,38 +179,29 @@ def inertia_coriolis(
     """``(M(q), C(q, ν))`` with ``Ṁ = C + Cᵀ`` (2.64–2.85)."""
     sc = sc or spatial_constants(params)
     n = params.n
-    td = nu[6:]
-    S_p, Sd_p = _platform_subspace(fr.R_p, nu[0:6])
-    X = leg_motion_transforms(fr, sc)
-    Xt = np.swapaxes(X, -1, -2)
-    I_p, I_l = sc.I_p, sc.I_l
+    S_p = _platform_S(fr.R_p)
+    X = leg_motion_transforms(fr, sc)  # ⁱX_p
+    Xt = np.swapaxes(X, -1, -2)  # ᵖX_i* = ⁱX_pᵀ
+    M, Ic, pF2 = _composite_inertia(sc, S_p, X, Xt)
 
-    v_p = S_p @ nu[0:6]  # ṽ_p
+    v_p = S_p @ nu[0:6]  # ṽ_p = [ω; R_pᵀ v_p]
     v_l = X @ v_p  # ⁱX_p ṽ_p, (n,6)
-    v_l[:, 2] += td  # + S_i θ̇_i (2.73)
-    Sd_l = cross_motion(v_l)[:, :, 2]  # Ṡ_i = (ṽ_i x) S_i (2.81), (n,6)
-    B_p = coriolis_factor(v_p, I_p)
-    B_l = coriolis_factor(v_l, I_l)  # (n,6,6)
+    v_l[:, 2] += nu[6:]  # + S_i θ̇_i (2.73)
+    Sd_p = (v_p @ _SD_P).reshape(6, 6)  # Ṡ_p (module docstring)
+    B_p = (v_p @ sc.B_p_map).reshape(6, 6)  # B̃_p (2.68)
+    leg = (v_l[:, None, :] @ sc.leg_map)[:, 0, :]
+    B_l = leg[:, 0:36].reshape(n, 6, 6)  # B̃_i (2.68)
+    F1 = leg[:, 36:]  # Ĩ_i Ṡ_i + B̃_i S_i with Ṡ_i = (ṽ_i x) S_i (2.81)
+    BX = B_l @ X
+    pF1 = (Xt @ F1[:, :, None])[:, :, 0]
+    pF3 = BX[:, 2, :]  # ᵖX_i* B̃_iᵀ S_i = (S_iᵀ B̃_i ⁱX_p)ᵀ
+    Bc = B_p + (Xt @ BX).sum(axis=0)  # (2.80)
 
-    F1 = np.einsum("kij,kj->ki", I_l, Sd_l) + B_l[:, :, 2]  # Ĩ Ṡ + B̃ S
-    F2 = I_l[:, :, 2]  # Ĩ S
-    F3 = B_l[:, 2, :]  # B̃ᵀ S
-    M = np.zeros((6 + n, 6 + n))
     C = np.zeros((6 + n, 6 + n))
-    idx = np.arange(n)
-    C[6 + idx, 6 + idx] = F1[:, 2]
-    M[6 + idx, 6 + idx] = F2[:, 2]
-    pF1 = np.einsum("kij,kj->ki", Xt, F1)
-    pF2 = np.einsum("kij,kj->ki", Xt, F2)
-    pF3 = np.einsum("kij,kj->ki", Xt, F3)
-    C[0:6, 6:] = S_p.T @ pF1.T  # (2.84)
-    C[6:, 0:6] = (Sd_p.T @ pF2.T + S_p.T @ pF3.T).T
-    M[0:6, 6:] = S_p.T @ pF2.T
-    M[6:, 0:6] = M[0:6, 6:].T
-    Ic = I_p + (Xt @ I_l @ X).sum(axis=0)  # (2.59)
-    Bc = B_p + (Xt @ B_l @ X).sum(axis=0)  # (2.80)
+    C.reshape(-1)[sc.leg_diag] = F1[:, 2]
+    C[0:6, 6:] = (pF1 @ S_p).T  # (2.84)
+    C[6:, 0:6] = pF2 @ Sd_p + pF3 @ S_p
     C[0:6, 0:6] = S_p.T @ (Ic @ Sd_p + Bc @ S_p)
-    M[0:6, 0:6] = S_p.T @ Ic @ S_p
     return M, C
 
 

@@ -36,6 +36,8 @@ def test_bench_inertia_rne(benchmark, model: FPRModel) -> None:
 
 
 def test_bench_inertia_coriolis_spatial(benchmark, model: FPRModel) -> None:
+    """M and C with the robot's precomputed SpatialConstants, as the control loop calls it."""
     fr = frames(model.params, Q)
-    M, C = benchmark(dynamics_spatial.inertia_coriolis, model.params, fr, NU)
+    sc = dynamics_spatial.spatial_constants(model.params)
+    M, C = benchmark(dynamics_spatial.inertia_coriolis, model.params, fr, NU, sc)
     assert C.shape == (9, 9)

@@ -57,3 +57,35 @@ def test_distribution_stays_finite_when_singular() -> None:
     f, singular = distribute(J, np.arange(9.0))
     assert np.all(np.isfinite(f))
     assert singular
+
+
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_direct_lapack_solves_equal_numpy_solve(rng, n: int) -> None:
+    """The dgesv fast path gives np.linalg.solve's (3.32) and (2.21) to rounding."""
+    from onboard.control.allocation import forward_kinematics
+
+    params = params_for(n)
+    for _ in range(20):
+        q, _ = _random_state(rng, n)
+        _, J = frames_and_jacobian(params, q)
+        tau, v = rng.normal(size=6 + n) * 10, rng.normal(size=3 * n)
+        if n == 3:
+            f_ref, nu_ref = np.linalg.solve(J.T, tau), np.linalg.solve(J, v)
+        else:
+            f_ref, nu_ref = J @ np.linalg.solve(J.T @ J, tau), np.linalg.solve(J.T @ J, J.T @ v)
+        (f, s1), (nu, s2) = distribute(J, tau), forward_kinematics(J, v)
+        assert not s1 and not s2
+        np.testing.assert_allclose(f, f_ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(nu, nu_ref, rtol=1e-12, atol=1e-12)
+
+
+def test_exactly_singular_falls_back_to_least_squares() -> None:
+    """A zero pivot (dgesv info > 0) takes the lstsq path, like LinAlgError did."""
+    from onboard.control.allocation import forward_kinematics
+
+    J = np.eye(9)
+    J[4, 4] = 0.0
+    f, singular = distribute(J, np.arange(9.0))
+    assert singular and np.all(np.isfinite(f)) and f[4] == 0.0
+    nu, singular = forward_kinematics(J, np.arange(9.0))
+    assert singular and nu[4] == 0.0

@@ -146,14 +146,13 @@ def test_inertia_spd_and_mdot_minus_2c_skew(n: int, seed: int) -> None:
 
 def test_printed_eq_282_is_not_admissible(params3) -> None:
     """Why the module deviates from (2.82): with its Ṡ_p, Ṁ ≠ C + Cᵀ."""
-    from onboard.model import dynamics_spatial as ds
+    from tests.model import spatial_reference as ref
 
     rng = np.random.default_rng(3)
     q, nu = random_state(rng, 3)
-    orig = ds._platform_subspace
 
     def printed(R_p, nu_p):
-        S, _ = orig(R_p, nu_p)
+        S, _ = ref.platform_subspace(R_p, nu_p)
         Sd = np.zeros((6, 6))
         w = nu_p[3:6]
         Sd[3:6, 0:3] = -np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])  # [ω]xᵀ
@@ -162,11 +161,7 @@ def test_printed_eq_282_is_not_admissible(params3) -> None:
     model = FPRModel(params3)
     h = 1e-6
     M_dot = (model.inertia(advance(q, nu, h)) - model.inertia(advance(q, nu, -h))) / (2 * h)
-    ds._platform_subspace = printed
-    try:
-        C_printed = ds.coriolis_matrix(params3, frames(params3, q), nu)
-    finally:
-        ds._platform_subspace = orig
+    C_printed = ref.inertia_coriolis(params3, frames(params3, q), nu, subspace=printed)[1]
     assert np.max(np.abs(M_dot - C_printed - C_printed.T)) > 1e-2
     C = model.coriolis(q, nu)
     assert np.max(np.abs(M_dot - C - C.T)) < 1e-6

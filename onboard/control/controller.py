@@ -23,7 +23,7 @@ is the PID integral, the observer and the last commands.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -52,18 +52,25 @@ Array = NDArray[np.float64]
 
 __all__ = ["Controller"]
 
+_ZERO3 = np.zeros(3)  # q₁:₃: the unknown platform position is zero (4.24)
+
 
 class _Parsed(NamedTuple):
-    quat_p: Array  #: normalised ᶠᵖ𝔮_p
+    quat_p: Quat  #: normalised ᶠᵖ𝔮_p
     chi_d: Array
     chi_d_dot: Array
     theta: Array  #: (n,) θ_j (0 where missing)
     V: Array  #: (n, 3) ᶠᵖv_j (0 where missing)
-    quats: list[Array | None]  #: normalised ᶠᵖ𝔮_j or None
+    quats: list[Quat | None]  #: normalised ᶠᵖ𝔮_j (plain floats) or None
     thrust: list[float | None]
     wrench_d: Array | None
     mode: Mode
     law: Law | None
+    peers_ok: bool  #: every agent's ζ_j is present
+
+
+Quat = tuple[float, float, float, float]
+E = TypeVar("E", Mode, Law)
 
 
 def _unit_quat(x: object, name: str) -> Array:
@@ -74,16 +81,36 @@ def _unit_quat(x: object, name: str) -> Array:
     return a / nrm
 
 
-def _yaw_of_quat(q: Array) -> float:
+def _normalised(x: object) -> Quat | None:
+    """``x / |x|`` as plain floats if ``x`` is a 4-vector within QUAT_NORM_TOL of unit norm, else None.
+
+    A non-finite entry gives a NaN or inf norm and fails the test.
+    """
+    a = np.asarray(x, dtype=float)
+    if a.shape != (4,):
+        return None
+    w, x1, y, z = a.tolist()
+    nrm = math.sqrt(w * w + x1 * x1 + y * y + z * z)
+    if not abs(nrm - 1.0) <= QUAT_NORM_TOL:  # (NaN compares False)
+        return None
+    return (w / nrm, x1 / nrm, y / nrm, z / nrm)
+
+
+def _enum(cls: type[E], value: object) -> E:
+    """``cls(value)``, skipping the Enum lookup when ``value`` already is a member."""
+    return value if type(value) is cls else cls(value)  # type: ignore[return-value]
+
+
+def _yaw_of_quat(q: Quat) -> float:
     """ZYX yaw of a unit quaternion (A.72): atan2(R₂₁, R₁₁)."""
     q0, q1, q2, q3 = q
     return math.atan2(2.0 * (q1 * q2 + q0 * q3), q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3)
 
 
-def _body_z(q: Array) -> Array:
+def _body_z(q: Quat) -> tuple[float, float, float]:
     """Third column of R(q) (A.60): the body z axis (thrust direction)."""
     q0, q1, q2, q3 = q
-    return np.array([2.0 * (q1 * q3 + q0 * q2), 2.0 * (q2 * q3 - q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3])
+    return (2.0 * (q1 * q3 + q0 * q2), 2.0 * (q2 * q3 - q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
 
 
 class Controller:
@@ -158,8 +185,7 @@ class Controller:
             return None
         V = np.zeros((n, 3))
         theta = np.zeros(n)
-        Q = np.zeros((n, 4))
-        has_q = [False] * n
+        quats: list[Quat | None] = [None] * n
         thrust: list[float | None] = [None] * n
         scalars = [inp.t, inp.contact_force, 0.0 if inp.yaw_local is None else inp.yaw_local]
         scalars.append(0.0 if inp.battery_v is None else inp.battery_v)
@@ -170,11 +196,12 @@ class Controller:
                 V[j] = a.v
                 theta[j] = a.theta
                 if a.quat is not None:
-                    Q[j] = a.quat
-                    has_q[j] = True
+                    quats[j] = qj = _normalised(a.quat)
+                    if qj is None:
+                        return None
                 if a.thrust is not None:
-                    thrust[j] = a.thrust
-                    scalars.append(a.thrust)
+                    thrust[j] = ft = float(a.thrust)
+                    scalars.append(ft)
             quat_p = np.asarray(inp.quat_p, dtype=float)
             chi_d = np.asarray(inp.chi_d, dtype=float)
             chi_d_dot = np.asarray(inp.chi_d_dot, dtype=float)
@@ -182,33 +209,23 @@ class Controller:
             sc = np.array(scalars, dtype=float)
         except (TypeError, ValueError, AttributeError):
             return None
-        if not has_q[self.index] or quat_p.shape != (4,) or chi_d.shape != (6 + n,) or chi_d_dot.shape != (6 + n,):
+        if quats[self.index] is None or quat_p.shape != (4,) or chi_d.shape != (6 + n,) or chi_d_dot.shape != (6 + n,):
             return None
         if wrench_d is not None and (wrench_d.shape != (6 + n,) or not np.isfinite(wrench_d).all()):
             return None
-        total = float(V.sum() + theta.sum() + Q.sum() + quat_p.sum() + chi_d.sum() + chi_d_dot.sum() + sc.sum())
-        if not math.isfinite(total) and not (
-            np.isfinite(V).all() and np.isfinite(theta).all() and np.isfinite(Q).all() and np.isfinite(quat_p).all()
-            and np.isfinite(chi_d).all() and np.isfinite(chi_d_dot).all() and np.isfinite(sc).all()
-        ):  # a finite sum proves every term finite; an infinite one may be overflow
+        flat = np.concatenate((V.reshape(-1), theta, quat_p, chi_d, chi_d_dot, sc))
+        if not math.isfinite(float(flat.sum())) and not np.isfinite(flat).all():
+            return None  # a finite sum proves every term finite; an infinite one may be overflow
+        qp = _normalised(quat_p)
+        if qp is None:
             return None
-        qp_norm = math.sqrt(float(quat_p @ quat_p))
-        if abs(qp_norm - 1.0) > QUAT_NORM_TOL:
-            return None
-        quats: list[Array | None] = [None] * n
-        for j in range(n):
-            if has_q[j]:
-                qj = Q[j]
-                nrm = math.sqrt(float(qj @ qj))
-                if abs(nrm - 1.0) > QUAT_NORM_TOL:
-                    return None
-                quats[j] = qj / nrm
         try:
-            mode = Mode(inp.mode)
-            law = None if inp.law is None else Law(inp.law)
+            mode = _enum(Mode, inp.mode)
+            law = None if inp.law is None else _enum(Law, inp.law)
         except ValueError:
             return None
-        return _Parsed(quat_p / qp_norm, chi_d, chi_d_dot, theta, V, quats, thrust, wrench_d, mode, law)
+        peers_ok = all(a is not None for a in agents)
+        return _Parsed(qp, chi_d, chi_d_dot, theta, V, quats, thrust, wrench_d, mode, law, peers_ok)
 
     def _explain(self, inp: ControlInput) -> None:
         """Detailed validation: raise :class:`ControlInputError` naming the bad field."""
@@ -288,25 +305,22 @@ class Controller:
         dt = self._dt(float(inp.t))
 
         # 1. Reference (4.26) at the measured roll/pitch of the platform.
-        R_p = quat_to_rot(x.quat_p)
+        R_p = quat_to_rot(x.quat_p)  # (A.60)
         roll = math.atan2(R_p[2, 1], R_p[2, 2])  # (4.21)
         pitch = -math.asin(max(-1.0, min(1.0, R_p[2, 0])))
         ref = teleop_reference(x.chi_d, x.chi_d_dot, roll, pitch, self.gains.reference)
 
         # 2. Scheme and state (4.24, 4.31–4.32).
-        peers_ok = all(a is not None for a in inp.agents)
         wanted = x.mode
-        mode = Mode.C if (peers_ok and wanted is not Mode.NC) else Mode.NC
+        mode = Mode.C if (x.peers_ok and wanted is not Mode.NC) else Mode.NC
         fallback = mode is Mode.NC and wanted is not Mode.NC
-        q = np.empty(7 + n)
-        q[0:3] = 0.0
-        q[3:7] = x.quat_p
         if mode is Mode.C:
-            q[7:] = x.theta
+            theta = x.theta
         else:
-            q[7:] = ref.q_d[7:]  # θ_jᵈ for the peers
-            q[7 + i] = x.theta[i]
-        fr, J = terms.frames_and_jacobian(p, q)
+            theta = ref.q_d[7:].copy()  # θ_jᵈ for the peers
+            theta[i] = x.theta[i]
+        q = np.concatenate((_ZERO3, x.quat_p, theta))
+        fr, J = terms.frames_and_jacobian(p, q, R_p)
         if mode is Mode.C:
             v = x.V.reshape(-1)
         else:
@@ -317,15 +331,16 @@ class Controller:
 
         # 3. Observer (4.35) with the applied wrench rebuilt from attitudes/thrusts (4.37).
         if dt > 0.0 or self._first:
-            f_app = self._last_f.copy()  # peers without attitude/thrust: own last computation
+            f_app = self._last_f.tolist()  # peers without attitude/thrust: own last computation
             for j in range(n):
                 qj = x.quats[j]
                 ft = x.thrust[j]
                 if ft is None and j == i:
                     ft = self._last_thrust
                 if qj is not None and ft is not None:
-                    f_app[3 * j : 3 * j + 3] = _body_z(qj) * ft  # ᶠᵖR_j [0, 0, f_t,j] (4.37)
-            beta = tm.Ct_nu - tm.g + J.T @ f_app  # Cᵀν − g + τ (3.6)
+                    zx, zy, zz = _body_z(qj)
+                    f_app[3 * j : 3 * j + 3] = (zx * ft, zy * ft, zz * ft)  # ᶠᵖR_j [0, 0, f_t,j] (4.37)
+            beta = tm.Ct_nu - tm.g + J.T @ np.array(f_app)  # Cᵀν − g + τ (3.6)
             self.observer.update(dt, tm.M @ nu, beta)  # first call: 𝒫(t₀)
         tau_e_hat = self.observer.estimate
 
@@ -353,7 +368,8 @@ class Controller:
         f_flat = f_all.reshape(-1)
         self._last_f = f_flat.copy()
         self._last_thrust = sp.thrust
-        self._saturated_prev = bool(sat.any())
+        saturated_any = bool(sat.any())
+        self._saturated_prev = saturated_any
         self._first = False
         return ControlOutput(
             t=inp.t,
@@ -371,7 +387,7 @@ class Controller:
             f=f_flat,
             f_raw=f_raw,
             saturated=bool(sat[i]),
-            saturated_any=bool(sat.any()),
+            saturated_any=saturated_any,
             u_f_clipped=sp.u_f_clipped,
             battery_clamped=batt_clamped,
             reference_saturated=ref.saturated,

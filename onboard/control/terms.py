@@ -41,9 +41,9 @@ class ControlTerms:
     Ct_nu: Array  #: (6+n,) Cᵀ ν (3.6)
 
 
-def frames_and_jacobian(params: RobotParams, q: Array) -> tuple[Frames, Array]:
-    """Frames and J at ``q`` (unchecked q)."""
-    fr = geometry.frames(params, q)
+def frames_and_jacobian(params: RobotParams, q: Array, R_p: Array | None = None) -> tuple[Frames, Array]:
+    """Frames and J at ``q`` (unchecked q); ``R_p``: R(q₃:₇) if already computed."""
+    fr = geometry.frames(params, q, R_p)
     return fr, kinematics.jacobian(params, fr)
 
 

@@ -52,13 +52,16 @@ class Frames:
     r_pb: Array  #: (n,3) ᵖr_PBi = ᵖr_PAi + l ᵖl_i
 
 
-def frames(params: RobotParams, q: Array) -> Frames:
-    """Leg frames and lever arms at ``q`` (unchecked; see ``state.checked_q``)."""
+def frames(params: RobotParams, q: Array, R_p: Array | None = None) -> Frames:
+    """Leg frames and lever arms at ``q`` (unchecked; see ``state.checked_q``).
+
+    ``R_p``: the platform rotation ``R(q₃:₇)`` (A.60) if the caller has it already.
+    """
     R_l = leg_rotations(params.alpha, q[7:])
     r_pa = params.r_pa
     l_dir = R_l[:, :, 0]
     return Frames(
-        R_p=quat_to_rot(q[3:7]),
+        R_p=quat_to_rot(q[3:7]) if R_p is None else R_p,
         R_l=R_l,
         r_pa=r_pa,
         l_dir=l_dir,

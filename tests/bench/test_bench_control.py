@@ -18,6 +18,7 @@ from onboard.control.reference import teleop_reference
 from onboard.control.setpoints import saturate_thrusts, setpoint
 from onboard.control.terms import dynamics_terms, frames_and_jacobian
 from onboard.model import load_robot
+from onboard.model.dynamics_spatial import spatial_constants
 from onboard.model.rotations import euler_zyx_to_quat, quat_from_axis_angle
 
 PARAMS = load_robot("config/robot.yaml")
@@ -74,12 +75,14 @@ def test_bench_full_control_step_nc(benchmark) -> None:
 
 
 def test_bench_model_terms(benchmark) -> None:
+    """Frames, J, M, C, c, g with the precomputed spatial constants (as the controller calls them)."""
     q = np.concatenate([[0, 0, 0], QUAT_P, THETA])
     nu = np.linspace(-0.1, 0.1, 9)
+    sc = spatial_constants(PARAMS)
 
     def terms():
         fr, J = frames_and_jacobian(PARAMS, q)
-        return dynamics_terms(PARAMS, fr, J, nu)
+        return dynamics_terms(PARAMS, fr, J, nu, sc)
 
     assert benchmark(terms).M.shape == (9, 9)
 

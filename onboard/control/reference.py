@@ -79,14 +79,15 @@ def teleop_reference(
     (see :func:`make_chi`); they are assumed finite (checked by the caller).
     """
     n = chi_d.shape[0] - 6
+    chi, chi_dot = chi_d.tolist(), chi_d_dot.tolist()  # plain floats: scalar math below
     rp = limits.roll_pitch_max
-    phi_d, phi_dot_d, s1 = _clip_value_rate(float(chi_d[ROLL]), float(chi_d_dot[ROLL]), -rp, rp)
-    th_d, th_dot_d, s2 = _clip_value_rate(float(chi_d[PITCH]), float(chi_d_dot[PITCH]), -rp, rp)
-    psi_dot_d = float(chi_d[YAW_RATE])
-    psi_ddot_d = float(chi_d_dot[YAW_RATE])
+    phi_d, phi_dot_d, s1 = _clip_value_rate(chi[ROLL], chi_dot[ROLL], -rp, rp)
+    th_d, th_dot_d, s2 = _clip_value_rate(chi[PITCH], chi_dot[PITCH], -rp, rp)
+    psi_dot_d = chi[YAW_RATE]
+    psi_ddot_d = chi_dot[YAW_RATE]
 
-    theta_d = chi_d[THETA:].tolist()
-    theta_dot_d = chi_d_dot[THETA:].tolist()
+    theta_d = chi[THETA:]
+    theta_dot_d = chi_dot[THETA:]
     lo, hi = limits.theta_min, limits.theta_max
     s3 = False
     for k in range(n):
@@ -110,13 +111,8 @@ def teleop_reference(
         -e0 * cp * e1 + (-e1 * st * cp - e0 * ct * sp) * e2 + ct * cp * psi_ddot_d,
     )
 
-    nu_d = np.empty(6 + n)
-    nu_d[0:3] = chi_d[V]
-    nu_d[3:6] = w
-    nu_d[6:] = theta_dot_d
-    nu_d_dot = np.zeros(6 + n)
-    nu_d_dot[0:3] = chi_d_dot[V]
-    nu_d_dot[3:6] = wd  # leg accelerations stay zero
+    nu_d = np.array(chi[V] + list(w) + theta_dot_d)
+    nu_d_dot = np.array(chi_dot[V] + list(wd) + [0.0] * n)  # leg accelerations stay zero
     return Reference(q_d=q_d, nu_d=nu_d, nu_d_dot=nu_d_dot, saturated=s1 or s2 or s3)
 
 

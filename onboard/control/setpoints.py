@@ -80,10 +80,13 @@ def saturate_thrusts(f: Array, f_max: float, tilt_max: float) -> tuple[Array, Ar
     return out, sat
 
 
-def quat_from_rotation(R: Array) -> Array:
-    """Unit quaternion (w >= 0) of a rotation matrix, Shepperd's branch choice
-    (as :func:`onboard.model.rotations.rot_to_quat`, A.61–A.66; scalar math)."""
-    (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = R.tolist()
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+
+def _quat_of_columns(x: Vec3, y: Vec3, z: Vec3) -> Quat:
+    """Unit quaternion (w >= 0) of ``R = [x, y, z]`` (columns), scalar math (A.61–A.66)."""
+    (r11, r21, r31), (r12, r22, r32), (r13, r23, r33) = x, y, z
     tr = r11 + r22 + r33
     if tr >= r11 and tr >= r22 and tr >= r33:
         s = 2.0 * math.sqrt(max(1.0 + tr, 1e-300))
@@ -99,22 +102,25 @@ def quat_from_rotation(R: Array) -> Array:
         q = ((r21 - r12) / s, (r13 + r31) / s, (r23 + r32) / s, 0.25 * s)
     nrm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     sign = -1.0 if q[0] < 0.0 else 1.0
-    return np.array([sign * q[0] / nrm, sign * q[1] / nrm, sign * q[2] / nrm, sign * q[3] / nrm])
+    return (sign * q[0] / nrm, sign * q[1] / nrm, sign * q[2] / nrm, sign * q[3] / nrm)
 
 
-def attitude_from_thrust(f: Array, leg_dir: Array, beta: float) -> tuple[float, Array]:
-    """``(f_t, R)`` from a thrust vector and the unit leg direction, both in F_Fp (3.36–3.38).
+def quat_from_rotation(R: Array) -> Array:
+    """Unit quaternion (w >= 0) of a rotation matrix, Shepperd's branch choice
+    (as :func:`onboard.model.rotations.rot_to_quat`, A.61–A.66; scalar math)."""
+    (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = R.tolist()
+    return np.array(_quat_of_columns((r11, r21, r31), (r12, r22, r32), (r13, r23, r33)))
 
-    Degenerate cases stay finite: ``f ≈ 0`` gives ``z`` = vertical, and
-    ``l ∥ z`` uses the horizontal x axis of F_Fp rotated into the plane ⟂ z.
-    """
-    fx, fy, fz = float(f[0]), float(f[1]), float(f[2])
+
+def _attitude(f: Array, leg_dir: Array, beta: float) -> tuple[float, Vec3, Vec3, Vec3]:
+    """``(f_t, x, y, z)``: thrust and the columns of R (3.36–3.38), see :func:`attitude_from_thrust`."""
+    fx, fy, fz = np.asarray(f, dtype=float).tolist()
     ft = math.sqrt(fx * fx + fy * fy + fz * fz)
     if ft > _TINY:
         z = (fx / ft, fy / ft, fz / ft)  # (3.36)
     else:
         z = (0.0, 0.0, 1.0)
-    lx, ly, lz = float(leg_dir[0]), float(leg_dir[1]), float(leg_dir[2])
+    lx, ly, lz = np.asarray(leg_dir, dtype=float).tolist()
     xp = (ly * z[2] - lz * z[1], lz * z[0] - lx * z[2], lx * z[1] - ly * z[0])  # x' = l × z (3.37)
     nx = math.sqrt(xp[0] ** 2 + xp[1] ** 2 + xp[2] ** 2)
     if nx < 1e-6:  # leg along the thrust: any x ⟂ z will do; take e_x ⟂ z
@@ -128,8 +134,28 @@ def attitude_from_thrust(f: Array, leg_dir: Array, beta: float) -> tuple[float, 
     zxp = (z[1] * xp[2] - z[2] * xp[1], z[2] * xp[0] - z[0] * xp[2], z[0] * xp[1] - z[1] * xp[0])
     x = (ca * xp[0] + sa * zxp[0], ca * xp[1] + sa * zxp[1], ca * xp[2] + sa * zxp[2])
     y = (z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0])
+    return ft, x, y, z
+
+
+def attitude_from_thrust(f: Array, leg_dir: Array, beta: float) -> tuple[float, Array]:
+    """``(f_t, R)`` from a thrust vector and the unit leg direction, both in F_Fp (3.36–3.38).
+
+    Degenerate cases stay finite: ``f ≈ 0`` gives ``z`` = vertical, and
+    ``l ∥ z`` uses the horizontal x axis of F_Fp rotated into the plane ⟂ z.
+    """
+    ft, x, y, z = _attitude(f, leg_dir, beta)
     R = np.array([[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]])  # (3.38)
     return ft, R
+
+
+def _rebase_yaw(quat_fp_d: Quat, yaw_fp_d: float, yaw_fp: float, yaw_local: float) -> tuple[Quat, float]:
+    delta = yaw_local - yaw_fp
+    c, s = math.cos(0.5 * delta), math.sin(0.5 * delta)
+    w, x, y, z = quat_fp_d
+    quat = (c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w)  # q_z(δ) ∘ q (A.48)
+    if quat[0] < 0.0:
+        quat = (-quat[0], -quat[1], -quat[2], -quat[3])
+    return quat, wrap_angle(yaw_local + (yaw_fp_d - yaw_fp))  # (4.38)
 
 
 def rebase_yaw(quat_fp_d: Array, yaw_fp_d: float, yaw_fp: float, yaw_local: float) -> tuple[Array, float]:
@@ -143,13 +169,9 @@ def rebase_yaw(quat_fp_d: Array, yaw_fp_d: float, yaw_fp: float, yaw_local: floa
     is the outermost rotation, rebuilding the quaternion from those Euler
     angles equals ``q_z(δ) ∘ ᶠᵖ𝔮ᵈ`` with ``δ = ⁰ⁱψ − ᶠᵖψ``, computed that way.
     """
-    delta = yaw_local - yaw_fp
-    c, s = math.cos(0.5 * delta), math.sin(0.5 * delta)
-    w, x, y, z = quat_fp_d
-    quat = np.array([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w])  # q_z(δ) ∘ q (A.48)
-    if quat[0] < 0.0:
-        quat = -quat
-    return quat, wrap_angle(yaw_local + (yaw_fp_d - yaw_fp))  # (4.38)
+    w, x, y, z = (float(c) for c in quat_fp_d)
+    quat, yaw = _rebase_yaw((w, x, y, z), float(yaw_fp_d), float(yaw_fp), float(yaw_local))
+    return np.array(quat), yaw
 
 
 def normalised_thrust(thrust: float, f_max: float) -> tuple[float, bool]:
@@ -188,16 +210,23 @@ def setpoint(
 
     ``yaw_local=None`` means the local frame is F_Fp itself (no re-basing).
     """
-    ft, R = attitude_from_thrust(f_sat, leg_dir, beta)
+    ft, x, y, z = _attitude(f_sat, leg_dir, beta)  # R = [x, y, z] (3.36–3.38)
     u_f, clipped = normalised_thrust(ft, f_max)
     thrust = u_f * f_max
-    quat_fp = quat_from_rotation(R)
-    yaw_fp_d = math.atan2(R[1, 0], R[0, 0])  # ZYX yaw of R (A.72)
+    quat_fp = _quat_of_columns(x, y, z)
+    yaw_fp_d = math.atan2(x[1], x[0])  # ZYX yaw of R (A.72)
     if yaw_local is None:
         quat, yaw = quat_fp, yaw_fp_d
     else:
-        quat, yaw = rebase_yaw(quat_fp, yaw_fp_d, yaw_fp, yaw_local)
-    f_cmd = R[:, 2] * thrust
+        quat, yaw = _rebase_yaw(quat_fp, yaw_fp_d, yaw_fp, yaw_local)
+    f_cmd = np.array((z[0] * thrust, z[1] * thrust, z[2] * thrust))
     return Setpoint(
-        thrust=thrust, u_f=u_f, f_max=f_max, quat=quat, quat_fp=quat_fp, yaw=yaw, f=f_cmd, u_f_clipped=clipped
+        thrust=thrust,
+        u_f=u_f,
+        f_max=f_max,
+        quat=np.array(quat),
+        quat_fp=np.array(quat_fp),
+        yaw=yaw,
+        f=f_cmd,
+        u_f_clipped=clipped,
     )

@@ -17,17 +17,20 @@ def orientation_error(quat: Array, quat_d: Array) -> Array:
 
     Expressed in the body frame of ``quat``; ``ε_o(𝔮) = ε_o(−𝔮)`` (no unwinding).
     """
+    return np.array(_orientation_error(np.asarray(quat, dtype=float).tolist(), np.asarray(quat_d, dtype=float).tolist()))
+
+
+def _orientation_error(quat: list[float], quat_d: list[float]) -> tuple[float, float, float]:
+    """:func:`orientation_error` on plain floats."""
     a0, a1, a2, a3 = quat[0], -quat[1], -quat[2], -quat[3]  # 𝔮⁻¹ (A.47), unit quaternion
     b0, b1, b2, b3 = quat_d
     e0 = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3  # (A.48)
-    e = np.array(
-        [
-            a0 * b1 + b0 * a1 + a2 * b3 - a3 * b2,
-            a0 * b2 + b0 * a2 + a3 * b1 - a1 * b3,
-            a0 * b3 + b0 * a3 + a1 * b2 - a2 * b1,
-        ]
+    e = (
+        a0 * b1 + b0 * a1 + a2 * b3 - a3 * b2,
+        a0 * b2 + b0 * a2 + a3 * b1 - a1 * b3,
+        a0 * b3 + b0 * a3 + a1 * b2 - a2 * b1,
     )
-    return e if e0 >= 0.0 else -e  # (3.29): sgn(0) = 1
+    return e if e0 >= 0.0 else (-e[0], -e[1], -e[2])  # (3.29): sgn(0) = 1
 
 
 def tracking_error(q: Array, q_d: Array, *, decentralized: bool = True) -> Array:
@@ -44,8 +47,7 @@ def tracking_error(q: Array, q_d: Array, *, decentralized: bool = True) -> Array
         eps[0:3] = 0.0
     else:
         eps[0:3] = q_d[0:3] - q[0:3]
-    eps[3:6] = orientation_error(q[3:7], q_d[3:7])
-    if decentralized:
-        eps[5] = 0.0
+    e = _orientation_error(q[3:7].tolist(), q_d[3:7].tolist())
+    eps[3:6] = (e[0], e[1], 0.0) if decentralized else e
     eps[6:] = q_d[7:] - q[7:]
     return eps

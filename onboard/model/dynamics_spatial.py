@@ -170,7 +170,7 @@ def inertia_crba(params: RobotParams, fr: Frames, sc: SpatialConstants | None = 
     """``M(q)`` by the composite-rigid-body algorithm (2.53–2.63)."""
     sc = sc or spatial_constants(params)
     X = leg_motion_transforms(fr, sc)  # ⁱX_p
-    return _composite_inertia(sc, _platform_S(fr.R_p), X, np.swapaxes(X, -1, -2))[0]
+    return _composite_inertia(sc, _platform_S(fr.R_p), X, X.transpose(0, 2, 1))[0]
 
 
 def inertia_coriolis(
@@ -181,7 +181,7 @@ def inertia_coriolis(
     n = params.n
     S_p = _platform_S(fr.R_p)
     X = leg_motion_transforms(fr, sc)  # ⁱX_p
-    Xt = np.swapaxes(X, -1, -2)  # ᵖX_i* = ⁱX_pᵀ
+    Xt = X.transpose(0, 2, 1)  # ᵖX_i* = ⁱX_pᵀ
     M, Ic, pF2 = _composite_inertia(sc, S_p, X, Xt)
 
     v_p = S_p @ nu[0:6]  # ṽ_p = [ω; R_pᵀ v_p]

@@ -17,19 +17,11 @@ Array = NDArray[np.float64]
 
 def leg_rotations(alpha: Array, theta: Array) -> Array:
     """``ᵖR_li = Rz(α_i) Rx(-π/2) Rz(θ_i)`` for all legs, shape (n, 3, 3) (2.8)."""
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    ct, st = np.cos(theta), np.sin(theta)
-    R = np.empty((alpha.shape[0], 3, 3))
-    R[:, 0, 0] = ca * ct
-    R[:, 0, 1] = -ca * st
-    R[:, 0, 2] = -sa
-    R[:, 1, 0] = sa * ct
-    R[:, 1, 1] = -sa * st
-    R[:, 1, 2] = ca
-    R[:, 2, 0] = -st
-    R[:, 2, 1] = -ct
-    R[:, 2, 2] = 0.0
-    return R
+    ca, sa = np.cos(alpha).tolist(), np.sin(alpha).tolist()
+    ct, st = np.cos(theta).tolist(), np.sin(theta).tolist()
+    return np.array(  # scalar products: cheaper than nine slice assignments for small n
+        [((c * t, -c * u, -s), (s * t, -s * u, c), (-u, -t, 0.0)) for c, s, t, u in zip(ca, sa, ct, st)]
+    ).reshape(-1, 3, 3)
 
 
 def joint_positions(params: RobotParams) -> Array:

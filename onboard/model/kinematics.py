@@ -13,6 +13,8 @@ from onboard.model.vec import skew_rows
 
 Array = NDArray[np.float64]
 
+_EYE3 = np.eye(3)
+
 
 def jacobian(params: RobotParams, fr: Frames) -> Array:
     """``J`` with ``v = J ν`` (2.20), shape (3n, 6+n).
@@ -22,13 +24,11 @@ def jacobian(params: RobotParams, fr: Frames) -> Array:
     """
     n = params.n
     J = np.zeros((3 * n, 6 + n))
-    Jw = -fr.R_p[None, :, :] @ skew_rows(fr.r_pb)  # (n,3,3)
-    y_world = params.l * fr.y_dir @ fr.R_p.T  # (n,3) l·y_li in F_0
     rows = J.reshape(n, 3, 6 + n)
-    rows[:, :, 0:3] = np.eye(3)
-    rows[:, :, 3:6] = Jw
+    rows[:, :, 0:3] = _EYE3
+    rows[:, :, 3:6] = -fr.R_p @ skew_rows(fr.r_pb)  # J_ωi, (n,3,3)
     idx = np.arange(n)
-    rows[idx, :, 6 + idx] = y_world
+    rows[idx, :, 6 + idx] = params.l * fr.y_dir @ fr.R_p.T  # (n,3) l·y_li in F_0
     return J
 
 

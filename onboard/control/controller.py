@@ -54,6 +54,9 @@ __all__ = ["Controller"]
 
 _ZERO3 = np.zeros(3)  # q₁:₃: the unknown platform position is zero (4.24)
 
+Quat = tuple[float, float, float, float]  #: (w, x, y, z) as plain floats
+E = TypeVar("E", Mode, Law)
+
 
 class _Parsed(NamedTuple):
     quat_p: Quat  #: normalised ᶠᵖ𝔮_p
@@ -67,10 +70,6 @@ class _Parsed(NamedTuple):
     mode: Mode
     law: Law | None
     peers_ok: bool  #: every agent's ζ_j is present
-
-
-Quat = tuple[float, float, float, float]
-E = TypeVar("E", Mode, Law)
 
 
 def _unit_quat(x: object, name: str) -> Array:

@@ -17,7 +17,8 @@ def orientation_error(quat: Array, quat_d: Array) -> Array:
 
     Expressed in the body frame of ``quat``; ``ε_o(𝔮) = ε_o(−𝔮)`` (no unwinding).
     """
-    return np.array(_orientation_error(np.asarray(quat, dtype=float).tolist(), np.asarray(quat_d, dtype=float).tolist()))
+    q, q_d = np.asarray(quat, dtype=float).tolist(), np.asarray(quat_d, dtype=float).tolist()
+    return np.array(_orientation_error(q, q_d))
 
 
 def _orientation_error(quat: list[float], quat_d: list[float]) -> tuple[float, float, float]:

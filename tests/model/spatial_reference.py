@@ -69,7 +69,8 @@ def coriolis_factor(v: np.ndarray, Ihat: np.ndarray) -> np.ndarray:
 
 def inertias(params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
     """``Ĩ_p`` (2.51) and ``Ĩ_i`` (2.52)."""
-    return spatial_inertia(np.asarray(params.m_p), params.ms_p, params.I_p), spatial_inertia(params.m, params.ms, params.I)
+    I_p = spatial_inertia(np.asarray(params.m_p), params.ms_p, params.I_p)
+    return I_p, spatial_inertia(params.m, params.ms, params.I)
 
 
 def leg_motion_transforms(params: RobotParams, fr: Frames) -> np.ndarray:

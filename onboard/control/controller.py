@@ -53,6 +53,7 @@ Array = NDArray[np.float64]
 __all__ = ["Controller"]
 
 _ZERO3 = np.zeros(3)  # q₁:₃: the unknown platform position is zero (4.24)
+_ZERO3.flags.writeable = False
 
 Quat = tuple[float, float, float, float]  #: (w, x, y, z) as plain floats
 E = TypeVar("E", Mode, Law)

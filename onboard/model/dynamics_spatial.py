@@ -48,6 +48,7 @@ _CFB = skew_map((6, 6), 6, [(0, 0, 0, -1.0), (0, 3, 3, -1.0), (3, 0, 3, -1.0)]) 
 _SD_P = skew_map((6, 6), 6, [(0, 3, 0, 1.0), (3, 3, 3, 1.0)])
 _S_P0 = np.zeros((6, 6))
 _S_P0[0:3, 3:6] = np.eye(3)
+_S_P0.flags.writeable = False
 
 
 def _cross6(v: Array, K: Array) -> Array:

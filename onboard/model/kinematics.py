@@ -14,6 +14,7 @@ from onboard.model.vec import skew_rows
 Array = NDArray[np.float64]
 
 _EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
 
 
 def jacobian(params: RobotParams, fr: Frames) -> Array:

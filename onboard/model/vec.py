@@ -30,6 +30,7 @@ def skew_map(shape: tuple[int, int], size: int, blocks: Sequence[tuple[int, int,
     for r0, c0, s0, sign in blocks:
         for r, c, k, sg in _SKEW_ENTRIES:
             K[s0 + k, (r0 + r) * cols + c0 + c] = sign * sg
+    K.flags.writeable = False  # a constant
     return K
 
 

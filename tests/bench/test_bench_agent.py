@@ -29,6 +29,7 @@ docs/performance.md by hand.
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import socket
@@ -151,8 +152,10 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
           f" ({overruns - unexplained} during machine stalls, {unexplained} unexplained)")
     print(f"   machine stalls >= 1 ms: {len(big)} on {len(machine)} CPUs, >= 4 ms: {sum(x >= 4e-3 for x in big)},"
           f" worst {1e3 * max(big, default=0.0):.1f} ms")
-    if others:
-        print("   unexplained overruns [start s, duration ms, late ms]:", others[:20])
+    for t, d, lt in others[:20]:
+        near = min(stalls, key=lambda x: abs(x[0] - t), default=(math.nan, math.nan))
+        print(f"   unexplained overrun at {t:.3f} s: {d:.2f} ms long, started {lt:.2f} ms late;"
+              f" nearest stall {1e3 * near[1]:.2f} ms, ending {1e3 * (near[0] - t):+.1f} ms from the tick's start")
     for s in stats:
         print("  ", {k: v for k, v in s.items() if k != "overruns_at"})
     for s in stats:

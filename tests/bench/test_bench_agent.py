@@ -173,7 +173,6 @@ SENDER = textwrap.dedent(
     from onboard.bus import keys
     from onboard.bus.messages import AgentInfo
     from onboard.bus.session import Bus, BusConfig
-from onboard.runtime.stallprobe import during_stalls
     robot, listen, n, rate = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
     bus = Bus(BusConfig(robot=robot, listen=[listen])).open()
     pub = bus.publisher(keys.agent_info(robot, 1), AgentInfo)

@@ -15,9 +15,10 @@
 An inbox either decodes in a callback on a zenoh thread (ground station,
 tools) or, *polled*, leaves the samples in a zenoh ring buffer that the
 reading thread empties when it reads (:meth:`Inbox.latest`, ``fresh``,
-``drain``). The agent's loop uses polled inboxes: no zenoh thread ever needs
-the GIL, so none can stall a tick (three agents on two cores at 250 Hz
-otherwise lost several ms per GIL hand-over). Neither way blocks the loop.
+``drain``). The agent's loop uses polled inboxes: a callback would take the
+GIL from the loop thread for every sample (and give it back at the next
+switch interval at worst); polled, no zenoh thread ever needs the GIL.
+Neither way blocks the loop.
 """
 
 from __future__ import annotations

@@ -8,6 +8,11 @@ gains_config: config/gains.yaml   # onboard.control gains (thesis Table 4.1)
 rate_hz: 50.0                     # control loop (thesis: 50 Hz; up to 250)
 telemetry_hz: 10.0
 theta0_deg: 45.0                  # leg angle reference until the operator sends one
+# steady loop (onboard/runtime/realtime.py); qualify a new machine first with
+#   python -m onboard.runtime.stallprobe --duration 60   (stalls >= 4 ms = overruns at 250 Hz)
+realtime_priority: 0              # SCHED_FIFO 1..99 for the loop (root or CAP_SYS_NICE); 0: normal
+lock_memory: true                 # mlockall on fault: no page of the agent paged out under the loop
+blas_threads: 1                   # numpy's BLAS pool; 1: no hand-over to a worker inside a tick
 link:
   url: udp://127.0.0.1:14540     # PX4 SITL onboard link: sends to 14540 + i
   sysid: 1                       # the vehicle's MAV_SYS_ID (ours is the same)

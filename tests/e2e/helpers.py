@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import random
 import socket
 
 import pytest
+
+from tests.ports import random_base
 
 
 def _free(kind: int, port: int) -> bool:
@@ -22,7 +23,7 @@ def _free(kind: int, port: int) -> bool:
 def port_base() -> int:
     """A base B with B..B+3, B+90, B+91 (TCP) and B+100..102, B+200..202 (UDP) free."""
     for _ in range(100):
-        base = random.randrange(21000, 59000, 300)
+        base = random_base(300, 300)
         tcp = [base + k for k in (0, 1, 2, 3, 90, 91)]
         udp = [base + k for k in (100, 101, 102, 200, 201, 202)]
         if all(_free(socket.SOCK_STREAM, p) for p in tcp) and all(_free(socket.SOCK_DGRAM, p) for p in udp):

@@ -26,6 +26,7 @@ from gcs.config import GcsConfig
 from gcs.recorder import RecorderConfig, recover
 from gcs.station import GroundStation
 from gcs.teleop import ScriptSource, load_script
+from tests.ports import random_base
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -54,7 +55,7 @@ def _free(port: int) -> bool:
 
 def _port_base() -> int:
     for _ in range(50):
-        base = random.randrange(20000, 60000, 10) // 1000 * 1000 + random.randrange(0, 700, 10)
+        base = random_base(1000, 1000) + random.randrange(0, 700, 10)
         if all(_free(base + k) for k in (0, 1, 2, 3, 100, 101, 102, 200, 201, 202)):
             return base
     pytest.skip("no free port range")

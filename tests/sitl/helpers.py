@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import random
 import socket
 from dataclasses import dataclass
 
@@ -15,12 +14,13 @@ from sitl.config import MavlinkConfig, SitlConfig, load_sitl_config
 from sitl.lockstep import Simulation
 from sitl.plant.plant import Plant
 from tests.sitl.conftest import ROBOT_YAML, SITL_YAML
+from tests.ports import random_base
 
 
 def free_port_block(n: int) -> int:
     """A base port with ``n`` consecutive free UDP ports on 127.0.0.1."""
     for _ in range(200):
-        base = random.randrange(20000, 60000)
+        base = random_base(n)
         socks = []
         try:
             for k in range(n):

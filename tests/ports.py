@@ -1,0 +1,30 @@
+"""Port ranges for tests that need fixed ports (several processes agree on them).
+
+Fixed ports are drawn *below* the kernel's ephemeral range: a port inside it
+can be taken by any outgoing connection (zenoh dials many) between the
+check that it is free and the bind, which failed a demo test in CI with
+"Address already in use" on 127.0.0.1:53400.
+"""
+
+from __future__ import annotations
+
+import random
+
+LOWEST = 10000
+
+
+def ephemeral_low() -> int:
+    """First port of the kernel's ephemeral range (32768 if unknown)."""
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            return int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768
+
+
+def random_base(span: int, step: int = 1) -> int:
+    """A random base port with ``base + span`` still below the ephemeral range."""
+    hi = ephemeral_low() - span - 1
+    if hi <= LOWEST:
+        raise RuntimeError(f"no room for {span} fixed ports below the ephemeral range ({ephemeral_low()})")
+    return random.randrange(LOWEST, hi, step)

@@ -11,7 +11,7 @@ theta0_deg: 45.0                  # leg angle reference until the operator sends
 # steady loop (onboard/runtime/realtime.py); qualify a new machine first with
 #   python -m onboard.runtime.stallprobe --duration 60   (stalls >= 4 ms = overruns at 250 Hz)
 realtime_priority: 0              # SCHED_FIFO 1..99 for the loop (root or CAP_SYS_NICE); 0: normal
-lock_memory: true                 # mlockall on fault: no page of the agent paged out under the loop
+lock_memory: true                 # mlockall on fault (root or LimitMEMLOCK=infinity): nothing paged out
 blas_threads: 1                   # numpy's BLAS pool; 1: no hand-over to a worker inside a tick
 link:
   url: udp://127.0.0.1:14542     # PX4 SITL onboard link: sends to 14540 + i

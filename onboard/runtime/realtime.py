@@ -17,8 +17,8 @@ Each was measured to matter with three agents at 250 Hz on two cores
 - **Scheduling.** :func:`set_realtime`: SCHED_FIFO for the loop thread (and
   the zenoh threads started after it).
 
-All three degrade to a warning where refused (no root, no CAP_IPC_LOCK, a
-kernel without the flag): the agent runs, less steadily.
+All three degrade to a warning where refused (no root, a finite
+RLIMIT_MEMLOCK, a kernel without the flag): the agent runs, less steadily.
 """
 
 from __future__ import annotations
@@ -27,8 +27,9 @@ import ctypes
 import ctypes.util
 import logging
 import os
+import resource
 
-__all__ = ["set_realtime", "lock_memory", "limit_blas_threads"]
+__all__ = ["set_realtime", "lock_memory", "memlock_refusal", "limit_blas_threads"]
 
 log = logging.getLogger("fpr.agent")
 
@@ -48,8 +49,26 @@ def set_realtime(priority: int) -> bool:
     return True
 
 
+def memlock_refusal(soft_limit: int, euid: int) -> str | None:
+    """Why memory must not be locked, or None.
+
+    With ``MCL_FUTURE``, an allocation that would pass RLIMIT_MEMLOCK fails
+    (MemoryError in the loop) instead of being refused once at start-up, so
+    lock only when the limit cannot be reached: root, or no limit (systemd
+    ``LimitMEMLOCK=infinity``).
+    """
+    if euid == 0 or soft_limit == resource.RLIM_INFINITY:
+        return None
+    return (f"RLIMIT_MEMLOCK is {soft_limit} bytes: not locking (a locked agent would fail to allocate "
+            "past it); run as root or with LimitMEMLOCK=infinity")
+
+
 def lock_memory() -> bool:
     """``mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT)``; False (warned) if refused."""
+    why = memlock_refusal(resource.getrlimit(resource.RLIMIT_MEMLOCK)[0], os.geteuid())
+    if why is not None:
+        log.warning("memory lock refused: %s", why)
+        return False
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) != 0:

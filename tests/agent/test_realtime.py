@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
 
 import pytest
 
-from onboard.runtime.realtime import set_realtime
+from onboard.runtime.realtime import memlock_refusal, set_realtime
 from onboard.runtime.stallprobe import during_stalls
 
 
@@ -82,3 +83,30 @@ def test_during_stalls_matches_overlapping_spans():
     ticks = [(10.000, 0.004), (10.006, 0.001), (10.0101, 0.004), (19.999, 0.002)]
     assert during_stalls(ticks, stalls, min_stall_s=1e-3) == [False, True, False, False]
     assert during_stalls(ticks, stalls, min_stall_s=5e-4) == [False, True, False, True]
+
+
+def test_memory_is_locked_only_where_the_limit_cannot_be_hit():
+    import resource
+
+    assert memlock_refusal(8 << 20, euid=0) is None  # root: CAP_IPC_LOCK ignores the limit
+    assert memlock_refusal(resource.RLIM_INFINITY, euid=1000) is None
+    why = memlock_refusal(8 << 20, euid=1000)
+    assert why is not None and "RLIMIT_MEMLOCK is 8388608 bytes" in why
+
+
+@pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("setpriv"), reason="needs root and setpriv to become another user")
+def test_unprivileged_agent_warns_and_does_not_lock():
+    nobody = ["setpriv", "--reuid", "65534", "--regid", "65534", "--clear-groups", sys.executable, "-c"]
+    if subprocess.run([*nobody, "import onboard.runtime.realtime"], capture_output=True, timeout=60).returncode != 0:
+        pytest.skip("this checkout or its venv is not readable by user nobody")
+    out = subprocess.run(
+        [*nobody,
+         "import json, logging; logging.basicConfig();"
+         "from onboard.runtime.realtime import lock_memory, set_realtime;"
+         "print(json.dumps([lock_memory(), set_realtime(20)]))"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout) == [False, False]
+    assert "memory lock refused: RLIMIT_MEMLOCK" in out.stderr
+    assert "realtime priority 20 refused" in out.stderr

@@ -243,3 +243,12 @@ def test_unknown_host_selection(tmp_path, capsys):
     cfg.write_text("robot: x\nhosts:\n  - {name: a, host: h, index: 1, agent_config: a.yaml}\n")
     assert main(["--config", str(cfg), "--dry-run", "--hosts", "b"]) == 2
     assert "unknown host 'b'" in capsys.readouterr().err
+
+
+def test_system_unit_lifts_the_realtime_limits_user_unit_does_not():
+    from tools.deploy.unit import render_unit
+
+    system = render_unit("FPR agent", "/opt/fpr/current/.venv/bin/fpr-agent --config a.yaml", "/opt/fpr/current", False)
+    user = render_unit("FPR agent", "fpr-agent", "/home/pi/fpr/current", True)
+    assert "LimitMEMLOCK=infinity\nLimitRTPRIO=99\n" in system and "WantedBy=multi-user.target" in system
+    assert "Limit" not in user and "WantedBy=default.target" in user

@@ -9,6 +9,7 @@ gains_config: config/gains.yaml   # onboard.control gains (thesis Table 4.1)
 rate_hz: 50.0                     # control loop (thesis: 50 Hz; up to 250)
 telemetry_hz: 10.0
 theta0_deg: 45.0                  # leg angle reference until the operator sends one
+realtime_priority: 20             # SCHED_FIFO for the loop (refused without root: a warning, normal scheduling)
 link:
   url: udp://127.0.0.1:14542     # PX4 SITL onboard link: sends to 14540 + i
   sysid: 3                       # the vehicle's MAV_SYS_ID (ours is the same)

@@ -109,7 +109,8 @@ def test_table_5_4(thesis_params, case, deg) -> None:
     quat = FLAT if case == "flat" else INCLINED
     m = capacity_margin(thesis_params, q_of(quat, deg))
     f_ref, m_ref = TABLE_5_4[(case, deg)]
-    # within 4 % at 45/75 deg; the wide 15 deg case is within 16 % (see docs/performance.md)
+    # within 4 % at 45/75 deg; the wide 15 deg case is within 16 %: the thesis' 15 deg column
+    # matches θ = 0.28 rad, not 15 deg (test_wrench_table_5_4.py, docs/performance.md)
     tol = 0.16 if deg == 15 else 0.04
     assert m.zeta_f == pytest.approx(f_ref, rel=tol)
     assert m.zeta_tau == pytest.approx(m_ref, rel=tol)

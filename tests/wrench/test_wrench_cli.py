@@ -87,3 +87,11 @@ def test_check_against_thesis(capsys) -> None:
     assert rows["Fig. 5.1x flat moment optimum [deg]"]["ours"] == 48.0
     rc, out, _ = run(capsys, "check")
     assert "optimum [deg]" in out  # units survive the table renderer
+
+
+def test_check_at_the_case_angles_in_radians(capsys) -> None:
+    rc, out, _ = run(capsys, "check", "--case-angles", "rad", "--format", "json")
+    assert rc == 0
+    rows = [r for r in json.loads(out) if r["item"].startswith("Table 5.4")]
+    assert len(rows) == 12 and all("rad)" in r["item"] for r in rows)
+    assert max(abs(r["diff_pct"]) for r in rows) <= 3.0  # thesis Table 5.4 reproduced

@@ -8,6 +8,12 @@ Examples::
     fpr-wrench map --max 90 --step 5 --workers 2 --format csv --output map.csv --plot map.png
     fpr-wrench sets --legs 25 45 65 --rpy 10 25 0 --plot sets.png
     fpr-wrench check          # against thesis Tables 5.1, 5.4 and Figs 5.10-5.11
+    fpr-wrench check --case-angles rad   # Table 5.4 at θ = 0.28/0.785/1.30 rad
+
+``check --case-angles rad`` evaluates Table 5.4 at the leg angles 0.28, 0.785
+and 1.30 rad (16.04°, 44.98°, 74.48°) instead of 15°, 45°, 75°: the reading
+under which the thesis' 15° and 75° columns are reproduced (within 3 %, see
+docs/performance.md, "Wrench capability"). The default is the exact angles.
 """
 
 from __future__ import annotations
@@ -85,7 +91,12 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--plot", type=Path, help="PNG of the maps")
     pp.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    sub.add_parser("check", parents=[common], help="compare with thesis Table 5.1, Table 5.4, Figs 5.10-5.11")
+    pc = sub.add_parser("check", parents=[common], help="compare with thesis Table 5.1, Table 5.4, Figs 5.10-5.11")
+    pc.add_argument(
+        "--case-angles", choices=sorted(CASE_ANGLES), default="exact",
+        help="leg angles of Table 5.4: exact 15/45/75 deg (default) or rad = 0.28/0.785/1.30 rad, "
+        "the reading that reproduces the thesis' 15 and 75 deg columns",
+    )
 
     pt = sub.add_parser("sets", parents=[common], help="available force/moment sets (paper Figs 7-8)")
     orientation(pt)
@@ -260,6 +271,12 @@ THESIS_TABLE_5_4 = {
     ("inclined", 15): (3.02, 1.78), ("inclined", 45): (7.07, 6.03), ("inclined", 75): (2.96, 3.04),
 }
 THESIS_OPTIMA = {"flat": (32.0, 8.66, 48.0, 6.92), "inclined": (32.0, 8.23, 41.0, 6.13)}
+#: Leg angles [rad] at which Table 5.4 is evaluated: the nominal 15/45/75 deg, or
+#: two-decimal radians (45 deg as 0.785, like eq. 5.25) that reproduce the thesis.
+CASE_ANGLES: dict[str, dict[int, float]] = {
+    "exact": {d: math.radians(d) for d in (15, 45, 75)},
+    "rad": {15: 0.28, 45: 0.785, 75: 1.30},
+}
 
 
 def cmd_check(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
@@ -268,10 +285,13 @@ def cmd_check(params: RobotParams, args: argparse.Namespace) -> list[dict[str, A
     for nv, cov in ((17, 90.3), (38, 96.4)):
         t = default_thrust_set(params, nv)
         rows.append({"item": f"Table 5.1 ATS {nv} coverage [%]", "thesis": cov, "ours": round(100 * t.coverage, 2)})
+    angles = CASE_ANGLES[getattr(args, "case_angles", "exact")]
     for (case, deg), (f_ref, m_ref) in THESIS_TABLE_5_4.items():
-        m = capacity_margin(params, make_q(np.zeros(3), quats[case], [math.radians(deg)] * params.n), args.ats, args.model)
-        rows.append({"item": f"Table 5.4 {case} {deg} deg F_p^s [N]", "thesis": f_ref, "ours": round(m.zeta_f, 3)})
-        rows.append({"item": f"Table 5.4 {case} {deg} deg M_p^s [N m]", "thesis": m_ref, "ours": round(m.zeta_tau, 3)})
+        th = angles[deg]
+        m = capacity_margin(params, make_q(np.zeros(3), quats[case], [th] * params.n), args.ats, args.model)
+        at = f"{deg} deg" if math.isclose(th, math.radians(deg)) else f"{deg} deg (θ = {th:g} rad)"
+        rows.append({"item": f"Table 5.4 {case} {at} F_p^s [N]", "thesis": f_ref, "ours": round(m.zeta_f, 3)})
+        rows.append({"item": f"Table 5.4 {case} {at} M_p^s [N m]", "thesis": m_ref, "ours": round(m.zeta_tau, 3)})
     for case, (tf, vf, tm, vm) in THESIS_OPTIMA.items():
         sw = leg_sweep(params, quats[case], 1.0, args.ats, args.model)
         (of, mf), (om, mm) = sw.optimum("zeta_f"), sw.optimum("zeta_tau")

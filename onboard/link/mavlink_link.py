@@ -507,12 +507,15 @@ class MavLink:
         """Stream one setpoint (attitude FLU-in-ENU, w first; thrust 0..1).
 
         Returns False and sends nothing while the autopilot link is down
-        ("stop commanding"), or if the attitude is not a finite unit quaternion.
+        ("stop commanding"), or if the attitude is not a finite unit quaternion
+        or the thrust is not finite (counted in ``drops["bad_setpoint"]``):
+        PX4 keeps the last good setpoint until its offboard timeout, where a
+        thrust of 0 in its place would drop the vehicle.
         """
         if not self.state.alive:
             return False
         n = math.sqrt(sum(c * c for c in q_enu_flu))
-        if not all(math.isfinite(c) for c in q_enu_flu) or abs(n - 1.0) > 1e-2:
+        if not all(math.isfinite(c) for c in q_enu_flu) or abs(n - 1.0) > 1e-2 or not math.isfinite(thrust_norm):
             self.drops["bad_setpoint"] += 1
             return False
         q_ned = frames.q_enu_flu_to_ned_frd(tuple(c / n for c in q_enu_flu))

@@ -98,6 +98,10 @@ def test_setpoint_stream_frames_and_echo(pair):
     assert run_until(link, lambda: peer.thrust == 1.0)  # clamped to PX4's 0..1
     assert not link.send_attitude_target(time.monotonic(), (float("nan"), 0, 0, 0), 0.5)
     assert link.drops["bad_setpoint"] == 1
+    # a non-finite thrust is not sent as 0 (that would drop the vehicle): refused, counted
+    n_sent = link.tx_setpoints
+    assert not link.send_attitude_target(time.monotonic(), q_enu, float("nan"))
+    assert link.drops["bad_setpoint"] == 2 and link.tx_setpoints == n_sent
 
 
 def test_arm_offboard_sequence(pair):

@@ -86,6 +86,21 @@ def _unit(name: str, q: Quat) -> None:
         raise ValueError(f"{name} must be a unit quaternion (w first), norm is {n:.6g}")
 
 
+def _within(name: str, value: Any, limit: float) -> None:
+    """Every number in ``value`` (a number or a sequence) has ``|x| <= limit``."""
+    xs = value if isinstance(value, (tuple, list)) else (value,)
+    if any(abs(x) > limit for x in xs):
+        raise ValueError(f"{name} must be within ±{limit:g}, got {value!r}")
+
+
+#: physical plausibility of a teleop reference (far beyond any FPR's reach)
+_TELEOP_LIMITS: tuple[tuple[str, float], ...] = (
+    ("v_p_mps", 20.0), ("yaw_rate_rps", 10.0), ("pitch_rad", math.pi / 2), ("roll_rad", math.pi / 2),
+    ("a_p_mps2", 100.0), ("yaw_acc_rps2", 100.0), ("pitch_rate_rps", 20.0), ("roll_rate_rps", 20.0),
+    ("theta_rate_rps", 20.0), ("wrench_d", 1000.0), ("contact_force_n", 1000.0),
+)
+
+
 class BusMessage(
     msgspec.Struct,
     kw_only=True,
@@ -216,6 +231,14 @@ class Teleop(BusMessage):
             raise ValueError(
                 f"theta_rate_rps has {len(self.theta_rate_rps)} entries, theta_rad {len(self.theta_rad)}"
             )
+        # finite is not enough: a reference no operator can mean (1e308 m/s) makes
+        # the controller's arithmetic overflow; such a message is dropped and counted
+        for name, limit in _TELEOP_LIMITS:
+            _within(name, getattr(self, name), limit)
+        if any(not 0.0 < t < math.pi / 2 for t in self.theta_rad):
+            raise ValueError(f"theta_rad must be in (0, pi/2) (J is singular at the ends), got {self.theta_rad}")
+        if self.contact_force_n < 0.0:
+            raise ValueError(f"contact_force_n must be >= 0, got {self.contact_force_n}")
 
     def chi(self) -> list[float]:
         """χ^d in the order of eq. (4.25)."""

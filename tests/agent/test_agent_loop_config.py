@@ -181,16 +181,22 @@ def test_cli_process_runs_publishes_and_stops_on_sigterm(tmp_path):
                     break
                 time.sleep(0.05)
             r = tel.latest(keys.agent_telemetry(robot, 0))
-            assert r is not None and r.msg.state == "ready" and r.msg.link_ok and r.msg.loop_rate_hz > 0
+            ok = r is not None and r.msg.state == "ready" and r.msg.link_ok and r.msg.loop_rate_hz > 0
+            if not ok:  # say why (this failed once under heavy load, with no message)
+                if proc.poll() is None:
+                    proc.kill()
+                _, err = proc.communicate(timeout=20)
+                pytest.fail(f"agent not ready in 30 s: telemetry {r and r.msg}, setpoints {len(peer.rx.setpoints)},"
+                            f" exit {proc.returncode}, stderr: {err[-3000:]}")
             assert pres.is_alive(keys.agent_alive(robot, 0))
             proc.send_signal(signal.SIGTERM)
             _, err = proc.communicate(timeout=20)
             assert proc.returncode == 0, err[-2000:]
-            assert "loop stats" in err and "Traceback" not in err
+            assert "loop stats" in err and "Traceback" not in err, err[-3000:]
             end = time.monotonic() + 5
             while pres.is_alive(keys.agent_alive(robot, 0)) and time.monotonic() < end:
                 time.sleep(0.05)
-            assert not pres.is_alive(keys.agent_alive(robot, 0))
+            assert not pres.is_alive(keys.agent_alive(robot, 0)), "liveliness token still there 5 s after exit"
         finally:
             if proc.poll() is None:
                 proc.kill()

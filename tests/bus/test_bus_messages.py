@@ -140,9 +140,31 @@ def test_sender_cannot_build_invalid_message():
 
 
 def test_teleop_chi_order_eq_4_25():
-    t = Teleop(v_p_mps=(1, 2, 3), yaw_rate_rps=4, pitch_rad=5, roll_rad=6, theta_rad=[7, 8, 9])
-    assert t.chi() == [1, 2, 3, 4, 5, 6, 7, 8, 9]
+    t = Teleop(v_p_mps=(0.1, 0.2, 0.3), yaw_rate_rps=0.4, pitch_rad=0.5, roll_rad=0.6, theta_rad=[0.7, 0.8, 0.9])
+    assert t.chi() == [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]
     assert t.chi_dot() == [0.0] * 9
+
+
+@pytest.mark.parametrize(
+    "fields, match",
+    [
+        ({"v_p_mps": (1e308, 0.0, 0.0)}, r"v_p_mps must be within ±20"),
+        ({"roll_rad": 2.0}, r"roll_rad must be within ±1.5708"),
+        ({"theta_rad": [0.8, 0.0, 0.8]}, r"theta_rad must be in \(0, pi/2\)"),
+        ({"theta_rad": [0.8, 1.6, 0.8]}, r"theta_rad must be in \(0, pi/2\)"),
+        ({"wrench_d": (0.0, 0.0, 5e3, 0.0, 0.0, 0.0)}, r"wrench_d must be within ±1000"),
+        ({"contact_force_n": -1.0}, r"contact_force_n must be >= 0"),
+    ],
+)
+def test_teleop_beyond_any_robot_is_refused(fields, match):
+    with pytest.raises(ValueError, match=match):
+        Teleop(**fields)
+    # and on the wire: decoded as invalid, dropped and counted (never reaches the controller)
+    raw = msgspec.msgpack.decode(Codec(Teleop).encode(Teleop()))
+    raw.update({k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()})
+    drops = DropCounter()
+    assert Codec(Teleop).try_decode(msgspec.msgpack.encode(raw), drops) is None
+    assert drops.total == 1
 
 
 @pytest.mark.parametrize("typ", MESSAGE_TYPES, ids=lambda t: t.__name__)

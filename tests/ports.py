@@ -9,6 +9,7 @@ check that it is free and the bind, which failed a demo test in CI with
 from __future__ import annotations
 
 import random
+import socket
 
 LOWEST = 10000
 
@@ -28,3 +29,16 @@ def random_base(span: int, step: int = 1) -> int:
     if hi <= LOWEST:
         raise RuntimeError(f"no room for {span} fixed ports below the ephemeral range ({ephemeral_low()})")
     return random.randrange(LOWEST, hi, step)
+
+
+def port_free(port: int, kinds: tuple[int, ...] = (socket.SOCK_STREAM, socket.SOCK_DGRAM)) -> bool:
+    """Whether ``port`` on 127.0.0.1 can be bound now, for each socket kind in ``kinds``."""
+    for kind in kinds:
+        s = socket.socket(socket.AF_INET, kind)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        finally:
+            s.close()
+    return True

@@ -6,18 +6,7 @@ import socket
 
 import pytest
 
-from tests.ports import random_base
-
-
-def _free(kind: int, port: int) -> bool:
-    s = socket.socket(socket.AF_INET, kind)
-    try:
-        s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
+from tests.ports import port_free, random_base
 
 
 def port_base() -> int:
@@ -26,7 +15,7 @@ def port_base() -> int:
         base = random_base(300, 300)
         tcp = [base + k for k in (0, 1, 2, 3, 90, 91)]
         udp = [base + k for k in (100, 101, 102, 200, 201, 202)]
-        if all(_free(socket.SOCK_STREAM, p) for p in tcp) and all(_free(socket.SOCK_DGRAM, p) for p in udp):
+        if all(port_free(p, (socket.SOCK_STREAM,)) for p in tcp) and all(port_free(p, (socket.SOCK_DGRAM,)) for p in udp):
             return base
     pytest.skip("no free port range on 127.0.0.1")
 

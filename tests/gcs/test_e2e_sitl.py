@@ -7,7 +7,6 @@ ground-station side is checked: acks, states, recording.)"""
 from __future__ import annotations
 
 import random
-import socket
 import subprocess
 import sys
 import time
@@ -26,7 +25,7 @@ from gcs.config import GcsConfig
 from gcs.recorder import RecorderConfig, recover
 from gcs.station import GroundStation
 from gcs.teleop import ScriptSource, load_script
-from tests.ports import random_base
+from tests.ports import port_free, random_base
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -41,22 +40,10 @@ SCRIPT = """
 """
 
 
-def _free(port: int) -> bool:
-    for kind in (socket.SOCK_STREAM, socket.SOCK_DGRAM):
-        s = socket.socket(socket.AF_INET, kind)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-        finally:
-            s.close()
-    return True
-
-
 def _port_base() -> int:
     for _ in range(50):
         base = random_base(1000, 1000) + random.randrange(0, 700, 10)
-        if all(_free(base + k) for k in (0, 1, 2, 3, 100, 101, 102, 200, 201, 202)):
+        if all(port_free(base + k) for k in (0, 1, 2, 3, 100, 101, 102, 200, 201, 202)):
             return base
     pytest.skip("no free port range")
 

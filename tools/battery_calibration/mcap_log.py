@@ -47,17 +47,13 @@ MIN_RATE_HZ = 20.0
 
 def _scan(path: Path):
     """(reader, iterator of (robot, agent, log_time_s, raw bytes)) for telemetry channels."""
-    from gcs.recorder.recovery import MAGIC, RecoveryReader
     from onboard.bus.keys import parse_agent_key
+    from tools.logs.recording import LogReadError, open_reader
 
     try:
-        with path.open("rb") as fh:
-            head = fh.read(len(MAGIC))
-    except OSError as exc:
-        raise LogError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    if head != MAGIC:
-        raise LogError(f"{path}: {'file is empty' if not head else 'not an MCAP file (bad magic)'}")
-    reader = RecoveryReader(path)
+        reader = open_reader(path)
+    except LogReadError as exc:
+        raise LogError(str(exc)) from None
 
     def gen():
         for rm in reader.messages():

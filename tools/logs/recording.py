@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-__all__ = ["LogReadError", "Recording", "read_recording"]
+__all__ = ["LogReadError", "Recording", "open_reader", "read_recording"]
 
 
 class LogReadError(ValueError):
@@ -44,8 +44,9 @@ class Recording:
         return min(ts) if ts else 0.0
 
 
-def read_recording(path: str | Path, progress: Callable[[int, int], None] | None = None) -> Recording:
-    """All intact messages by topic as (log time [s], decoded JSON)."""
+def open_reader(path: str | Path):
+    """A crash-tolerant reader of the MCAP file at ``path``; :class:`LogReadError`
+    (one line naming the file) if it is missing, not a file, unreadable or not MCAP."""
     from gcs.recorder.recovery import MAGIC, RecoveryReader
 
     p = Path(path)
@@ -61,7 +62,13 @@ def read_recording(path: str | Path, progress: Callable[[int, int], None] | None
     if head != MAGIC:
         what = "file is empty" if not head else "not an MCAP file (bad magic)"
         raise LogReadError(f"{p}: {what}")
-    reader = RecoveryReader(p)
+    return RecoveryReader(p)
+
+
+def read_recording(path: str | Path, progress: Callable[[int, int], None] | None = None) -> Recording:
+    """All intact messages by topic as (log time [s], decoded JSON)."""
+    p = Path(path)
+    reader = open_reader(p)
     rec = Recording(str(p))
     rep = reader.report
     last = 0

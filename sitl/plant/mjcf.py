@@ -89,6 +89,20 @@ def quad_sensors(i: int) -> str:
     )
 
 
+def ground_geom(ph: PhysicsConfig) -> str:
+    """The ground plane (collides with the bodies' contype 2), or nothing."""
+    if not ph.ground:
+        return ""
+    return '<geom name="ground" type="plane" size="0 0 1" contype="1" conaffinity="2" friction="0.8 0.01 0.001"/>'
+
+
+def mjcf_head(model: str, ph: PhysicsConfig, g: float) -> str:
+    """``<mujoco>`` opening, compiler and option lines shared by every model."""
+    return f"""<mujoco model="{model}">
+  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
+  <option timestep="{ph.timestep:.17g}" gravity="0 0 {-g:.17g}" integrator="implicitfast"/>"""
+
+
 def build_mjcf(
     params: RobotParams,
     physics: PhysicsConfig | None = None,
@@ -113,11 +127,7 @@ def build_mjcf(
         I_q = np.eye(3) * 1e-14  # MuJoCo needs a positive inertia on a moving body
     g = params.g if gravity else 0.0
     hx, hy, hz = QUAD_BOX_HALF
-    ground = (
-        '<geom name="ground" type="plane" size="0 0 1" contype="1" conaffinity="2" friction="0.8 0.01 0.001"/>'
-        if ph.ground
-        else ""
-    )
+    ground = ground_geom(ph)
     if board is not None:
         bq = euler_zyx_to_quat(*(math.radians(a) for a in board.euler_zyx_deg))
         ground += (
@@ -153,9 +163,7 @@ def build_mjcf(
         )
         actuators.append(quad_rotor_actuators(i, spin, ro))
         sensors.append(quad_sensors(i))
-    return f"""<mujoco model="{params.name}">
-  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="{ph.timestep:.17g}" gravity="0 0 {-g:.17g}" integrator="implicitfast"/>
+    return f"""{mjcf_head(params.name, ph, g)}
   <worldbody>
     {ground}
     <body name="platform" pos="0 0 1">

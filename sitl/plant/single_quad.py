@@ -24,7 +24,9 @@ from onboard.model.params import RobotParams
 from sitl.airframe import quad_rotor_layout
 from sitl.config import PhysicsConfig, RotorConfig, SitlConfig
 from sitl.plant.battery import Battery
-from sitl.plant.mjcf import QUAD_BOX_HALF, _inertial, quad_rotor_actuators, quad_rotor_sites, quad_sensors
+from sitl.plant.mjcf import (
+    QUAD_BOX_HALF, _inertial, ground_geom, mjcf_head, quad_rotor_actuators, quad_rotor_sites, quad_sensors,
+)
 from sitl.plant.plant import Plant, PlantState
 
 __all__ = ["build_single_quad_mjcf", "SingleQuadPlant"]
@@ -44,14 +46,8 @@ def build_single_quad_mjcf(params: RobotParams, physics: PhysicsConfig | None = 
     ro = rotors or RotorConfig()
     rotor_pos, spin = quad_rotor_layout(params.arm_length)
     hx, hy, hz = QUAD_BOX_HALF
-    ground = (
-        '<geom name="ground" type="plane" size="0 0 1" contype="1" conaffinity="2" friction="0.8 0.01 0.001"/>'
-        if ph.ground
-        else ""
-    )
-    return f"""<mujoco model="{params.name}-quad{index}">
-  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="{ph.timestep:.17g}" gravity="0 0 {-params.g:.17g}" integrator="implicitfast"/>
+    ground = ground_geom(ph)
+    return f"""{mjcf_head(f"{params.name}-quad{index}", ph, params.g)}
   <worldbody>
     {ground}
     <body name="quad0" pos="0 0 {hz + 0.002:.17g}">

@@ -42,3 +42,17 @@ def port_free(port: int, kinds: tuple[int, ...] = (socket.SOCK_STREAM, socket.SO
         finally:
             s.close()
     return True
+
+
+def free_tcp_port() -> int:
+    """A TCP port on 127.0.0.1 that the kernel says is free now (ephemeral range)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that the kernel says is free now (ephemeral range)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import time
 from dataclasses import dataclass, field
 
@@ -17,14 +16,11 @@ from onboard.model import FPRModel, load_robot
 from onboard.runtime.config import AgentConfig
 from onboard.runtime.interfaces import HoverHoldController, PlaceholderEstimator
 from tests.link.px4_peer import Px4Peer, free_udp_port
+from tests.ports import free_tcp_port
 
 ROBOT_YAML = "config/robot.yaml"
 
 
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class RecordingController:

@@ -32,7 +32,6 @@ import json
 import math
 import os
 import re
-import socket
 import subprocess
 import sys
 import textwrap
@@ -47,6 +46,7 @@ from onboard.bus.messages import AgentInfo
 from onboard.bus.session import Bus, BusConfig
 from onboard.runtime.stallprobe import during_stalls
 from tests.link.px4_peer import Px4Peer, free_udp_port
+from tests.ports import free_tcp_port
 
 STRICT = os.environ.get("FPR_BENCH_STRICT") == "1"
 #: SCHED_FIFO priority of the agents' loop threads (0 = normal scheduling)
@@ -55,10 +55,7 @@ RT = os.environ.get("FPR_BENCH_RT", "20")
 HZ = float(os.environ.get("FPR_BENCH_AGENT_HZ", "250"))
 
 
-def _tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+_tcp_port = free_tcp_port
 
 
 def _window(benchmark, default_enabled: float) -> float:

@@ -6,7 +6,7 @@ import socket
 
 import pytest
 
-from tests.ports import port_free, random_base
+from tests.ports import free_tcp_port, port_free, random_base  # noqa: F401 - free_tcp_port re-exported
 
 
 def port_base() -> int:
@@ -20,9 +20,3 @@ def port_base() -> int:
     pytest.skip("no free port range on 127.0.0.1")
 
 
-def free_tcp_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p

@@ -4,7 +4,6 @@ ground-station commands and publish telemetry, for the gcs tests only."""
 from __future__ import annotations
 
 import itertools
-import socket
 import threading
 
 import zenoh
@@ -14,14 +13,10 @@ from onboard.bus.codec import Codec, DropCounter
 from onboard.bus.messages import AgentTelemetry, Command, CommandAck
 
 from gcs.bus import loopback_config
+from tests.ports import free_tcp_port
 
 
-def free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+free_port = free_tcp_port
 
 
 class FakeAgent:

@@ -27,15 +27,12 @@ from dataclasses import dataclass, field
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav  # noqa: E402
+from tests.ports import free_udp_port  # noqa: F401 - re-exported for the link tests
 
 ARMED = mav.MAV_MODE_FLAG_SAFETY_ARMED
 CUSTOM = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class _Sink:

@@ -15,6 +15,7 @@ import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from tests.ports import free_tcp_port
 
 SSHD = shutil.which("sshd") or "/usr/sbin/sshd"
 INSTALL_HINT = "apt-get update && apt-get install -y openssh-server"
@@ -30,10 +31,7 @@ class SSHServer:
     proc: subprocess.Popen
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+free_port = free_tcp_port
 
 
 def keygen(path: Path) -> None:

@@ -39,6 +39,7 @@ from onboard.estimation.camera import CameraError
 from onboard.link.mavlink_link import MavLink, PendingCommand, VehicleState
 from onboard.link.transport import TransportError
 from onboard.model import FPRModel, load_robot
+from onboard.model.rotations import quat_to_euler_zyx
 from onboard.runtime.config import AgentConfig, estimation_config, load_agent_config
 from onboard.runtime.failsafe import Supervisor
 from onboard.runtime.interfaces import (
@@ -102,6 +103,7 @@ class Agent:
         self.robot = cfg.bus.robot
         r = self.robot
         self._info_keys = [keys.agent_info(r, j) for j in range(n_agents)]
+        self._teleop_key = keys.teleop(r)
         # polled: decoded on this thread each tick, no zenoh thread takes the GIL
         self.peers_in = self.bus.inbox(keys.all_agents(r, "info"), AgentInfo, polled=True)
         self.teleop_in = self.bus.inbox(keys.teleop(r), Teleop, polled=True)
@@ -186,7 +188,7 @@ class Agent:
 
         own = self._estimate(now, vs)
         peers = self._peers(now)
-        tele = self.teleop_in.latest(keys.teleop(self.robot))
+        tele = self.teleop_in.latest(self._teleop_key)
         ref, self._teleop_fresh = self.sup.reference(
             now, tele.msg if tele else None, tele.t_rx if tele else None, own, peers
         )
@@ -382,8 +384,6 @@ class Agent:
         if own is not None:
             self._seq_info += 1
             try:
-                from onboard.model.rotations import quat_to_euler_zyx  # local: cheap after first import
-
                 r, p, _ = quat_to_euler_zyx(own.q_p_fp)
                 info = AgentInfo(
                     agent=self.i, theta_rad=own.theta, v_fp_mps=own.v_fp, q_fp=own.q_fp,

@@ -23,7 +23,7 @@ import zenoh
 from onboard.bus import keys
 from onboard.bus.codec import Codec, DropCounter, WireFormat
 from onboard.bus.session import BusConfig
-from onboard.bus.messages import AgentInfo, AgentTelemetry, BusMessage, Command, CommandAck, MESSAGE_TYPES, Teleop
+from onboard.messages import AgentInfo, AgentTelemetry, BusMessage, Command, CommandAck, MESSAGE_TYPES, Teleop
 
 from .recorder import Recorder
 

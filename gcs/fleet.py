@@ -1,7 +1,7 @@
 """Fleet commands (arm, offboard/take-off, land, disarm, kill) with acknowledgements.
 
-A :class:`~onboard.bus.messages.Command` goes to every addressed agent; each
-answers a :class:`~onboard.bus.messages.CommandAck` with the same ``id``. The
+A :class:`~onboard.messages.Command` goes to every addressed agent; each
+answers a :class:`~onboard.messages.CommandAck` with the same ``id``. The
 command is re-sent every ``resend_s`` until every target has answered or the
 timeout expires (agents handle a repeated ``id`` once); the
 :class:`CommandReport` then says who accepted, who refused and who did not
@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
-from onboard.bus.messages import Command, CommandAck
+from onboard.messages import Command, CommandAck
 
 __all__ = ["ACTIONS", "UnknownAgentError", "CommandReport", "FleetCommander"]
 

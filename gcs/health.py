@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import msgspec
 
-from onboard.bus.messages import AgentInfo, AgentTelemetry
+from onboard.messages import AgentInfo, AgentTelemetry
 from onboard.configfile import FieldError, check_finite
 
 from .alerts import Alert, AlertLog, Severity

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import zenoh
 
-from onboard.bus.messages import Teleop
+from onboard.messages import Teleop
 
 from .alerts import Alert, AlertLog, Severity
 from .bus import GcsLink

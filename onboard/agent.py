@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import msgspec
 
 from onboard.bus import keys
-from onboard.bus.messages import AgentInfo, AgentTelemetry, Command, CommandAck, Teleop
+from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck, Teleop
 from onboard.bus.session import Bus, BusError
 from onboard.configfile import ConfigError
 from onboard.estimation.camera import CameraError

@@ -413,7 +413,7 @@ class Monitor:
 
     def __init__(self, robot: str, listen: int, connect: list[str], n: int) -> None:
         from onboard.bus import keys
-        from onboard.bus.messages import AgentTelemetry
+        from onboard.messages import AgentTelemetry
         from onboard.bus.session import Bus, BusConfig
 
         self.n = n

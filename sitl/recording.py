@@ -3,7 +3,7 @@
 Channels (JSON messages with JSON-Schema schemas, as the ground station's
 recorder writes them):
 
-* ``fpr/<robot>/sim/truth`` — :class:`onboard.bus.messages.SimTruth` (the bus'
+* ``fpr/<robot>/sim/truth`` — :class:`onboard.messages.SimTruth` (the bus'
   own typed message and schema);
 * ``fpr/<robot>/sim/autopilot/<i>`` — :class:`AutopilotState`;
 * ``fpr/<robot>/sim/scenario`` — the scenario result at the end.
@@ -22,7 +22,7 @@ import msgspec
 from mcap.writer import Writer
 
 from onboard.bus import keys
-from onboard.bus.messages import SimTruth, json_schema
+from onboard.messages import SimTruth, json_schema
 from sitl.autopilot.autopilot import Autopilot
 from sitl.lockstep import Simulation
 

@@ -8,7 +8,7 @@ import time
 from collections.abc import Callable
 from typing import Protocol
 
-from onboard.bus.messages import Teleop
+from onboard.messages import Teleop
 
 from .inputs import OperatorInput
 from .shaper import TeleopShaper

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from onboard.bus.messages import Teleop
+from onboard.messages import Teleop
 
 from ..envelope import Envelope
 from .config import RATE_AXES, VALUE_AXES, TeleopConfig

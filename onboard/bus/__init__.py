@@ -1,8 +1,9 @@
 """zenoh bus of the FPR: :mod:`~onboard.bus.keys` (key space),
-:mod:`~onboard.bus.messages` (one typed msgspec Struct per message: codec,
-validation, JSON Schema), :mod:`~onboard.bus.codec` (msgpack/JSON, drop
-counting) and :mod:`~onboard.bus.session` (zenoh session wrapper).
+:mod:`~onboard.bus.codec` (msgpack/JSON, drop counting) and
+:mod:`~onboard.bus.session` (zenoh session wrapper). The messages themselves
+(one typed msgspec Struct each: codec, validation, JSON Schema) are the
+agent's own types, :mod:`onboard.messages`.
 
-``messages``, ``keys`` and ``codec`` do not import zenoh: the GCS recorder and
-tools can use them alone.
+``keys`` and ``codec`` do not import zenoh: the GCS recorder and tools can
+use them alone.
 """

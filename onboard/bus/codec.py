@@ -13,7 +13,7 @@ from typing import Generic, Literal, TypeVar
 
 import msgspec
 
-from onboard.bus.messages import BusMessage
+from onboard.messages import BusMessage
 
 M = TypeVar("M", bound=BusMessage)
 WireFormat = Literal["msgpack", "json"]

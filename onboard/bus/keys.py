@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import re
 
-from onboard.bus.messages import (
+from onboard.messages import (
     AgentInfo,
     AgentTelemetry,
     BusMessage,

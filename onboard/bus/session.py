@@ -36,7 +36,7 @@ import msgspec
 import zenoh
 
 from onboard.bus.codec import Codec, DropCounter, WireFormat
-from onboard.bus.messages import BusMessage
+from onboard.messages import BusMessage
 from onboard.configfile import FieldError
 
 __all__ = ["BusConfig", "Bus", "BusError", "TypedPublisher", "Inbox", "Received", "Presence"]

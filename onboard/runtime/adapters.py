@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from onboard.bus.messages import AgentInfo
+from onboard.messages import AgentInfo
 from onboard.control import Controller as PureController
 from onboard.control.config import BatteryThrust, ControlGains, Law
 from onboard.control.interface import AgentInfo as Zeta

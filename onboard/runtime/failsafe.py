@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from onboard.bus.messages import AgentInfo, Teleop
+from onboard.messages import AgentInfo, Teleop
 from onboard.model.rotations import quat_to_euler_zyx
 from onboard.runtime.config import FailsafeConfig
 from onboard.runtime.interfaces import OwnEstimate, Reference

@@ -18,7 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
-from onboard.bus.messages import AgentInfo
+from onboard.messages import AgentInfo
 from onboard.link.mavlink_link import VehicleState
 from onboard.model import FPRModel, make_q
 from onboard.model.rotations import euler_zyx_to_quat, quat_to_euler_zyx, rot_to_quat

@@ -168,7 +168,7 @@ def fly_decentralized(
     ``io``: how agents reach their autopilots (default :class:`DirectIO`;
     :class:`sitl.scenarios.link_io.LinkIO` goes through ``onboard.link`` and real UDP).
     ``teleop(t) -> Teleop | None``: the latest operator reference as the ground
-    station publishes it (``onboard.bus.messages.Teleop``, e.g. from
+    station publishes it (``onboard.messages.Teleop``, e.g. from
     ``gcs.teleop.TeleopShaper``); when it returns one, its χᵈ, χ̇ᵈ (4.25) are
     used as they are (its velocity added to the climb) instead of ``schedule``.
     """

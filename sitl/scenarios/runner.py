@@ -239,7 +239,7 @@ def _crit(name: str, value: float, limit: float, passed: object) -> CriterionRes
 
 def _ground_station(gs: GroundStation, sim: Simulation, model: FPRModel):
     """Run the ground station's shaping at its rate on the simulator clock; the
-    agents read its latest :class:`onboard.bus.messages.Teleop` (``teleop`` hook)."""
+    agents read its latest :class:`onboard.messages.Teleop` (``teleop`` hook)."""
     from gcs.envelope import Envelope, wrench_margin_fn
     from gcs.teleop import Script, ScriptSource, TeleopShaper
 

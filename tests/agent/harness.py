@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 from onboard.agent import Agent
 from onboard.bus import keys
-from onboard.bus.messages import AgentInfo, AgentTelemetry, Command, CommandAck, Teleop
+from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck, Teleop
 from onboard.bus.session import Bus, BusConfig
 from onboard.configfile import convert
 from onboard.model import FPRModel, load_robot

@@ -9,7 +9,7 @@ import pytest
 
 from onboard.bus import keys
 from onboard.bus.codec import Codec
-from onboard.bus.messages import AgentInfo, Teleop
+from onboard.messages import AgentInfo, Teleop
 from onboard.runtime.interfaces import PlaceholderEstimator
 from tests.agent.harness import info, make_rig
 

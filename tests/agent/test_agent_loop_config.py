@@ -155,7 +155,7 @@ def test_cli_process_runs_publishes_and_stops_on_sigterm(tmp_path):
     import time
 
     from onboard.bus import keys
-    from onboard.bus.messages import AgentTelemetry
+    from onboard.messages import AgentTelemetry
     from onboard.bus.session import Bus, BusConfig
     from tests.agent.harness import free_tcp_port
     from tests.link.px4_peer import Px4Peer, free_udp_port

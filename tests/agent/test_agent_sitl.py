@@ -17,7 +17,7 @@ import pytest
 from onboard.agent import Agent
 from onboard.bus import keys
 from onboard.bus.codec import Codec
-from onboard.bus.messages import Command, CommandAck
+from onboard.messages import Command, CommandAck
 from onboard.bus.session import Bus, BusConfig
 from onboard.configfile import convert
 from onboard.runtime.config import AgentConfig

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from onboard.bus.messages import AgentInfo, Teleop
+from onboard.messages import AgentInfo, Teleop
 from onboard.runtime.config import FailsafeConfig
 from onboard.runtime.failsafe import Supervisor
 from onboard.runtime.interfaces import OwnEstimate

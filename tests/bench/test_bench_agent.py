@@ -42,7 +42,7 @@ import pytest
 
 from onboard.bus import keys
 from onboard.bus.codec import Codec
-from onboard.bus.messages import AgentInfo
+from onboard.messages import AgentInfo
 from onboard.bus.session import Bus, BusConfig
 from onboard.runtime.stallprobe import during_stalls
 from tests.link.px4_peer import Px4Peer, free_udp_port
@@ -168,7 +168,7 @@ SENDER = textwrap.dedent(
     """
     import sys, time
     from onboard.bus import keys
-    from onboard.bus.messages import AgentInfo
+    from onboard.messages import AgentInfo
     from onboard.bus.session import Bus, BusConfig
     robot, listen, n, rate = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
     bus = Bus(BusConfig(robot=robot, listen=[listen])).open()

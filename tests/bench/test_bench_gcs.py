@@ -12,7 +12,7 @@ import zenoh
 
 from onboard.bus import keys
 from onboard.bus.codec import Codec
-from onboard.bus.messages import AgentInfo, AgentTelemetry
+from onboard.messages import AgentInfo, AgentTelemetry
 
 from gcs.bus import GcsLink, loopback_config
 from gcs.recorder import Recorder, RecorderConfig, recover

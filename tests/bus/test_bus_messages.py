@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from onboard.bus import keys
 from onboard.bus.codec import Codec, DecodeError, DropCounter
-from onboard.bus.messages import (
+from onboard.messages import (
     MESSAGE_TYPES,
     SCHEMA_VERSION,
     AgentInfo,

@@ -15,7 +15,7 @@ import pytest
 
 from onboard.bus import keys
 from onboard.bus.codec import Codec
-from onboard.bus.messages import AgentInfo, Teleop
+from onboard.messages import AgentInfo, Teleop
 from onboard.bus.session import Bus, BusConfig, BusError
 from onboard.configfile import ConfigError, convert
 

@@ -8,7 +8,7 @@ Each message carries its own enqueue wall-clock stamp.
 import sys
 import time
 
-from onboard.bus.messages import AgentInfo
+from onboard.messages import AgentInfo
 
 from gcs.recorder import Recorder, RecorderConfig
 

@@ -10,7 +10,7 @@ import zenoh
 
 from onboard.bus import keys
 from onboard.bus.codec import Codec, DropCounter
-from onboard.bus.messages import AgentTelemetry, Command, CommandAck
+from onboard.messages import AgentTelemetry, Command, CommandAck
 
 from gcs.bus import loopback_config
 from tests.ports import free_tcp_port

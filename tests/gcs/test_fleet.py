@@ -7,7 +7,7 @@ import time
 import pytest
 import zenoh
 
-from onboard.bus.messages import CommandAck
+from onboard.messages import CommandAck
 
 from gcs.bus import GcsLink, loopback_config
 from gcs.fleet import CommandReport, FleetCommander, UnknownAgentError

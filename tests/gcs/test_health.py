@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from onboard.bus.messages import AgentTelemetry
+from onboard.messages import AgentTelemetry
 from onboard.configfile import ConfigError, convert
 
 from gcs.alerts import AlertLog, Severity

@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
-from onboard.bus import messages as bm
+from onboard import messages as bm
 from onboard.configfile import ConfigError, convert
 
 from gcs.alerts import AlertLog, Severity

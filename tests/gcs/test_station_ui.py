@@ -18,7 +18,7 @@ import msgspec
 import pytest
 import zenoh
 
-from onboard.bus.messages import Teleop
+from onboard.messages import Teleop
 from onboard.bus.session import BusConfig
 from onboard.configfile import ConfigError
 

@@ -12,7 +12,7 @@ import zenoh
 
 from onboard.bus import keys
 from onboard.bus.codec import Codec
-from onboard.bus.messages import Teleop
+from onboard.messages import Teleop
 from onboard.configfile import ConfigError
 
 from gcs.bus import GcsLink, loopback_config

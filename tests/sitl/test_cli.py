@@ -107,7 +107,7 @@ def test_realtime_publishes_ground_truth_on_zenoh() -> None:
     import time
 
     from onboard.bus import keys
-    from onboard.bus.messages import SimTruth
+    from onboard.messages import SimTruth
     from onboard.bus.session import Bus, BusConfig
     from tests.sitl.helpers import free_port_block
 

@@ -8,7 +8,7 @@ import msgspec
 import pytest
 from mcap.reader import make_reader
 
-from onboard.bus.messages import SimTruth
+from onboard.messages import SimTruth
 from sitl.cli import main
 from sitl.recording import AutopilotState
 from tests.sitl.conftest import ROOT

@@ -14,7 +14,7 @@ import pytest
 
 from gcs.recorder import Recorder, RecorderConfig
 from onboard.bus import keys
-from onboard.bus.messages import AgentInfo, AgentTelemetry
+from onboard.messages import AgentInfo, AgentTelemetry
 from tools.battery_calibration import calibrate, read_log
 from tools.battery_calibration.cli import main
 from tools.battery_calibration.hoverlog import HoverLog, LogError

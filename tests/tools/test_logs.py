@@ -10,7 +10,7 @@ import pytest
 
 from gcs.recorder.writer import Recorder, RecorderConfig
 from onboard.bus import keys
-from onboard.bus.messages import AgentInfo, AgentTelemetry, SimTruth, Teleop
+from onboard.messages import AgentInfo, AgentTelemetry, SimTruth, Teleop
 from tools.battery_calibration import read_log
 from tools.logs import compute_metrics, extract_flight, read_recording
 from tools.logs.cli import main

@@ -2,7 +2,7 @@
 
 The recorder (:mod:`gcs.recorder`) writes every bus message as JSON; the
 channel ``fpr/<robot>/agent/<i>/telemetry`` carries
-:class:`onboard.bus.messages.AgentTelemetry`, whose vehicle-state fields are
+:class:`onboard.messages.AgentTelemetry`, whose vehicle-state fields are
 already in the thesis' z-up frames (converted by the agent's link, never NED
 here).  Mapping to :class:`.hoverlog.HoverLog` (thesis App. C):
 
@@ -97,7 +97,7 @@ def read_mcap(path: str | Path, agent: int | None = None, robot_config: str | Pa
     mass is ``mass`` if given, else quadrotor ``agent``'s mass from
     ``robot_config`` if given, else unknown (the calibration then asks for it).
     """
-    from onboard.bus.messages import AgentTelemetry
+    from onboard.messages import AgentTelemetry
 
     p = Path(path)
     src = str(p)

@@ -1,5 +1,8 @@
-"""Typed bus messages: one msgspec Struct per zenoh message.
+"""The agent's typed messages: one msgspec Struct per bus message.
 
+These are the agent's own types (the information vector ζ_i is
+:class:`AgentInfo`, the operator's reference :class:`Teleop`, ...), used by
+the pure packages, the agent core and the ground station alike; no I/O here.
 Each Struct is, at once, the wire codec (msgpack by default, JSON for logs
 and tools, see :mod:`onboard.bus.codec`), the validation of what arrives
 (types, fixed lengths, finite numbers, unit quaternions, schema version —

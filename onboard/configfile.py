@@ -8,7 +8,9 @@ the offending value::
 
 Structs validate their types through msgspec (unknown fields are refused
 when the Struct is declared with ``forbid_unknown_fields=True``) and their
-semantics in ``__post_init__`` by raising :class:`FieldError`.
+semantics in ``__post_init__`` by raising :class:`FieldError`. A default
+path ``config/<name>`` is found where :mod:`onboard.configpaths` says
+(``$FPR_CONFIG_DIR``, the checkout, the packaged defaults).
 """
 
 from __future__ import annotations
@@ -21,9 +23,11 @@ from typing import Any, TypeVar
 import msgspec
 import yaml
 
+from onboard.configpaths import resolve, where_looked
+
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "FieldError", "load", "convert", "check_finite", "check_positive", "check_nonneg"]
+__all__ = ["ConfigError", "FieldError", "load", "read_config_text", "convert", "check_finite", "check_positive", "check_nonneg"]
 
 
 class ConfigError(ValueError):
@@ -82,13 +86,20 @@ def convert(raw: Any, typ: type[T], source: str) -> T:
         raise ConfigError(f"{source}: field '{_dotted(path)}' = {value!r}: {head}") from None
 
 
-def load(path: str | Path, typ: type[T]) -> T:
-    """Read the YAML file ``path`` and validate it as ``typ``."""
-    p = Path(path)
+def read_config_text(path: str | Path) -> tuple[Path, str]:
+    """The file a config path names (:func:`onboard.configpaths.resolve`) and its text."""
+    p = resolve(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        return p, p.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
+        looked = where_looked(path)
+        raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}" + (f" ({looked})" if looked else "")) from None
+
+
+def load(path: str | Path, typ: type[T]) -> T:
+    """Read the YAML file ``path`` (a config name is looked up, see :mod:`onboard.configpaths`)
+    and validate it as ``typ``."""
+    p, text = read_config_text(path)
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:

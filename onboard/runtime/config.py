@@ -107,12 +107,20 @@ def estimation_config(cfg: AgentConfig) -> EstimationConfig | None:
 
 
 def load_agent_config(path: str | Path) -> AgentConfig:
-    """Load and validate; relative config paths are resolved against the CWD, then the file's repo."""
+    """Load and validate; ``robot_config`` / ``gains_config`` come back as the files they
+    name (a ``config/<name>`` is looked up as :mod:`onboard.configpaths` says)."""
     cfg = load(path, AgentConfig)
     from onboard.configfile import ConfigError
+    from onboard.configpaths import resolve, where_looked
 
+    found = {}
     for name in ("robot_config", "gains_config"):
         p = getattr(cfg, name)
-        if p is not None and not Path(p).is_file():
-            raise ConfigError(f"{path}: field '{name}' = {p!r}: file not found")
-    return cfg
+        if p is None:
+            continue
+        f = resolve(p)
+        if not f.is_file():
+            looked = where_looked(p)
+            raise ConfigError(f"{resolve(path)}: field '{name}' = {p!r}: file not found" + (f" ({looked})" if looked else ""))
+        found[name] = str(f)
+    return msgspec.structs.replace(cfg, **found)

@@ -4,8 +4,7 @@ from .config import GamepadMapping, KeyboardMapping, RateAxis, TeleopConfig, Val
 from .inputs import ChordDecoder, OperatorInput
 from .loop import InputSource, TeleopLoop
 from .script import Script, ScriptSource, load_script
-from .shaper import ShaperStatus, TeleopShaper
-from .shaping import LowPassDerivative, RateLimiter, dead_zone, expo
+from .shaping import LowPassDerivative, RateLimiter, ShaperStatus, TeleopShaper, dead_zone, expo
 from .sources import GamepadSource, KeyboardSource, NoGamepadError
 
 __all__ = [

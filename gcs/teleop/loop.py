@@ -11,7 +11,7 @@ from typing import Protocol
 from onboard.messages import Teleop
 
 from .inputs import OperatorInput
-from .shaper import TeleopShaper
+from .shaping import TeleopShaper
 
 __all__ = ["InputSource", "TeleopLoop"]
 

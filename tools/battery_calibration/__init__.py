@@ -12,6 +12,7 @@ CLI ``fpr-calibrate-thrust fly`` (:mod:`.fly_cli`).
 """
 
 from .calibrate import CalibrationRefused, CalibrationResult, calibrate
-from .hoverlog import HoverLog, LogError, read_log
+from .hoverlog import HoverLog, LogError
+from .log_formats import read_log
 
 __all__ = ["CalibrationRefused", "CalibrationResult", "calibrate", "HoverLog", "LogError", "read_log"]

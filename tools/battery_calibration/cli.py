@@ -13,18 +13,22 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from datetime import datetime, timezone
 from pathlib import Path
 
-from .calibrate import CalibrationOptions, CalibrationRefused, calibrate
-from .config_writer import ConfigWriteError, write_battery, write_gains
+from onboard.configpaths import resolve
+
+from .calibrate import CalibrationOptions, CalibrationRefused
+from .fly_cli import fly_main
 from .hover import HoverCriteria
-from .hoverlog import LogError, read_log
+from .hoverlog import LogError
+from .log_formats import read_log
+from .run import Outputs, run_calibration
 
 log = logging.getLogger("fpr-calibrate-thrust")
 
 #: the agents' default robot config (AgentConfig.robot_config), mass of quadrotor I for .mcap logs
-DEFAULT_ROBOT = Path("config/robot.yaml")
+#: (a config name: found as onboard.configpaths says)
+DEFAULT_ROBOT = "config/robot.yaml"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,7 +77,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["fly"]:  # the calibration flight itself (fly_cli.py)
-        from .fly_cli import fly_main
         return fly_main(argv[1:])
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
@@ -82,54 +85,24 @@ def main(argv: list[str] | None = None) -> int:
                               min_voltage_span=args.min_voltage_span,
                               require_significant=not args.allow_insignificant,
                               hover=HoverCriteria())
-    if args.gains is not None and (args.agent is None or args.agent < 0):
-        print("fpr-calibrate-thrust: --gains needs --agent I (0-based agent index)", file=sys.stderr)
+    try:
+        outputs = Outputs(plot=args.plot, config=args.config, gains=args.gains, agent=args.agent,
+                          dry_run=args.dry_run)
+    except ValueError as exc:
+        print(f"fpr-calibrate-thrust: {exc}", file=sys.stderr)
         return 2
-    hl = None
     try:
         if not (args.gain > 0):
             raise CalibrationRefused(f"--gain = {args.gain!r}: must be > 0")
         robot = args.robot if args.robot is not None else (
-            DEFAULT_ROBOT if args.mass is None and DEFAULT_ROBOT.is_file() else None)
+            DEFAULT_ROBOT if args.mass is None and resolve(DEFAULT_ROBOT).is_file() else None)
         hl = read_log(args.log, mcap_options={"agent": args.agent, "robot_config": robot, "mass": args.mass},
                       **({"voltage_field": args.voltage_field}
                          if str(args.log).lower().endswith(".ulg") else {}))
-        res = calibrate(hl, args.mass, opts)
     except (LogError, CalibrationRefused) as exc:
-        damage = [n.removeprefix("note: ") for n in (hl.notes if hl is not None else [])
-                  if "recording damaged" in n]
-        print(f"fpr-calibrate-thrust: {exc}" + "".join(f"; {d}" for d in damage), file=sys.stderr)
+        print(f"fpr-calibrate-thrust: {exc}", file=sys.stderr)
         return 2
-    print(res.summary())
-    if args.plot:
-        try:
-            from .plot import plot_calibration
-            plot_calibration(res, args.plot)
-            print(f"plot written to {args.plot}")
-        except OSError as exc:
-            print(f"fpr-calibrate-thrust: cannot write plot {args.plot}: {exc.strerror or exc}",
-                  file=sys.stderr)
-            return 2
-    note = (f"{Path(args.log).name}, {res.method}, R^2 {res.fit.r2:.4f}, "
-            f"{datetime.now(timezone.utc):%Y-%m-%d}")
-    targets = []
-    if args.config:
-        targets.append((args.config, lambda: write_battery(args.config, res.a_f, res.b_f, note,
-                                                           dry_run=args.dry_run)))
-    if args.gains:
-        targets.append((args.gains, lambda: write_gains(args.gains, args.agent, res.a_f, res.b_f,
-                                                        dry_run=args.dry_run)))
-    for path, write in targets:
-        try:
-            d = write()
-        except ConfigWriteError as exc:
-            print(f"fpr-calibrate-thrust: {exc}", file=sys.stderr)
-            return 2
-        if args.dry_run:
-            print(f"dry run: would change {path}:\n{d}" if d else f"dry run: {path} already up to date")
-        else:
-            print(f"updated {path}")
-    return 0
+    return run_calibration(hl, args.mass, opts, outputs, Path(args.log).name)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from onboard.model.rotations import rot_to_quat
+
 __all__ = ["PDGains", "HoverSetpoint", "pd_hover_setpoint"]
 
 G = 9.81
@@ -63,11 +65,7 @@ def pd_hover_setpoint(p: np.ndarray, v: np.ndarray, p_ref: np.ndarray, yaw_ref: 
     yb = np.cross(zb, xc)
     yb /= np.linalg.norm(yb)
     xb = np.cross(yb, zb)
-    quat = _rot_to_quat(np.column_stack([xb, yb, zb]))
+    quat = rot_to_quat(np.column_stack([xb, yb, zb]))
     u = float(np.clip(thrust / f_max_nominal, 0.0, 1.0))   # eq. (C.1)
     return HoverSetpoint(u, quat, thrust)
 
-
-def _rot_to_quat(R: np.ndarray) -> np.ndarray:
-    from onboard.model.rotations import rot_to_quat
-    return rot_to_quat(R)

@@ -19,6 +19,8 @@ from typing import Protocol
 
 import numpy as np
 
+from onboard.model.rotations import quat_to_rot
+
 from .controller import PDGains, pd_hover_setpoint
 from .hoverlog import HoverLog
 
@@ -82,8 +84,7 @@ def fly_calibration(vehicle: HoverVehicle, mass: float, f_max_nominal: float,
         s = vehicle.sample()
         z_ref, active = profile.reference(s.t - t0, float(p0[2]))
         if active:
-            w, x, y, z = s.quat
-            body_z = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+            body_z = quat_to_rot(s.quat)[:, 2]
             sp = pd_hover_setpoint(s.position, s.velocity, np.array([p0[0], p0[1], z_ref]), profile.yaw,
                                    mass, f_max_nominal, gains, body_z)
             u, q = sp.u_f, sp.quat

@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tempfile
 from pathlib import Path
 
+from .calibrate import CalibrationOptions
 from .controller import PDGains
 from .flight import FlightProfile
 from .hoverlog import write_csv, write_npz
 from .mavlink_vehicle import FlightAborted, SafetyLimits
+from .run import Outputs, run_calibration
 
 __all__ = ["build_fly_parser", "fly_main"]
 
@@ -94,6 +95,11 @@ def fly_main(argv: list[str]) -> int:
     profile = FlightProfile(hover_s=args.hover, altitude=args.altitude, land_s=args.land)
     gains = PDGains(kp_z=args.kp_z, kd_z=args.kd_z)
     limits = SafetyLimits(connect_timeout_s=args.connect_timeout)
+    try:  # before the flight: a bad --gains/--agent must not cost a battery
+        outputs = Outputs(plot=args.plot, config=args.config, gains=args.gains, agent=args.agent,
+                          dry_run=args.dry_run)
+    except ValueError as exc:
+        return _err(str(exc))
     truth = None
     try:
         if args.sitl:
@@ -113,33 +119,16 @@ def fly_main(argv: list[str]) -> int:
         return _err(str(exc))
     print(f"flight done: {hl.duration:.1f} s logged, {len(hl)} samples, battery "
           f"{hl.voltage.max():.3f} -> {hl.voltage.min():.3f} V")
-    out = args.out
-    tmp = None
-    if out is None and args.calibrate:
-        tmp = tempfile.TemporaryDirectory(prefix="fpr-cal-")
-        out = Path(tmp.name) / "flight.npz"
-    try:
-        if out is not None:
-            (write_npz if out.suffix.lower() == ".npz" else write_csv)(hl, out)
-            if args.out is not None:
-                print(f"log written to {out}")
-        if not args.calibrate:
-            return 0
-        from .cli import main as calibrate_main
-        cal = [str(out), "--mass", repr(hl.mass)]
-        for opt in ("config", "gains", "agent", "plot"):
-            v = getattr(args, opt)
-            if v is not None:
-                cal += [f"--{opt}", str(v)]
-        if args.dry_run:
-            cal.append("--dry-run")
-        rc = calibrate_main(cal)
-        if truth is not None:
-            print(f"simulator truth: a_f = {truth[0]:.4f} N/V, b_f = {truth[1]:.4f} N")
-        return rc
-    finally:
-        if tmp is not None:
-            tmp.cleanup()
+    if args.out is not None:
+        (write_npz if args.out.suffix.lower() == ".npz" else write_csv)(hl, args.out)
+        print(f"log written to {args.out}")
+    if not args.calibrate:
+        return 0
+    rc = run_calibration(hl, hl.mass, CalibrationOptions(), outputs,
+                         args.out.name if args.out is not None else "calibration flight", prog=PROG)
+    if truth is not None:
+        print(f"simulator truth: a_f = {truth[0]:.4f} N/V, b_f = {truth[1]:.4f} N")
+    return rc
 
 
 def _fly_sitl(args, profile, gains, limits):

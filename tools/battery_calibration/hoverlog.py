@@ -1,9 +1,10 @@
-"""The signals a thrust calibration needs, on one time base, and their readers.
+"""The signals a thrust calibration needs, on one time base, and our CSV / NPZ format.
 
 :class:`HoverLog` is the reader interface: every log format (PX4 ``.ulg``,
 the ground station's MCAP recordings, our CSV / NPZ exports) is turned
 into one of these, in the thesis' frames (world z-up ENU, body z-up FLU,
-Hamilton quaternion w first).  Nothing downstream knows the source format.
+Hamilton quaternion w first).  Nothing downstream knows the source format;
+:func:`.log_formats.read_log` reads any of them.
 
 Our flight recordings (ground-station MCAP): :mod:`.mcap_log`.  CSV / NPZ layout:
 columns / arrays ``t`` [s], ``u_f`` (normalised thrust sent, 0..1),
@@ -24,7 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["HoverLog", "LogError", "read_log", "read_csv", "read_npz", "write_csv", "write_npz",
+from onboard.model.rotations import quat_to_rot
+
+__all__ = ["HoverLog", "LogError", "read_csv", "read_npz", "write_csv", "write_npz",
            "CSV_COLUMNS"]
 
 CSV_COLUMNS = ["t", "u_f", "acc_z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "voltage"]
@@ -72,19 +75,18 @@ class HoverLog:
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0])
 
+    def body_z(self) -> np.ndarray:
+        """(N, 3) body z axis in the world, R e_z (A.60), of the normalised attitude."""
+        q = self.quat / np.linalg.norm(self.quat, axis=1, keepdims=True)
+        return np.array([quat_to_rot(qi)[:, 2] for qi in q]).reshape(-1, 3)
+
     def rotation_33(self) -> np.ndarray:
         """R₃₃ = cos(tilt): world-z component of the body z axis."""
-        q = self.quat
-        n2 = np.sum(q * q, axis=1)
-        return 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2) / n2
+        return self.body_z()[:, 2]
 
     def v_body_z(self) -> np.ndarray:
         """ᵇv_z = (Rᵀ v)_z = v · (R e_z), the body-z velocity."""
-        w, x, y, z = self.quat.T
-        n2 = w * w + x * x + y * y + z * z
-        bz = np.stack([2 * (x * z + w * y) / n2, 2 * (y * z - w * x) / n2,
-                       1 - 2 * (x * x + y * y) / n2], axis=1)
-        return np.sum(bz * self.v_world, axis=1)
+        return np.sum(self.body_z() * self.v_world, axis=1)
 
 
 def _from_columns(cols: dict[str, np.ndarray], source: str, mass: float | None) -> HoverLog:
@@ -169,42 +171,3 @@ def write_npz(log: HoverLog, path: str | Path) -> None:
         extra["z"] = log.z
     np.savez_compressed(path, t=log.t, u_f=log.u_f, acc_z=log.acc_z, quat=log.quat,
                         v_world=log.v_world, voltage=log.voltage, **extra)
-
-
-def read_log(path: str | Path, *, mcap_options: dict | None = None, **ulog_options) -> HoverLog:
-    """Read any supported log, choosing the reader by content (then suffix).
-
-    ``ulog_options`` go to :func:`.px4_ulog.read_ulog`, ``mcap_options``
-    (``agent``, ``robot_config``, ``mass``) to :func:`.mcap_log.read_mcap`.
-    """
-    mcap_options = mcap_options or {}
-    p = Path(path)
-    if not p.exists():
-        raise LogError(f"{p}: no such file")
-    if not p.is_file():
-        raise LogError(f"{p}: not a regular file")
-    try:
-        with p.open("rb") as fh:
-            head = fh.read(16)
-    except OSError as exc:
-        raise LogError(f"{p}: cannot read: {exc.strerror or exc}") from None
-    if not head:
-        raise LogError(f"{p}: file is empty")
-    if head.startswith(b"ULog\x01\x12\x35"):
-        from .px4_ulog import read_ulog
-        return read_ulog(p, **ulog_options)
-    if head.startswith(b"\x89MCAP"):
-        from .mcap_log import read_mcap
-        return read_mcap(p, **mcap_options)
-    if head.startswith(b"PK\x03\x04"):
-        return read_npz(p)
-    suffix = p.suffix.lower()
-    if suffix == ".csv":
-        return read_csv(p)
-    if suffix == ".ulg":
-        raise LogError(f"{p}: not a ULog file (bad magic {head[:7]!r})")
-    if suffix == ".npz":
-        raise LogError(f"{p}: not a readable NPZ archive (bad magic {head[:4]!r})")
-    if suffix == ".mcap":
-        raise LogError(f"{p}: not an MCAP file (bad magic {head[:8]!r})")
-    raise LogError(f"{p}: unknown log format (expected .mcap, .ulg, .csv or .npz)")

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from onboard.model.rotations import quat_to_rot
+
 from .controller import PDGains
 from .flight import FlightProfile, VehicleSample, fly_calibration
 from .hoverlog import HoverLog
@@ -29,13 +31,6 @@ class SyntheticTruth:
     mass: float = 1.0
     v_start: float = 12.45
     v_end: float = 11.45
-
-
-def _quat_to_rot(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 class PointMassQuad:
@@ -77,7 +72,7 @@ class PointMassQuad:
             q = q + (h / 0.05) * (self.q_des * np.sign(self.q_des @ q) - q) + self.rng.normal(0, 2e-4, 4)
             self.q = q / np.linalg.norm(q)
             self.thrust += (h / 0.03) * (self.u * self.f_max(self.t) - self.thrust)
-            R = _quat_to_rot(self.q)
+            R = quat_to_rot(self.q)
             self.wind += h * (-self.wind / 2.0) + self.rng.normal(0, self.gust * np.sqrt(h), 3)
             f = R[:, 2] * self.thrust - 0.15 * (self.v - self.wind) + np.array([0.0, 0.0, -m * G])
             acc = f / m

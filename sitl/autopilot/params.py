@@ -33,7 +33,24 @@ class ParamTable:
             ("MAV_SYS_ID", sysid, INT32),
             ("MAV_TYPE", 2, INT32),
             ("COM_OF_LOSS_T", ap.offboard_loss_timeout_s, REAL32),
-            ("COM_OBL_RC_ACT", 2, INT32),  # 2 = land (the action this autopilot takes)
+            # offboard loss action (commander_params.c): 0 Position, 1 Altitude, 2 Stabilized/Manual,
+            # 3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm; 4 as the FPR sets it (sitl/hil/params.py)
+            ("COM_OBL_RC_ACT", 4, INT32),
+            ("COM_RC_IN_MODE", 1, INT32),  # manual control from MAVLink only (PX4 SITL's rcS default)
+            ("COM_RC_LOSS_T", 0.5, REAL32),  # manual control lost after [s]
+            ("COM_DISARM_LAND", 2.0, REAL32),  # auto-disarm after landing [s] (<= 0: off)
+            ("COM_DISARM_PRFLT", 10.0, REAL32),  # auto-disarm if no takeoff after arming [s] (<= 0: off)
+            ("MPC_LAND_SPEED", 0.7, REAL32),  # AUTO.LAND descent speed [m/s]
+            ("MPC_TKO_SPEED", 1.5, REAL32),  # AUTO.TAKEOFF climb speed [m/s]
+            ("MIS_TAKEOFF_ALT", 2.5, REAL32),  # AUTO.TAKEOFF height above home [m]
+            ("RTL_RETURN_ALT", 60.0, REAL32),  # AUTO.RTL return height above home [m]
+            ("MPC_THR_HOVER", 0.5, REAL32),  # initial hover thrust (then learned)
+            ("MPC_THR_MIN", 0.12, REAL32),
+            ("MPC_MANTHR_MIN", 0.08, REAL32),
+            ("LNDMC_TRIG_TIME", 1.0, REAL32),
+            ("LNDMC_Z_VEL_MAX", 0.25, REAL32),
+            ("LNDMC_XY_VEL_MAX", 1.5, REAL32),
+            ("LNDMC_ROT_MAX", 20.0, REAL32),
             ("MC_BAT_SCALE_EN", 0, INT32),
             ("MC_ROLL_P", 1.0 / g.tau[0], REAL32),
             ("MC_PITCH_P", 1.0 / g.tau[1], REAL32),

@@ -90,11 +90,14 @@ def test_battery_sags_with_time_and_load() -> None:
 def test_arming_checks_and_offboard_needs_setpoints() -> None:
     rig = make_rig()
     ap = rig.autopilots[0]
-    assert ap.arm() == MavResult.DENIED  # no estimate yet
+    assert ap.arm() == MavResult.TEMPORARILY_REJECTED  # no estimate yet (PX4's code for a refused arm)
     rig.sim.run(0.05)
-    assert ap.set_mode(MainMode.OFFBOARD) == MavResult.TEMPORARILY_REJECTED  # no setpoint stream
-    assert ap.main_mode == MainMode.AUTO and ap.sub_mode == SubMode.LOITER
+    assert ap.set_mode(MainMode.OFFBOARD) == MavResult.ACCEPTED  # disarmed: PX4 accepts any mode ...
+    assert ap.arm() == MavResult.TEMPORARILY_REJECTED  # ... but does not arm without its setpoints
+    assert ap.set_mode(MainMode.AUTO, SubMode.LOITER) == MavResult.ACCEPTED
     assert ap.arm() == MavResult.ACCEPTED and ap.armed
+    assert ap.set_mode(MainMode.OFFBOARD) == MavResult.TEMPORARILY_REJECTED  # armed: needs the stream
+    assert ap.main_mode == MainMode.AUTO and ap.sub_mode == SubMode.LOITER
     ap.offboard_attitude([1.0, 0, 0, 0], 0.1)
     assert ap.set_mode(MainMode.OFFBOARD) == MavResult.ACCEPTED
     assert ap.custom_mode() == 6 << 16
@@ -104,7 +107,7 @@ def test_arming_checks_and_offboard_needs_setpoints() -> None:
     q = euler_zyx_to_quat(math.radians(80), 0, 0)
     rig2.plant.set_fpr_state(np.r_[0, 0, 3.0, 1, 0, 0, 0, np.full(3, 0.8)], quad_quats=np.tile(q, (3, 1)))
     rig2.sim.run(0.02)
-    assert rig2.autopilots[0].arm() == MavResult.DENIED
+    assert rig2.autopilots[0].arm() == MavResult.TEMPORARILY_REJECTED
     assert any("tilted" in t for _, t in rig2.autopilots[0].status_texts)
 
 
@@ -113,7 +116,7 @@ def test_disarm_in_air_is_denied_unless_forced() -> None:
     fly_hover(rig.sim, rig.autopilots, rig.model, duration_s=5.0)
     ap = rig.autopilots[1]
     assert not ap.landed
-    assert ap.disarm() == MavResult.DENIED and ap.armed
+    assert ap.disarm() == MavResult.TEMPORARILY_REJECTED and ap.armed  # PX4: "Disarming denied: not landed"
     assert ap.disarm(force=True) == MavResult.ACCEPTED and not ap.armed
 
 

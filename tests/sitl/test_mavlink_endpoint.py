@@ -132,9 +132,14 @@ def test_commands_acks_and_offboard_attitude_frames(rig_client) -> None:
         assert (acks[0].target_system, acks[0].target_component) == (245, 190)
         return acks[0].result
 
-    assert cmd(mav.MAV_CMD_DO_SET_MODE, 1, 6) == mav.MAV_RESULT_TEMPORARILY_REJECTED  # no setpoints yet
+    # disarmed, PX4 accepts any mode (UserModeIntention: "always allow mode change while disarmed") ...
+    assert cmd(mav.MAV_CMD_DO_SET_MODE, 1, 6) == mav.MAV_RESULT_ACCEPTED
+    # ... but does not arm in OFFBOARD without setpoints (refused: TEMPORARILY_REJECTED, as PX4)
+    assert cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, float("nan")) == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    assert cmd(mav.MAV_CMD_DO_SET_MODE, 1, 4, 3) == mav.MAV_RESULT_ACCEPTED  # Hold
     assert cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, float("nan")) == mav.MAV_RESULT_ACCEPTED
     assert ap.armed
+    assert cmd(mav.MAV_CMD_DO_SET_MODE, 1, 6) == mav.MAV_RESULT_TEMPORARILY_REJECTED  # armed: needs setpoints
     # nose north, right side down 5 deg, in PX4's frames
     q_ned = euler_zyx_to_quat(math.radians(5), 0, 0)
     for _ in range(3):
@@ -154,6 +159,13 @@ def test_commands_acks_and_offboard_attitude_frames(rig_client) -> None:
     assert cmd(31337) == mav.MAV_RESULT_UNSUPPORTED
     assert cmd(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
     assert c.of("AUTOPILOT_VERSION")[0].capabilities & mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    # 0.3 thrust on the ground is "in air" for PX4's land detector: disarming is refused until
+    # the thrust is at its minimum for LNDMC_TRIG_TIME (ground contact, maybe landed, landed)
+    assert cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    for _ in range(5):
+        c.send(c.mav.set_attitude_target_encode(0, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, 0.0))
+        c.pump(0.3)
+    assert ap.landed
     assert cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mav.MAV_RESULT_ACCEPTED
     assert not ap.armed
 
@@ -163,7 +175,7 @@ def test_bad_input_is_dropped_and_counted(rig_client) -> None:
     ep = rig.endpoints[0]
     c.pump(0.02)
     c.sock.sendto(b"\xfd\x09garbage-not-mavlink" * 3, c.dest)
-    c.send(c.mav.set_attitude_target_encode(0, 1, 1, 0b111, [2.0, 0, 0, 0], 0, 0, 0, 0.3))  # not unit
+    c.send(c.mav.set_attitude_target_encode(0, 1, 1, 0b111, [0.0, 0, 0, 0], 0, 0, 0, 0.3))  # no attitude
     c.send(c.mav.set_attitude_target_encode(0, 1, 1, 0b111, [1.0, 0, 0, 0], 0, 0, 0, float("nan")))
     c.send(c.mav.set_attitude_target_encode(0, 7, 1, 0b111, [1.0, 0, 0, 0], 0, 0, 0, 0.5))  # other vehicle
     c.pump(0.02)

@@ -96,7 +96,7 @@ LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4
 _MODE_NAMES = {MainMode.MANUAL: "Manual", MainMode.ALTCTL: "Altitude", MainMode.POSCTL: "Position",
                MainMode.ACRO: "Acro", MainMode.OFFBOARD: "Offboard", MainMode.STABILIZED: "Stabilized"}
 _MANUAL_MODES = (MainMode.MANUAL, MainMode.ALTCTL, MainMode.POSCTL, MainMode.ACRO, MainMode.STABILIZED)
-_AUTO_SUBS = {SubMode.READY: SubMode.LOITER, SubMode.TAKEOFF: SubMode.TAKEOFF, SubMode.LOITER: SubMode.LOITER,
+_AUTO_SUBS = {SubMode.TAKEOFF: SubMode.TAKEOFF, SubMode.LOITER: SubMode.LOITER,
               SubMode.RTL: SubMode.RTL, SubMode.LAND: SubMode.LAND}
 
 

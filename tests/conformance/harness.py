@@ -274,6 +274,23 @@ class Vehicle:
         self._streams.append(s)
         return s
 
+    def poll_heartbeat(self, hz: float) -> _Stream:
+        """REQUEST_MESSAGE(HEARTBEAT) at ``hz`` (finer mode timing than the 1 Hz stream)."""
+        period = int(round(1e6 / hz))
+        state = {"next": 0, "last_t": None}
+
+        def fn() -> None:
+            now = self.sim.plant.time_usec
+            if now >= state["next"]:
+                state["next"] = now + period
+                self.send(self.mav.command_long_encode(self.sysid, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0,
+                                                       mav.MAVLINK_MSG_ID_HEARTBEAT, 0, 0, 0, 0, 0, 0))
+
+        s = _Stream(fn)
+        s.state = state  # type: ignore[attr-defined]
+        self._streams.append(s)
+        return s
+
     def stop_streams(self) -> float | None:
         """Stop every setpoint stream; the simulator time of the last setpoint sent."""
         last = None

@@ -52,11 +52,9 @@ def test_target_system_0_is_executed_other_targets_get_no_ack(vehicle) -> None:
 
 def test_do_set_mode_variants(vehicle) -> None:
     """Base mode only, unknown main/sub modes, NaN: TEMPORARILY_REJECTED, mode unchanged."""
-    for params in ((1,), (5,), (0, 3), (1, 99), (1, AUTO, 10), (float("nan"), AUTO), (1, 0)):
+    for params in ((1,), (5,), (0, 3), (1, 99), (1, AUTO, 10), (1, AUTO, 1), (float("nan"), AUTO), (1, 0)):
         assert vehicle.command(mav.MAV_CMD_DO_SET_MODE, *params) == TEMP_REJECTED, params
     assert vehicle.mode() == (AUTO, LOITER, False)
-    assert vehicle.set_mode(AUTO, 1) == ACCEPTED  # AUTO.READY is Hold
-    assert vehicle.mode()[:2] == (AUTO, LOITER)
 
 
 def test_disarmed_every_mode_is_accepted(vehicle) -> None:

@@ -24,7 +24,6 @@ def _landed_states(vehicle, m0: int) -> list[int]:
 def _takeoff(vehicle) -> None:
     wait_armable(vehicle)
     assert vehicle.interval(mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0) == 0
-    assert vehicle.interval(mav.MAVLINK_MSG_ID_HEARTBEAT, 20.0) in (0, None)
     assert vehicle.command(ARM, 1) == 0
     assert vehicle.command(mav.MAV_CMD_NAV_TAKEOFF, float("nan"), 0, 0, float("nan"), float("nan"),
                            float("nan"), float("nan")) == 0
@@ -85,6 +84,8 @@ def test_offboard_loss_action_at_com_of_loss_t(vehicle, action, mode) -> None:
     vehicle.run(1.0)
     m0 = vehicle.mark()
     t_last = vehicle.stop_streams()
+    # HEARTBEAT comes at 1 Hz (PX4 refuses another interval for it): ask for one at 10 Hz
+    vehicle.poll_heartbeat(10.0)
     r = vehicle.wait(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1
                      and (m.custom_mode >> 16) & 0xFF != OFFBOARD, 4.0, m0)
     assert r is not None, f"{vehicle.kind}: still OFFBOARD 4 s after the last setpoint"

@@ -2,7 +2,11 @@
 
 One :meth:`Simulation.step` is one autopilot period (4 ms at 250 Hz): each
 quadrotor's client gets its sample and answers (as PX4 does in lockstep),
-then the physics advances ``steps_per_autopilot`` timesteps. Periodic tasks
+then the physics advances ``steps_per_autopilot`` timesteps. A client with
+``send_sensors`` / ``receive_controls`` (a real PX4 behind
+:class:`sitl.hil.client.Px4Client`) gets its sample in a first pass and is
+waited for in a second, so n PX4 processes compute their step in parallel
+rather than one after the other. Periodic tasks
 (controllers, MAVLink endpoints, loggers) are called on the simulator clock.
 """
 
@@ -77,22 +81,42 @@ class Simulation:
                 t.next_usec += int(round(t.period_s * 1e6))
                 if t.next_usec <= now:  # a slow task does not pile up calls
                     t.next_usec = now + int(round(t.period_s * 1e6))
-        for i, c in enumerate(self.clients):
+        waiting: list[int] = []
+        for i, c in enumerate(self.clients):  # every client gets its sample first ...
             if i in self.disconnected:
                 pl.set_actuators(i, HilActuatorControls(now, _ZERO4, False))
                 continue
+            send = getattr(c, "send_sensors", None)
             try:
+                if send is not None:
+                    send(pl.hil_sensor(i), pl.hil_state(i), pl.hil_battery(i))
+                    waiting.append(i)
+                    continue
                 ctl = c.handle_sensors(pl.hil_sensor(i), pl.hil_state(i), pl.hil_battery(i))
             except Exception as exc:  # noqa: BLE001 - a dead autopilot must not stop the world
-                log.warning("autopilot %d disconnected at t = %.3f s: %s; its rotors stop", i, pl.time_s, exc)
-                self.disconnected.add(i)
-                pl.set_actuators(i, HilActuatorControls(now, _ZERO4, False))
+                self._lost(i, exc)
                 continue
-            if not isinstance(ctl, HilActuatorControls):
-                self.bad_outputs += 1
-                ctl = HilActuatorControls(now, _ZERO4, False)
-            pl.set_actuators(i, ctl)
+            self._apply(i, ctl)
+        for i in waiting:  # ... then the answers are collected: n PX4 compute in parallel
+            try:
+                ctl = self.clients[i].receive_controls()
+            except Exception as exc:  # noqa: BLE001
+                self._lost(i, exc)
+                continue
+            self._apply(i, ctl)
         pl.step(self.steps_per_autopilot)
+
+    def _lost(self, i: int, exc: Exception) -> None:
+        pl = self.plant
+        log.warning("autopilot %d disconnected at t = %.3f s: %s; its rotors stop", i, pl.time_s, exc)
+        self.disconnected.add(i)
+        pl.set_actuators(i, HilActuatorControls(pl.time_usec, _ZERO4, False))
+
+    def _apply(self, i: int, ctl: object) -> None:
+        if not isinstance(ctl, HilActuatorControls):
+            self.bad_outputs += 1
+            ctl = HilActuatorControls(self.plant.time_usec, _ZERO4, False)
+        self.plant.set_actuators(i, ctl)
 
     def run(self, duration_s: float, until: Callable[["Simulation"], bool] | None = None) -> None:
         """Advance ``duration_s`` of simulated time (or until ``until(sim)``)."""

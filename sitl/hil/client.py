@@ -18,6 +18,12 @@ answer per HIL_SENSOR. Without the flag (a Pixhawk in HITL runs its own
 clock) it never waits and holds the latest outputs — run the simulation in
 real time then.
 
+With ``battery_port`` (PX4 SITL: its payload MAVLink port ``14280 + N``, see
+``HilConfig.battery_port_base``) the plant's battery also goes to PX4, as ``BATTERY_STATUS`` at ``battery_rate_hz``
+(:meth:`sitl.hil.sensors.Px4Sensors.battery_status`): PX4's simulator link
+carries no battery, and PX4 SITL's own ``battery_simulator`` knows nothing
+of the plant's sag.
+
 Incoming ``COMMAND_LONG`` ``MAV_CMD_SET_MESSAGE_INTERVAL`` for
 HIL_STATE_QUATERNION (``SimulatorMavlink::request_hil_state_quaternion``)
 sets the ground-truth rate. Anything else is counted and dropped.
@@ -32,6 +38,7 @@ turns that into "this quadrotor's rotors stop, the others fly on".
 from __future__ import annotations
 
 import logging
+import socket
 import time
 
 import numpy as np
@@ -54,12 +61,18 @@ class Px4Client:
     """PX4 (SITL over TCP or HITL over serial) as the autopilot of quadrotor ``index``."""
 
     def __init__(self, index: int, link: Link, cfg: HilConfig | None = None, *, period_s: float = 0.004,
-                 gateway: UdpGateway | None = None) -> None:
+                 gateway: UdpGateway | None = None, battery_port: int | None = None,
+                 sysid: int | None = None) -> None:
         self.index = index
         self.link = link
         self.gateway = gateway  #: HITL: the Pixhawk's other MAVLink traffic <-> UDP 14540+i
         self.cfg = cfg or HilConfig()
-        self.sensors = Px4Sensors(index, self.cfg)
+        self.sensors = Px4Sensors(index, self.cfg, sysid=sysid)
+        #: PX4 SITL's payload MAVLink port (14280 + N): the plant's battery goes there as BATTERY_STATUS
+        self.battery_port = battery_port if self.cfg.battery_to_px4 else None
+        self._bat_sock: socket.socket | None = None
+        self._bat_next_usec = 0
+        self.battery_sent = 0
         self.period_s = period_s
         self._parser = mav.MAVLink(None)
         self._parser.robust_parsing = True
@@ -73,6 +86,8 @@ class Px4Client:
         self._connected_at = 0.0
         self._last_answer_wall = 0.0
         self._fresh = False
+        self._sent_usec = 0
+        self._sent_wall = 0.0
 
     def __repr__(self) -> str:
         return f"Px4Client({self.index}, {self.link.name})"
@@ -128,6 +143,13 @@ class Px4Client:
 
     # -- SimulatorClient -----------------------------------------------------------
     def handle_sensors(self, sensor: HilSensor, state: HilState, battery: HilBattery) -> HilActuatorControls:
+        """:meth:`send_sensors` then :meth:`receive_controls` (one quadrotor on its own)."""
+        self.send_sensors(sensor, state, battery)
+        return self.receive_controls()
+
+    def send_sensors(self, sensor: HilSensor, state: HilState, battery: HilBattery) -> None:
+        """First half of a step: send this sample (HIL_SENSOR last). :class:`~sitl.lockstep.Simulation`
+        sends to every PX4 before waiting for any answer, so n PX4 compute in parallel."""
         c = self.cfg
         self.connect()
         self._pump(0.0)  # heartbeats, interval requests queued since the last step
@@ -137,27 +159,51 @@ class Px4Client:
         self._fresh = False
         if self.lockstep is False and time.monotonic() - self._last_answer_wall > c.answer_timeout_s:
             raise self._fail(f"no HIL_ACTUATOR_CONTROLS for {c.answer_timeout_s:g} s")  # a silent Pixhawk
-        buf = self.sensors.pack(self.sensors.messages(sensor, state))
-        self.link.send(buf)
-        now = time.monotonic()
+        self.link.send(self.sensors.pack(self.sensors.messages(sensor, state)))
+        if self.battery_port is not None and sensor.time_usec >= self._bat_next_usec:
+            self._send_battery(battery)
+            self._bat_next_usec = sensor.time_usec + int(1e6 / self.cfg.battery_rate_hz)
+        self._sent_usec = sensor.time_usec
+        self._sent_wall = time.monotonic()
+
+    def receive_controls(self) -> HilActuatorControls:
+        """Second half: in lockstep wait (``answer_timeout_s``) for PX4's answer to the sample sent;
+        booting, pace at about real time; HITL, never wait. Returns the outputs to hold."""
+        c = self.cfg
         if self.lockstep:
-            deadline = now + c.answer_timeout_s
+            deadline = self._sent_wall + c.answer_timeout_s
             while not self._fresh:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise self._fail(f"no HIL_ACTUATOR_CONTROLS within {c.answer_timeout_s:g} s of HIL_SENSOR "
-                                     f"t = {sensor.time_usec * 1e-6:.3f} s (lockstep lost)")
+                                     f"t = {self._sent_usec * 1e-6:.3f} s (lockstep lost)")
                 self._pump(left)
         elif self.lockstep is None:
-            # booting: pace at about real time, wait for PX4's first answer
-            self._pump(self.period_s)
+            # booting: pace at about real time (from the send: n clients wait together), wait for a first answer
+            self._pump(max(0.0, self._sent_wall + self.period_s - time.monotonic()))
             if self.answers == 0 and time.monotonic() - self._connected_at > c.startup_timeout_s:
                 raise self._fail(f"PX4 connected but sent no HIL_ACTUATOR_CONTROLS within {c.startup_timeout_s:g} s")
         else:
             self._pump(0.0)  # HITL: PX4 runs its own clock; hold the latest outputs
-        return HilActuatorControls(sensor.time_usec, self.controls.copy(), self.armed)
+        return HilActuatorControls(self._sent_usec, self.controls.copy(), self.armed)
+
+    def _send_battery(self, battery: HilBattery) -> None:
+        """BATTERY_STATUS to PX4 (MAVLink 2, PX4's sysid, MAV_COMP_ID_BATTERY: PX4 drops a battery
+        from another system or from itself). Not on the offboard link: PX4 latches a UDP link's
+        partner to the first local sender, and that must be the agent (seen on this build)."""
+        if self._bat_sock is None:
+            self._bat_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._bat_sock.setblocking(False)
+        host = getattr(self.link, "peer_host", None) or "127.0.0.1"
+        try:
+            self._bat_sock.sendto(self.sensors.pack([self.sensors.battery_status(battery)]), (host, self.battery_port))
+            self.battery_sent += 1
+        except OSError:
+            pass  # PX4's MAVLink not up yet (ICMP refused): fine for UDP
 
     def close(self) -> None:
+        if self._bat_sock is not None:
+            self._bat_sock.close()
         self.link.close()
         if self.gateway is not None:
             self.gateway.close()

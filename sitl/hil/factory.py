@@ -93,7 +93,10 @@ def make_clients(
             if g is not None:
                 g.close()
         raise
-    return [Px4Client(i, link, hil, period_s=period, gateway=gateways[i]) for i, link in enumerate(links)]
+    ml = cfg.mavlink
+    sitl = s.kind == "px4-sitl"  # PX4 SITL: the plant's battery to its payload link 14280 + i
+    return [Px4Client(i, link, hil, period_s=period, gateway=gateways[i], sysid=ml.sysid_base + i,
+                      battery_port=hil.battery_port_base + i if sitl else None) for i, link in enumerate(links)]
 
 
 def close_clients(clients: list[SimulatorClient]) -> None:

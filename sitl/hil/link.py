@@ -64,6 +64,7 @@ class TcpServerLink(Link):
         self._srv.listen(1)
         self.port = int(self._srv.getsockname()[1])  # port 0: the OS picked one
         self.name = f"tcp {host}:{self.port}"
+        self.peer_host: str | None = None  #: PX4's address once connected
         self._sock: socket.socket | None = None
 
     def open(self, timeout_s: float) -> None:
@@ -73,6 +74,7 @@ class TcpServerLink(Link):
         if not r:
             raise HilError(f"no PX4 connected on {self.name} within {timeout_s:g} s")
         self._sock, peer = self._srv.accept()
+        self.peer_host = str(peer[0])
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.name = f"{self.name} <- {peer[0]}:{peer[1]}"
 

@@ -20,14 +20,21 @@ __all__ = ["px4_params", "main"]
 
 _INT = {"SYS_HITL", "SYS_AUTOSTART", "MAV_SYS_ID", "MC_BAT_SCALE_EN", "COM_OBL_RC_ACT", "COM_RC_IN_MODE",
         "COM_RCL_EXCEPT", "NAV_DLL_ACT", "NAV_RCL_ACT", "CA_ROTOR_COUNT", "CA_AIRFRAME", "IMU_INTEG_RATE",
-        "BAT1_N_CELLS", "EKF2_EV_CTRL", "EKF2_HGT_REF", "EKF2_GPS_CTRL", "SIM_BAT_MIN_PCT"} | {
+        "BAT1_N_CELLS", "EKF2_EV_CTRL", "EKF2_HGT_REF", "EKF2_GPS_CTRL", "SIM_BAT_ENABLE", "SDLOG_BACKEND"} | {
         f"PWM_MAIN_FUNC{j}" for j in range(1, 5)} | {f"HIL_ACT_FUNC{j}" for j in range(1, 5)}
 
 
 def px4_params(
-    robot: RobotParams, cfg: SitlConfig, instance: int, *, hitl: bool = False, vision: bool = False
+    robot: RobotParams, cfg: SitlConfig, instance: int, *, hitl: bool = False, vision: bool = False,
+    battery_from_sim: bool = True,
 ) -> dict[str, float]:
-    """Parameter name → value for PX4 instance ``instance`` (quadrotor ``instance``)."""
+    """Parameter name → value for PX4 instance ``instance`` (quadrotor ``instance``).
+
+    ``battery_from_sim`` (SITL): the simulator sends the plant's battery as BATTERY_STATUS
+    (``HilConfig.battery_to_px4``), so PX4's own battery simulator is off; otherwise it is
+    held near the plant's hover voltage (issue 15: SIM_BAT_DRAIN 10, SIM_BAT_MIN_PCT 83
+    kept it at about 12.24 V; 50 let it fall to 11.64 V in 33 s).
+    """
     p: dict[str, float] = {
         "MAV_SYS_ID": cfg.mavlink.sysid_base + instance,  # the agents expect sysid 1 + i
         # offboard loss: COM_OF_LOSS_T, then land (our agents' failsafe design, thesis ch. 4)
@@ -58,8 +65,16 @@ def px4_params(
         p["SYS_HITL"] = 1
         p["SYS_AUTOSTART"] = 1001  # HIL Quadcopter X
     else:
-        p["SIM_BAT_MIN_PCT"] = 50  # PX4's own SITL battery must not trigger a low-battery failsafe
+        p["SDLOG_BACKEND"] = 0  # no flight log (SDLOG_MODE -1 does not stop the logger in this build)
+        if battery_from_sim:
+            p["SIM_BAT_ENABLE"] = 0  # battery_simulator off: the plant's battery comes as BATTERY_STATUS
+        else:
+            p["SIM_BAT_DRAIN"] = 10.0  # [s] reach the floor quickly after arming ...
+            p["SIM_BAT_MIN_PCT"] = 83.0  # ... and stay there: 3 x (3.5 + 0.83 x 0.7) = 12.24 V
     if vision:
+        # motion capture only: EKF2 fuses ODOMETRY for position, height and yaw, no GPS.
+        # Arming also needs a global origin (Hold, the mode before OFFBOARD, needs a global
+        # position): the launcher runs `commander set_ekf_origin` (sitl.hil.px4_sitl).
         p["EKF2_EV_CTRL"] = 15  # horizontal + vertical position, velocity, yaw from ODOMETRY
         p["EKF2_HGT_REF"] = 3  # vision
         p["EKF2_GPS_CTRL"] = 0
@@ -84,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--instance", type=int, default=0, help="quadrotor / PX4 instance i")
     ap.add_argument("--hitl", action="store_true", help="Pixhawk in HIL mode (SYS_HITL=1, airframe 1001)")
     ap.add_argument("--vision", action="store_true", help="EKF2 fuses ODOMETRY (motion capture) instead of GPS")
+    ap.add_argument("--px4-battery", action="store_true",
+                    help="SITL: keep PX4's simulated battery (near the plant's hover voltage) instead of "
+                         "the plant's battery sent as BATTERY_STATUS")
     ap.add_argument("--format", choices=("qgc", "shell"), default="qgc")
     args = ap.parse_args(argv)
     try:
@@ -94,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         print(f"sitl.hil.params: {exc}", file=sys.stderr)
         return 2
-    p = px4_params(robot, cfg, args.instance, hitl=args.hitl, vision=args.vision)
+    p = px4_params(robot, cfg, args.instance, hitl=args.hitl, vision=args.vision,
+                   battery_from_sim=not args.px4_battery)
     sys.stdout.write(_format(p, args.format, cfg.mavlink.sysid_base + args.instance))
     return 0
 

@@ -95,8 +95,10 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 #: the prebuilt PX4 every developer and CI have (../shared/px4/README.md)
 SHARED_BUILD = REPO_ROOT.parent / "shared" / "px4" / "px4_sitl.tar.gz"
 ENV_BUILD = "FPR_PX4"
-READY_MARK = "Ready for takeoff"  #: commander, once all arming checks pass
+READY_MARK = "Ready for takeoff"  #: commander (SITL): once it could arm for AUTO.TAKEOFF
 CONNECTED_MARK = "Simulator connected"  #: simulator_mavlink accepted by the simulator
+BOOTED_MARK = "Startup script returned successfully"  #: rcS done: modules and MAVLink up
+CHECK_OK = "Preflight check: OK"  #: `commander check`: it can arm in its current mode now
 STARTED_MARK = "px4 starting."  #: printed after PX4 took its instance lock
 BUSY_MARK = "PX4 server already running for instance"
 _LOCK = "/tmp/px4_lock-{}"  #: PX4 posix main: one fcntl lock per instance number
@@ -105,6 +107,7 @@ _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 _PORT_EXPR = re.compile(r"\$\(\((\d+)\+px4_instance\)\)")
 #: port bases in PX4's scripts that the launcher sets per instance
 SIM_TCP, MAV_LOCAL, MAV_REMOTE = 4560, 14580, 14540
+PAYLOAD_LOCAL = 14280  #: px4-rc.mavlink's payload link (left at 14280 + N)
 
 
 class Px4Error(HilError):
@@ -224,16 +227,29 @@ class Px4Instance:
     proc: subprocess.Popen | None = None
     started_at: float = 0.0  #: monotonic
     connected_at: float | None = None
-    ready_at: float | None = None
+    booted_at: float | None = None
+    takeoff_ready_at: float | None = None  #: "Ready for takeoff!" seen
+    ready_at: float | None = None  #: ... and `commander check` OK
     last_fail: str = ""  #: PX4's last "Preflight Fail: ..." line
     unknown_params: list[str] = field(default_factory=list)
     _offset: int = 0
     _partial: bytes = b""
     _tail: list[str] = field(default_factory=list)
+    _todo: list[tuple[str, ...]] = field(default_factory=list)  #: after-boot shell commands still to run
+    _job: subprocess.Popen | None = None  #: the px4-<module> client running now
+    _job_args: tuple[str, ...] = ()
+    _job_t: float = 0.0
+    _job_end: float = 0.0
 
     @property
     def log_path(self) -> Path:
         return self.workdir / "px4.log"
+
+    @property
+    def payload_port(self) -> int:
+        """UDP port of PX4's payload MAVLink link (``px4-rc.mavlink``: 14280 + N): where the
+        simulator sends the plant's battery (``sitl.hil.client.Px4Client.battery_port``)."""
+        return PAYLOAD_LOCAL + self.px4_instance
 
     @property
     def pid(self) -> int | None:
@@ -241,7 +257,7 @@ class Px4Instance:
 
     @property
     def boot_to_ready_s(self) -> float | None:
-        """Wall time from process start to ``Ready for takeoff!``."""
+        """Wall time from process start to ready (``Ready for takeoff!`` and ``commander check`` OK)."""
         return None if self.ready_at is None else self.ready_at - self.started_at
 
     def scan(self) -> list[str]:
@@ -263,8 +279,10 @@ class Px4Instance:
             self._tail = (self._tail + [ln.strip()])[-6:]
             if self.connected_at is None and CONNECTED_MARK in ln:
                 self.connected_at = now
-            elif self.ready_at is None and READY_MARK in ln:
-                self.ready_at = now
+            elif self.booted_at is None and BOOTED_MARK in ln:
+                self.booted_at = now
+            elif self.takeoff_ready_at is None and READY_MARK in ln:
+                self.takeoff_ready_at = now
             elif "Preflight Fail" in ln:
                 self.last_fail = ln.split("]", 1)[-1].strip()
             m = re.search(r"Parameter (\w+) not found", ln)
@@ -275,6 +293,13 @@ class Px4Instance:
     def tail(self, n: int = 3) -> str:
         self.scan()
         return " | ".join(self._tail[-n:]) or "(px4.log empty)"
+
+
+def origin_command(hil) -> tuple[str, ...]:
+    """``commander set_ekf_origin LAT LON ALT`` at the simulator's home (``HilConfig``): with
+    motion capture only (no GPS), EKF2 then has a global position, which PX4 needs to arm in
+    Hold, its mode before OFFBOARD (``Commander::custom_command`` ``set_ekf_origin``)."""
+    return ("commander", "set_ekf_origin", f"{hil.home_lat_deg:.9f}", f"{hil.home_lon_deg:.9f}", f"{hil.home_alt_m:.3f}")
 
 
 def _format_value(v: float) -> str:
@@ -340,6 +365,7 @@ class Px4Sitl:
         env: Mapping[str, str] | None = None,
         term_timeout_s: float = 5.0,
         keep_workdir: bool = False,
+        after_boot: Sequence[Sequence[str]] = (),
     ) -> None:
         if instances < 1:
             raise Px4Error(f"PX4 SITL: {instances} instances requested (at least 1)")
@@ -368,6 +394,10 @@ class Px4Sitl:
         self.model = model
         self.extra_env = dict(env or {})
         self.term_timeout_s = term_timeout_s
+        self.after_boot = [tuple(str(a) for a in c) for c in after_boot]
+        for c in self.after_boot:
+            if not c or not re.fullmatch(r"[a-z0-9_]+", c[0]):
+                raise Px4Error(f"PX4 SITL: after-boot command {' '.join(c)!r}: expected a PX4 module name first")
         self._own_workdir = workdir is None and not keep_workdir
         self.workdir = Path(workdir) if workdir is not None else None
         self.instances: list[Px4Instance] = []
@@ -486,6 +516,7 @@ class Px4Sitl:
         except OSError as exc:
             raise Px4Error(f"PX4 SITL quadrotor {i}: cannot start {self.build.px4}: {exc.strerror or exc}") from None
         inst.started_at = time.monotonic()
+        inst._todo = list(self.after_boot)
         return inst
 
     def _started(self, inst: Px4Instance, timeout_s: float = 10.0) -> bool:
@@ -521,10 +552,81 @@ class Px4Sitl:
                 why = f"killed by {signal.Signals(-rc).name}" if rc is not None and rc < 0 else f"exited with code {rc}"
                 raise Px4Error(f"PX4 SITL quadrotor {x.index} (px4 -i {x.px4_instance}, pid {x.pid}) {why}: {x.tail()}")
 
+    def _client(self, module: str) -> Path:
+        """``bin/px4-<module>`` (PX4's shell client: PX4 main acts as client when called px4-*)."""
+        exe = self.build.root / "bin" / f"px4-{module}"
+        if not exe.exists():
+            assert self.workdir is not None
+            exe = self.workdir / "rc" / f"px4-{module}"
+            if not exe.exists():
+                exe.symlink_to(self.build.px4)
+        return exe
+
+    def command(self, i: int, module: str, *args: str, timeout_s: float = 5.0) -> str:
+        """Run ``px4-<module> args`` on quadrotor ``i``'s PX4 shell (like the ``pxh>`` console); its output.
+
+        Only for commands that return at once (``param show``, ``listener``, ``commander check``...):
+        PX4 runs in lockstep, so one that waits for PX4 time blocks until the simulator steps.
+        """
+        x = self.instances[i]
+        try:
+            r = subprocess.run([str(self._client(module)), "--instance", str(x.px4_instance), *args],
+                               check=False, capture_output=True, text=True, timeout=timeout_s, start_new_session=True)
+        except subprocess.TimeoutExpired:
+            raise Px4Error(f"PX4 SITL quadrotor {i}: `{module} {' '.join(args)}` did not return within "
+                           f"{timeout_s:g} s") from None
+        return _ANSI.sub("", r.stdout + r.stderr)
+
+    def _service(self, x: Px4Instance) -> None:
+        """Advance quadrotor ``x``'s shell jobs: after-boot commands, then `commander check` until OK."""
+        now = time.monotonic()
+        if x._job is not None:
+            if x._job.poll() is None:
+                if now - x._job_t > 10.0:
+                    self._kill_job(x)
+                    raise Px4Error(f"PX4 SITL quadrotor {x.index}: `{' '.join(x._job_args)}` did not return "
+                                   f"within 10 s")
+                return
+            out = _ANSI.sub("", x._job.communicate()[0] or "")
+            rc, args = x._job.returncode, x._job_args
+            x._job, x._job_end = None, now
+            if args[:2] == ("commander", "check"):
+                if CHECK_OK in out:
+                    x.ready_at = now
+            elif rc != 0:
+                last = [ln.strip() for ln in out.splitlines() if ln.strip()][-1:] or [f"exit code {rc}"]
+                raise Px4Error(f"PX4 SITL quadrotor {x.index}: after-boot command `{' '.join(args)}` failed: {last[0]}")
+        if x.booted_at is None or x.proc is None or x.proc.poll() is not None:
+            return
+        if x._todo:
+            self._launch(x, x._todo.pop(0))
+        elif x.takeoff_ready_at is not None and x.ready_at is None and now - x._job_end >= 0.2:
+            self._launch(x, ("commander", "check"))
+
+    def _launch(self, x: Px4Instance, args: tuple[str, ...]) -> None:
+        x._job_args, x._job_t = args, time.monotonic()
+        x._job = subprocess.Popen([str(self._client(args[0])), "--instance", str(x.px4_instance), *args[1:]],
+                                  stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True, start_new_session=True)
+
+    @staticmethod
+    def _kill_job(x: Px4Instance) -> None:
+        if x._job is not None:
+            try:
+                os.killpg(x._job.pid, signal.SIGKILL)
+            except OSError:
+                pass
+            x._job.wait()
+            x._job = None
+
     def ready(self) -> list[bool]:
-        """Per instance: has PX4 printed ``Ready for takeoff!`` yet."""
+        """Per instance: ready = ``Ready for takeoff!`` printed (EKF2 aligned, sensors and estimator
+        checks pass: ``Commander::checkAndInformReadyForTakeoff``) and ``commander check`` OK
+        (``vehicle_status.pre_flight_checks_pass``: it can arm in its current mode, e.g. Hold, which
+        needs a global position). Non-blocking: call it repeatedly while the simulator runs."""
         for x in self.instances:
             x.scan()
+            self._service(x)
         return [x.ready_at is not None for x in self.instances]
 
     def wait_ready(self, timeout_s: float = 60.0, step: Callable[[], object] | None = None,
@@ -553,6 +655,8 @@ class Px4Sitl:
             why = f"never connected to the simulator on tcp 127.0.0.1:{x.tcp_port} (is the simulator running?)"
         elif x.last_fail:
             why = f"last: {x.last_fail}"
+        elif x.takeoff_ready_at is not None:
+            why = "'Ready for takeoff' but `commander check` never OK (cannot arm in its current mode)"
         else:
             why = f"no 'Ready for takeoff' yet; px4.log: {x.tail(2)}"
         names = ", ".join(str(y.index) for y in late)
@@ -575,6 +679,8 @@ class Px4Sitl:
     def stop(self) -> None:
         """SIGTERM every process group, SIGKILL what is left after ``term_timeout_s``; idempotent."""
         procs = [x for x in self.instances if x.proc is not None]
+        for x in self.instances:
+            self._kill_job(x)
         for x in procs:
             x.scan()
             if x.proc.poll() is None:

@@ -15,9 +15,14 @@ into
   ISA temperature [°C]). No differential pressure (bit 10 never set: a
   multicopter has no pitot; PX4 would publish it otherwise).
 * ``HIL_GPS`` at ``gps_rate_hz``: lat/lon [degE7] and altitude [mm] of the
-  true position plus an Ornstein–Uhlenbeck error, NED velocity [cm/s],
-  ground speed, course [cdeg], eph/epv [cm], 3D fix (PX4
-  ``SimulatorMavlink::handle_message_hil_gps``).
+  true position plus an Ornstein–Uhlenbeck error (``HilConfig.gps()``),
+  NED velocity [cm/s], ground speed, course [cdeg], eph/epv [cm], 3D fix
+  (PX4 ``SimulatorMavlink::handle_message_hil_gps``); ``time_usec`` is UTC
+  (PX4 sets its UTC clock from the fix), the rest simulator time.
+* ``BATTERY_STATUS`` (:meth:`Px4Sensors.battery_status`) of the plant's
+  battery, which :class:`~sitl.hil.client.Px4Client` sends to PX4 SITL's
+  offboard port, not on the simulator link (``simulator_mavlink`` has no
+  battery message).
 * ``HIL_STATE_QUATERNION`` (ground truth) at ``state_rate_hz`` or the
   interval PX4 asks for with ``MAV_CMD_SET_MESSAGE_INTERVAL``
   (``SimulatorMavlink::request_hil_state_quaternion``: 5000 µs).
@@ -28,12 +33,13 @@ into
   MOCAP to ``vehicle_mocap_odometry``, which it does not.
 
 Time: ``time_usec`` = simulator time + :data:`BOOT_USEC` (PX4 sets its
-lockstep clock from it; 0 is PX4's "never" timestamp).
+lockstep clock from it; 0 is PX4's "never" timestamp); HIL_GPS: UTC.
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
@@ -51,7 +57,7 @@ from sitl.hil.frames import (
     isa_pressure_hpa,
     world_to_px4,
 )
-from sitl.simapi import HilSensor, HilState
+from sitl.simapi import HilBattery, HilSensor, HilState
 
 __all__ = ["Px4Sensors", "BOOT_USEC", "SENSOR_ACCEL", "SENSOR_GYRO", "SENSOR_MAG", "SENSOR_BARO", "G0"]
 
@@ -84,10 +90,11 @@ class _Every:
 class Px4Sensors:
     """Encodes one quadrotor's sensor messages for PX4 (see module docstring)."""
 
-    def __init__(self, index: int, cfg: HilConfig | None = None) -> None:
+    def __init__(self, index: int, cfg: HilConfig | None = None, *, sysid: int | None = None) -> None:
         self.cfg = cfg or HilConfig()
         c = self.cfg
         self.index = index
+        sysid = 1 + index if sysid is None else sysid
         self.origin = GeoOrigin(c.home_lat_deg, c.home_lon_deg, c.home_alt_m)
         self.field_enu = field_enu_gauss(c.mag_strength_gauss, c.mag_declination_deg, c.mag_inclination_deg)
         self.rng = np.random.default_rng(c.seed * 100 + index)
@@ -100,6 +107,11 @@ class Px4Sensors:
         self._vision = _Every(c.vision_rate_hz)
         self._last_gps_us: int | None = None
         self._enc = mav.MAVLink(None, srcSystem=1, srcComponent=51)
+        #: BATTERY_STATUS must come from PX4's own sysid and another component (PX4 drops the rest)
+        self._bat_enc = mav.MAVLink(None, srcSystem=sysid, srcComponent=mav.MAV_COMP_ID_BATTERY)
+        self.gps = c.gps()
+        epoch = time.time() if c.gps_utc_epoch_s is None else c.gps_utc_epoch_s
+        self.utc0_usec = int(round(epoch * 1e6)) + BOOT_USEC  #: HIL_GPS.time_usec = this + simulator time
 
     def set_state_interval_us(self, interval_us: float) -> None:
         """PX4's ``SET_MESSAGE_INTERVAL`` for HIL_STATE_QUATERNION (−1 off, 0 default)."""
@@ -155,22 +167,34 @@ class Px4Sensors:
         )
 
     def hil_gps(self, x: HilState):
-        c = self.cfg
+        g = self.gps
         t = x.time_usec
         dt = 0.0 if self._last_gps_us is None else (t - self._last_gps_us) * 1e-6
         self._last_gps_us = t
-        a = math.exp(-dt / c.gps_corr_time_s)
-        self._gps_err = a * self._gps_err + c.gps_noise_m * math.sqrt(1.0 - a * a) * self.rng.standard_normal(3)
+        a = math.exp(-dt / g.corr_time_s)
+        self._gps_err = a * self._gps_err + g.noise_m * math.sqrt(1.0 - a * a) * self.rng.standard_normal(3)
         if dt == 0.0:
-            self._gps_err = c.gps_noise_m * self.rng.standard_normal(3)
+            self._gps_err = g.noise_m * self.rng.standard_normal(3)
         lat, lon, alt = self.origin.to_geodetic(x.position_m + self._gps_err)
-        v = world_to_px4(x.velocity_m_s + c.gps_vel_noise_m_s * self.rng.standard_normal(3))
+        v = world_to_px4(x.velocity_m_s + g.vel_noise_m_s * self.rng.standard_normal(3))
         ground = math.hypot(v[0], v[1])
         cog = int(round(math.degrees(math.atan2(v[1], v[0])) % 360.0 * 100.0)) % 36000 if ground > 0.2 else 65535
         return self._enc.hil_gps_encode(
-            t + BOOT_USEC, 3, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
-            int(round(c.gps_eph_m * 100)), int(round(c.gps_epv_m * 100)), int(round(ground * 100)),
-            *(int(round(vi * 100)) for vi in v), cog, c.gps_satellites, 0, 0,
+            self.utc0_usec + t, 3, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
+            int(round(g.eph_m * 100)), int(round(g.epv_m * 100)), int(round(ground * 100)),
+            *(int(round(vi * 100)) for vi in v), cog, self.cfg.gps_satellites, 0, 0,
+        )
+
+    def battery_status(self, b: HilBattery):
+        """BATTERY_STATUS of the plant's battery, as a smart battery would send it to PX4
+        (``MavlinkReceiver::handle_message_battery_status``: per-cell mV, cA, %)."""
+        cells = max(1, int(b.cells))
+        mv = int(round(max(0.0, b.voltage_v) / cells * 1000.0))
+        volts = [min(mv, 65534)] * min(cells, 10) + [65535] * (10 - min(cells, 10))
+        cur = int(round(b.current_a * 100.0)) if math.isfinite(b.current_a) and b.current_a >= 0 else -1
+        rem = int(round(100.0 * min(1.0, max(0.0, b.remaining)))) if math.isfinite(b.remaining) else -1
+        return self._bat_enc.battery_status_encode(
+            0, mav.MAV_BATTERY_FUNCTION_ALL, mav.MAV_BATTERY_TYPE_LIPO, 32767, volts, min(cur, 32767), -1, -1, rem,
         )
 
     def hil_state_quaternion(self, x: HilState):

@@ -21,7 +21,13 @@ def test_params_match_the_plant_and_the_agents() -> None:
         assert p[f"PWM_MAIN_FUNC{j + 1}"] == 101 + j
     h = px4_params(robot, cfg, 0, hitl=True, vision=True)
     assert h["SYS_HITL"] == 1 and h["SYS_AUTOSTART"] == 1001 and h["HIL_ACT_FUNC1"] == 101
-    assert h["EKF2_EV_CTRL"] == 15 and "SIM_BAT_MIN_PCT" not in h
+    assert h["EKF2_EV_CTRL"] == 15 and "SIM_BAT_MIN_PCT" not in h and "SIM_BAT_ENABLE" not in h
+    # SITL battery: the plant's via BATTERY_STATUS (PX4's simulator off), or PX4's held at 12.24 V
+    assert p["SIM_BAT_ENABLE"] == 0 and p["SDLOG_BACKEND"] == 0
+    q = px4_params(robot, cfg, 0, battery_from_sim=False)
+    assert "SIM_BAT_ENABLE" not in q and q["SIM_BAT_DRAIN"] == 10 and q["SIM_BAT_MIN_PCT"] == 83
+    c = cfg.battery
+    assert abs(c.cells * (c.cell_empty_v + q["SIM_BAT_MIN_PCT"] / 100 * (c.cell_full_v - c.cell_empty_v)) - 12.24) < 0.01
 
 
 def test_params_cli(capsys) -> None:

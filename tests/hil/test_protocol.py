@@ -7,6 +7,7 @@ sitl.hil.frames: world NED = T_w ENU, body FRD = T_b FLU."""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -103,12 +104,14 @@ def test_hil_gps_and_ground_truth(recorded) -> None:
     for i, side in enumerate(rig.sides):
         gps = side.decoded.gps
         assert len(gps) == 4  # 10 Hz over 0.4 s
+        utc0 = rig.clients[i].sensors.utc0_usec
+        assert abs(utc0 * 1e-6 - time.time()) < 60.0  # HIL_GPS time is UTC (PX4 reads it as such), not 1970
         for g in gps:
-            x = truth[g.time_usec - BOOT_USEC][i]
+            x = truth[g.time_usec - utc0][i]
             assert g.fix_type == 3 and g.satellites == hil.gps_satellites
             assert np.allclose(_local(g.lat_deg, g.lon_deg, g.alt_m, hil), x.position_m, atol=0.06)
             assert np.allclose(g.vel_px4, T_W @ x.velocity_m_s, atol=0.03)
-            assert g.eph_m == pytest.approx(hil.gps_eph_m) and g.epv_m == pytest.approx(hil.gps_epv_m)
+            assert g.eph_m == pytest.approx(hil.gps().eph_m) and g.epv_m == pytest.approx(hil.gps().epv_m)
         states = side.decoded.states
         assert len(states) == 80  # 200 Hz asked by PX4 (5000 us), 0.4 s
         for st in states:

@@ -17,7 +17,7 @@ from sitl.hil.client import Px4Client
 from sitl.hil.config import HilConfig
 from sitl.hil.link import TcpServerLink
 from sitl.hil.params import px4_params
-from sitl.hil.px4_sitl import Px4Build, Px4Sitl
+from sitl.hil.px4_sitl import Px4Build, Px4Sitl, origin_command
 from sitl.lockstep import Simulation
 from sitl.plant.single_quad import SingleQuadPlant
 from tests.sitl.conftest import ROBOT_YAML, SITL_YAML
@@ -49,10 +49,14 @@ def single_quad_px4(build: Px4Build, ports: tuple[int, int, int], *, params: Map
     cfg = load_sitl_config(SITL_YAML)
     hil = hil or HilConfig(connect_timeout_s=20.0, startup_timeout_s=20.0, answer_timeout_s=5.0)
     p = px4_params(robot, cfg, 0, vision=hil.vision_odometry) | dict(params or {})
-    client = Px4Client(0, TcpServerLink("127.0.0.1", tcp), hil, period_s=1.0 / cfg.autopilot.rate_hz)
-    px4 = Px4Sitl(build, 1, params=[p], tcp_port_base=tcp, mavlink_local_base=local, mavlink_remote_base=remote)
+    client = Px4Client(0, TcpServerLink("127.0.0.1", tcp), hil, period_s=1.0 / cfg.autopilot.rate_hz,
+                       sysid=1)
+    after = [origin_command(hil)] if hil.vision_odometry else []
+    px4 = Px4Sitl(build, 1, params=[p], tcp_port_base=tcp, mavlink_local_base=local, mavlink_remote_base=remote,
+                  after_boot=after)
     try:
         px4.start()
+        client.battery_port = px4.instances[0].payload_port if hil.battery_to_px4 else None
         plant = SingleQuadPlant(robot, cfg)
         sim = Simulation(plant, [client], cfg.autopilot.rate_hz)
         rig = Px4Rig(robot, cfg, hil, plant, client, sim, px4)

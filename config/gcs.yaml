@@ -1,4 +1,5 @@
 # Ground station (fpr-gcs). Every field is optional; these are the defaults.
+robot_config: config/robot.yaml   # the robot: its n_legs sizes the fleet (agents 0..n-1, teleop theta^d)
 bus:                         # onboard.bus.session.BusConfig, as in the agents' configs
   robot: fpr
   mode: peer
@@ -9,11 +10,10 @@ bus:                         # onboard.bus.session.BusConfig, as in the agents' 
   keep_alive: 4
   zenoh_config: null         # a zenoh JSON5 file (TLS, ACL) for the field, instead of the above
   wire: msgpack              # must match the agents (onboard.bus.codec)
-agents: [0, 1, 2]            # 0-based leg indices expected in the fleet
+# agents: [0, 1, 2]          # 0-based leg indices expected in the fleet; default: 0..n_legs-1 of the robot
 
 teleop:                      # thesis 4.3.1: chi^d, chi_dot^d from a low-pass filter with derivative
-  rate_hz: 50
-  n_legs: 3
+  rate_hz: 50                # theta^d goes to each of the robot's n_legs legs
   input_timeout_s: 0.5       # no fresh input -> velocity sticks to zero (values held)
   # rate sticks: dead zone -> expo -> x max -> rate limit -> 2nd-order low-pass (cutoff, damping)
   vx:       {max: 0.5, dead_zone: 0.05, expo: 0.3, rate_limit: 2.0, cutoff_hz: 2.0, damping: 1.0}
@@ -86,8 +86,7 @@ envelope:                    # clamp roll/pitch/leg angle where the capacity mar
   enabled: true
   threshold: 6.0             # N (margin zeta, onboard.wrench.capacity_margin); SITL: the
                               # robot.yaml FPR crashes at zeta = 3.4-4 N (tests/gcs/test_envelope_sitl.py)
-  margin: zeta               # zeta | zeta_f | zeta_tau
-  robot: config/robot.yaml
+  margin: zeta               # zeta | zeta_f | zeta_tau (model: robot_config above)
 
 fleet:
   timeout_s: 2.0

@@ -29,7 +29,9 @@ DEFAULT_CONFIG = "config/gcs.yaml"
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fpr-gcs", description="FPR ground station: teleop, fleet commands, health, MCAP recorder")
-    p.add_argument("--config", default=None, help=f"ground-station config (default {DEFAULT_CONFIG} if present)")
+    p.add_argument("--config", default=DEFAULT_CONFIG,
+                   help="ground-station config (default: %(default)s, found as docs/architecture.md says: "
+                        "$FPR_CONFIG_DIR, the checkout, the packaged defaults)")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="fly: teleop at 50 Hz, health, recorder, operator UI")
@@ -49,11 +51,9 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _config(path: str | None):
-    from .config import GcsConfig, load_gcs_config
+def _config(path: str):
+    from .config import load_gcs_config
 
-    if path is None:
-        return load_gcs_config(DEFAULT_CONFIG) if Path(DEFAULT_CONFIG).exists() else GcsConfig()
     return load_gcs_config(path)
 
 
@@ -71,7 +71,7 @@ def _margin_fn(cfg):
 
         from .envelope import wrench_margin_fn
 
-        return wrench_margin_fn(load_robot(cfg.envelope.robot), cfg.envelope.margin)
+        return wrench_margin_fn(load_robot(cfg.robot_config), cfg.envelope.margin)
     except (ImportError, ConfigError, OSError) as exc:
         _log.warning("envelope protection unavailable: %s", exc)
         return None

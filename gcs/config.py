@@ -1,19 +1,26 @@
-"""Ground-station configuration: ``config/gcs.yaml`` as one typed Struct."""
+"""Ground-station configuration: ``config/gcs.yaml`` as one typed Struct.
+
+The robot config (``robot_config``) says how many legs the robot has: the
+fleet's agents and the teleop's θ^d follow it (:func:`load_gcs_config` fills
+them in, or refuses a file that says otherwise, naming file, field, value).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import msgspec
+import yaml
 
 from onboard.bus.session import BusConfig
-from onboard.configfile import FieldError, check_finite, load
+from onboard.configfile import ConfigError, FieldError, check_finite, load, read_config_text
+from onboard.configpaths import resolve
 
 from .health import HealthBounds
 from .recorder import RecorderConfig
 from .teleop.config import GamepadMapping, KeyboardMapping, TeleopConfig
 
-__all__ = ["EnvelopeSettings", "FleetSettings", "GcsConfig", "load_gcs_config"]
+__all__ = ["EnvelopeSettings", "FleetSettings", "GcsConfig", "load_gcs_config", "follow_robot"]
 
 
 class _S(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -27,7 +34,6 @@ class EnvelopeSettings(_S):
     #: (tests/gcs/test_envelope_sitl.py), so 1.5x that.
     threshold: float = 6.0
     margin: str = "zeta"  # zeta | zeta_f | zeta_tau
-    robot: str = "config/robot.yaml"
 
     def __post_init__(self) -> None:
         check_finite("threshold", self.threshold)
@@ -48,10 +54,12 @@ class FleetSettings(_S):
 
 
 class GcsConfig(_S):
+    #: the robot (geometry, masses, n legs): the fleet size and the envelope's model
+    robot_config: str = "config/robot.yaml"
     #: the zenoh bus, same Struct as the agents' ``bus:`` (onboard.bus.session.BusConfig);
     #: the GCS listens on the endpoint the agents' configs connect to
     bus: BusConfig = msgspec.field(default_factory=lambda: BusConfig(listen=["tcp/127.0.0.1:7447"]))
-    #: agent indices expected in the fleet (0-based leg index)
+    #: agent indices expected in the fleet (0-based leg index); default: 0..n-1 of the robot
     agents: list[int] = msgspec.field(default_factory=lambda: [0, 1, 2])
     teleop: TeleopConfig = TeleopConfig()
     gamepad: GamepadMapping = msgspec.field(default_factory=GamepadMapping)
@@ -69,9 +77,32 @@ class GcsConfig(_S):
     def __post_init__(self) -> None:
         if len(set(self.agents)) != len(self.agents) or any(a < 0 for a in self.agents):
             raise FieldError("agents", self.agents, "must be distinct indices >= 0")
-        if len(self.agents) != self.teleop.n_legs:
-            raise FieldError("teleop.n_legs", self.teleop.n_legs, f"must equal the number of agents ({len(self.agents)})")
 
 
 def load_gcs_config(path: str | Path) -> GcsConfig:
-    return load(path, GcsConfig)
+    """Load and validate; ``agents`` and ``teleop.n_legs`` follow the robot's ``n_legs``."""
+    cfg = load(path, GcsConfig)
+    src, text = read_config_text(path)
+    raw = yaml.safe_load(text)
+    given = {"agents": "agents" in raw, "teleop.n_legs": "n_legs" in (raw.get("teleop") or {})}
+    return follow_robot(cfg, str(src), given)
+
+
+def follow_robot(cfg: GcsConfig, source: str, given: dict[str, bool] | None = None) -> GcsConfig:
+    """``cfg`` with the fleet sized by its robot config; a field ``given`` in the file
+    that disagrees with the robot is refused (one line: file, field, value, the robot's n)."""
+    from onboard.model.params import load_robot_config
+
+    given = given or {}
+    robot = resolve(cfg.robot_config)
+    n = load_robot_config(robot).n_legs
+
+    def refuse(field: str, value: object) -> ConfigError:
+        return ConfigError(f"{source}: field '{field}' = {value!r}: the robot ({robot}) has n_legs = {n}")
+
+    agents = list(cfg.agents) if given.get("agents") else list(range(n))
+    if len(agents) != n or any(a >= n for a in agents):
+        raise refuse("agents", cfg.agents)
+    if given.get("teleop.n_legs") and cfg.teleop.n_legs != n:
+        raise refuse("teleop.n_legs", cfg.teleop.n_legs)
+    return msgspec.structs.replace(cfg, agents=agents, teleop=msgspec.structs.replace(cfg.teleop, n_legs=n))

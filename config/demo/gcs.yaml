@@ -1,7 +1,9 @@
 # Ground station of `fpr-sitl demo` (gcs.config.GcsConfig): config/gcs.yaml with the
 # leg-angle reference starting where the agents start (theta0_deg = 45) and longer
-# ack timeouts (the demo runs 5 processes on a 2-core machine). The demo writes the
-# effective copy (ports, recorder directory) into out/demo-*/config/gcs.yaml.
+# ack timeouts (the demo runs n + 2 processes on a 2-core machine). The demo writes the
+# effective copy (robot_config = --robot, ports, recorder directory) into
+# out/demo-*/config/gcs.yaml; the fleet (agents 0..n-1) follows the robot's n_legs.
+robot_config: config/robot.yaml  # replaced by the demo's --robot
 bus:
   robot: fpr
   mode: peer
@@ -9,10 +11,8 @@ bus:
   connect: []
   multicast_scouting: false
   lease_ms: 1000
-agents: [0, 1, 2]
 teleop:
   rate_hz: 50
-  n_legs: 3
   input_timeout_s: 0.5
   vx:       {max: 0.5, dead_zone: 0.05, expo: 0.3, rate_limit: 2.0, cutoff_hz: 2.0, damping: 1.0}
   vy:       {max: 0.5, dead_zone: 0.05, expo: 0.3, rate_limit: 2.0, cutoff_hz: 2.0, damping: 1.0}
@@ -34,7 +34,6 @@ envelope:
   enabled: true
   threshold: 6.0               # N, see config/gcs.yaml
   margin: zeta
-  robot: config/robot.yaml
 fleet:
   timeout_s: 5.0
   resend_s: 0.25

@@ -29,7 +29,8 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.writer import CompressionType, Writer
 
-__all__ = ["RecoveryReport", "RecoveredMessage", "RecoveryReader", "recover", "repair", "MAGIC"]
+__all__ = ["RecoveryReport", "RecoveredMessage", "RecoveryReader", "UnreadableRecording", "open_recording",
+           "recover", "repair", "MAGIC"]
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
 _HDR = struct.Struct("<BQ")
@@ -194,6 +195,30 @@ class RecoveryReader:
             rep.chunks += 1
             yield from inner
         # headers, indexes, statistics, metadata, attachments, data end: skipped
+
+
+class UnreadableRecording(ValueError):
+    """The file cannot be read as an MCAP recording at all (one line naming it)."""
+
+
+def open_recording(path: str | Path) -> RecoveryReader:
+    """A crash-tolerant reader of the MCAP file at ``path``; :class:`UnreadableRecording`
+    if it is missing, not a file, unreadable or not MCAP. Every reader of our recordings
+    (``fpr-log``, the thrust calibration) opens them here."""
+    p = Path(path)
+    if not p.exists():
+        raise UnreadableRecording(f"{p}: no such file")
+    if not p.is_file():
+        raise UnreadableRecording(f"{p}: not a regular file")
+    try:
+        with p.open("rb") as fh:
+            head = fh.read(len(MAGIC))
+    except OSError as exc:
+        raise UnreadableRecording(f"{p}: cannot read: {exc.strerror or exc}") from None
+    if head != MAGIC:
+        what = "file is empty" if not head else "not an MCAP file (bad magic)"
+        raise UnreadableRecording(f"{p}: {what}")
+    return RecoveryReader(p)
 
 
 def recover(path: str | Path) -> tuple[list[RecoveredMessage], RecoveryReport]:

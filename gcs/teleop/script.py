@@ -24,7 +24,7 @@ from pathlib import Path
 
 import msgspec
 
-from onboard.configfile import ConfigError, FieldError, convert
+from onboard.configfile import ConfigError, FieldError, convert, read_config_text
 
 from .config import EVENTS, RATE_AXES, VALUE_AXES
 from .inputs import OperatorInput
@@ -71,14 +71,13 @@ class Script(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
 
 
 def load_script(path: str | Path) -> Script:
-    """Read a script file (a YAML list of steps, or ``{steps: [...]}``)."""
+    """Read a script file (a YAML list of steps, or ``{steps: [...]}``); a config name
+    ``config/...`` is found as :mod:`onboard.configpaths` says."""
     import yaml
 
-    p = Path(path)
+    p, text = read_config_text(path)
     try:
-        raw = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
+        raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{p}: not valid YAML: {exc}") from None
     if isinstance(raw, list):

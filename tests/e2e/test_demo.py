@@ -5,7 +5,8 @@ three ``fpr-agent`` processes running the real vision pipeline and controller,
 and ``fpr-gcs`` playing config/demo/script-short.yaml and recording MCAP, all
 over real UDP + zenoh on 127.0.0.1. The outcome is checked from the recording
 (ground truth channel) with the official MCAP reader and the demo's own
-assessment, plus clean shutdown on Ctrl-C and a clear failure on busy ports.
+assessment (:func:`tools.logs.assess.assess`, what ``fpr-log --assess`` runs), plus
+clean shutdown on Ctrl-C and a clear failure on busy ports.
 
 Bounds (stated here, generous for a loaded 2-core machine but meaningful):
 take-off >= 0.3 m; hold RMSE roll/pitch/mean θ within thesis Table 4.2
@@ -30,7 +31,9 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from sitl.demo import assess
+from gcs.teleop.phases import load_phases
+from tools.logs.assess import assess
+from tools.logs.recording import read_recording
 
 from .helpers import port_base
 
@@ -94,11 +97,13 @@ def test_short_demo_flies_teleop_lands_and_leaves_mcap_and_report(tmp_path: Path
     assert not [t for t in topics if "camera" in t]  # raw images stay out of the flight log
     assert schemas
 
-    a = assess(mcap, SCRIPT)
+    a = assess(read_recording(mcap), load_phases(SCRIPT))
+    assert (out / "assessment.txt").read_text().splitlines() == a.lines()   # what the demo's fpr-log wrote
     lines = "\n".join(c.line() for c in a.checks)
     assert a.passed, lines
     m = a.metrics
     assert m["z_max_m"] - m["z_ground_m"] >= 0.3, lines                # took off
+    assert m["hold_ref_mean_theta_deg"] == pytest.approx(45.0, abs=0.05), lines  # config/demo/gcs.yaml theta.initial
     assert m["hold_roll_rmse_deg"] <= 4.1 and m["hold_pitch_rmse_deg"] <= 2.9, lines
     assert m["hold_mean_theta_rmse_deg"] <= 2.8, lines
     for k in ("roll", "pitch", "mean_theta"):

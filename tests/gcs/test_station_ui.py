@@ -66,7 +66,21 @@ def test_default_config_file_loads() -> None:
 def test_config_error_names_field(tmp_path: Path) -> None:
     p = tmp_path / "gcs.yaml"
     p.write_text("agents: [0, 1]\n")
-    with pytest.raises(ConfigError, match=r"teleop.n_legs"):
+    with pytest.raises(ConfigError, match=r"gcs.yaml: field 'agents' = \[0, 1\]: the robot .*robot.yaml\) has n_legs = 3$"):
+        load_gcs_config(p)
+    p.write_text("teleop: {n_legs: 4}\n")
+    with pytest.raises(ConfigError, match=r"field 'teleop.n_legs' = 4: the robot .* has n_legs = 3$"):
+        load_gcs_config(p)
+
+
+def test_fleet_follows_the_robot(tmp_path: Path) -> None:
+    """n from one place: a 4-leg robot config sizes the fleet and the teleop's θ^d."""
+    p = tmp_path / "gcs.yaml"
+    p.write_text("robot_config: config/robot-4legs.yaml\n")
+    cfg = load_gcs_config(p)
+    assert cfg.agents == [0, 1, 2, 3] and cfg.teleop.n_legs == 4
+    p.write_text("robot_config: config/robot-4legs.yaml\nagents: [0, 1, 2]\n")
+    with pytest.raises(ConfigError, match=r"field 'agents' = \[0, 1, 2\]: the robot .*robot-4legs.yaml\) has n_legs = 4$"):
         load_gcs_config(p)
 
 

@@ -48,11 +48,11 @@ MIN_RATE_HZ = 20.0
 def _scan(path: Path):
     """(reader, iterator of (robot, agent, log_time_s, raw bytes)) for telemetry channels."""
     from onboard.bus.keys import parse_agent_key
-    from tools.logs.recording import LogReadError, open_reader
+    from gcs.recorder.recovery import UnreadableRecording, open_recording
 
     try:
-        reader = open_reader(path)
-    except LogReadError as exc:
+        reader = open_recording(path)
+    except UnreadableRecording as exc:
         raise LogError(str(exc)) from None
 
     def gen():

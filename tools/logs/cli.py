@@ -2,14 +2,24 @@
 
     fpr-log flight.mcap --out report/                  # tables, PNGs, report.html
     fpr-log flight.mcap --ulog 0=quad0.ulg --from 5 --to 60
+    fpr-log flight.mcap --assess config/demo/script.yaml --assessment checks.json
+
+With ``--assess`` the flight is checked against the phases of the scripted
+operator that flew it (:mod:`.assess`); the exit status is then 1 when a
+check fails (2 for bad input, as always).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
+from gcs.teleop.phases import load_phases
+from onboard.configfile import ConfigError
+
+from .assess import assess
 from .flight import extract_flight
 from .metrics import compute_metrics
 from .recording import LogReadError, read_recording
@@ -30,6 +40,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", type=Path, help="directory for the PNGs and report.html")
     ap.add_argument("--progress", choices=["auto", "on", "off"], default="auto",
                     help="progress bar while reading (auto: when stderr is a terminal)")
+    ap.add_argument("--assess", type=Path, metavar="SCRIPT",
+                    help="check the flight against this scripted-operator file (GCS script format; needs the "
+                         "simulator's ground truth): PASS/FAIL lines, exit 1 if a check fails")
+    ap.add_argument("--assessment", type=Path, metavar="FILE.json",
+                    help="with --assess: also write the checks and metrics as JSON (and FILE.txt beside it)")
     return ap
 
 
@@ -40,6 +55,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fpr-log: {msg}", file=sys.stderr)
         return 2
 
+    if args.assessment is not None and args.assess is None:
+        return fail("--assessment needs --assess SCRIPT")
+    phases = None
+    if args.assess is not None:
+        try:
+            phases = load_phases(args.assess)
+        except ConfigError as exc:
+            return fail(str(exc))
     ulogs: list[tuple[int, Path]] = []
     for spec in args.ulog:
         agent, sep, path = spec.partition("=")
@@ -90,7 +113,22 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as exc:
             return fail(f"{args.out}: cannot write the report: {exc.strerror or exc}")
         print(f"report written to {rp}")
-    return 0
+    if phases is None:
+        return 0
+    a = assess(rec, phases)
+    print()
+    print(f"Assessment against {args.assess} (robot {a.robot or '?'}, n = {a.n}):")
+    for line in a.lines():
+        print(line)
+    if args.assessment is not None:
+        try:
+            args.assessment.parent.mkdir(parents=True, exist_ok=True)
+            args.assessment.write_text(json.dumps(a.to_json(), indent=1))
+            args.assessment.with_suffix(".txt").write_text("\n".join(a.lines()) + "\n")
+        except OSError as exc:
+            return fail(f"{args.assessment}: cannot write the assessment: {exc.strerror or exc}")
+    print("assessment: PASSED" if a.passed else f"assessment: FAILED: {a.failure()}")
+    return 0 if a.passed else 1
 
 
 if __name__ == "__main__":

@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from onboard.model.rotations import quat_to_euler_zyx
+
 from .recording import Recording
 
 __all__ = ["AgentSeries", "Flight", "extract_flight"]
@@ -40,6 +42,7 @@ class Flight:
     ref_pitch: np.ndarray
     ref_theta: np.ndarray                       # (N, n) rad
     truth_t: np.ndarray                         # simulator ground truth (may be empty)
+    truth_position: np.ndarray                  # (N, 3) m, platform P in the world frame
     truth_roll: np.ndarray
     truth_pitch: np.ndarray
     truth_theta: np.ndarray                     # (N, n)
@@ -47,10 +50,9 @@ class Flight:
 
 
 def _roll_pitch(q: np.ndarray) -> tuple[float, float]:
-    w, x, y, z = q / np.linalg.norm(q)
-    r = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    p = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    return float(r), float(p)
+    """ZYX roll and pitch (thesis A.72) of a quaternion, normalised first."""
+    roll, pitch, _ = quat_to_euler_zyx(q / np.linalg.norm(q))
+    return float(roll), float(pitch)
 
 
 def _ragged(rows: list[list[float]]) -> np.ndarray:
@@ -113,7 +115,7 @@ def extract_flight(rec: Recording) -> Flight:
                     try:
                         q = np.asarray(d["q"], dtype=float)
                         r, p = _roll_pitch(q[3:7])
-                        truth.append((t - t0, r, p, list(q[7:])))
+                        truth.append((t - t0, r, p, list(q[7:]), q[0:3]))
                     except (KeyError, TypeError, ValueError, IndexError):
                         skip("sim/truth")
 
@@ -136,6 +138,7 @@ def extract_flight(rec: Recording) -> Flight:
         robot=robot, t0=t0, agents=series,
         ref_t=np.array([r[0] for r in ref]), ref_roll=np.array([r[1] for r in ref]),
         ref_pitch=np.array([r[2] for r in ref]), ref_theta=_ragged([r[3] for r in ref]),
-        truth_t=np.array([r[0] for r in truth]), truth_roll=np.array([r[1] for r in truth]),
+        truth_t=np.array([r[0] for r in truth]), truth_position=np.array([r[4] for r in truth]).reshape(-1, 3),
+        truth_roll=np.array([r[1] for r in truth]),
         truth_pitch=np.array([r[2] for r in truth]), truth_theta=_ragged([r[3] for r in truth]),
         skipped=skipped)

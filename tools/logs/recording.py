@@ -13,11 +13,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-__all__ = ["LogReadError", "Recording", "open_reader", "read_recording"]
+from gcs.recorder.recovery import UnreadableRecording, open_recording
 
+__all__ = ["LogReadError", "Recording", "read_recording"]
 
-class LogReadError(ValueError):
-    """The recording cannot be read at all (one line)."""
+#: the recording cannot be read at all (one line naming the file)
+LogReadError = UnreadableRecording
 
 
 @dataclass
@@ -44,31 +45,10 @@ class Recording:
         return min(ts) if ts else 0.0
 
 
-def open_reader(path: str | Path):
-    """A crash-tolerant reader of the MCAP file at ``path``; :class:`LogReadError`
-    (one line naming the file) if it is missing, not a file, unreadable or not MCAP."""
-    from gcs.recorder.recovery import MAGIC, RecoveryReader
-
-    p = Path(path)
-    if not p.exists():
-        raise LogReadError(f"{p}: no such file")
-    if not p.is_file():
-        raise LogReadError(f"{p}: not a regular file")
-    try:
-        with p.open("rb") as fh:
-            head = fh.read(len(MAGIC))
-    except OSError as exc:
-        raise LogReadError(f"{p}: cannot read: {exc.strerror or exc}") from None
-    if head != MAGIC:
-        what = "file is empty" if not head else "not an MCAP file (bad magic)"
-        raise LogReadError(f"{p}: {what}")
-    return RecoveryReader(p)
-
-
 def read_recording(path: str | Path, progress: Callable[[int, int], None] | None = None) -> Recording:
     """All intact messages by topic as (log time [s], decoded JSON)."""
     p = Path(path)
-    reader = open_reader(p)
+    reader = open_recording(p)
     rec = Recording(str(p))
     rep = reader.report
     last = 0

@@ -60,7 +60,8 @@ def align_offset(t_a: np.ndarray, x_a: np.ndarray, t_b: np.ndarray, x_b: np.ndar
 
 
 def merge_ulog(fl: Flight, agent: int, path: str | Path) -> UlogTrack:
-    from tools.battery_calibration.hoverlog import LogError, read_log
+    from tools.battery_calibration.hoverlog import LogError
+    from tools.battery_calibration.log_formats import read_log
 
     if agent not in fl.agents or fl.agents[agent].tel_t.size < 2:
         raise MergeError(f"{path}: agent {agent} has no telemetry in the recording to align with")

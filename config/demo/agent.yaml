@@ -1,18 +1,19 @@
-# Demo agent 1 (leg index 0) of `fpr-sitl demo`: config/agents/uav1.yaml plus the camera.
-# The demo rewrites link.url, bus.* and the robot name into out/demo-*/config/ when --port-base is given.
+# Every agent of `fpr-sitl demo` (onboard.runtime.config.AgentConfig): config/agents/uavN.yaml
+# plus the camera. The demo writes agent i's effective copy, out/demo-*/config/uav<i+1>.yaml, for
+# each of the robot's n_legs legs, filling in what differs per agent or run: agent (i),
+# link.url (the ports), link.sysid (the simulator's sysid_base + i), bus.robot / listen /
+# connect (the ports: the GCS and the other agents), robot_config (--robot), gains_config
+# (resolved), battery (the simulator's true battery of quadrotor i, config/sitl.yaml: the
+# demo's agents are perfectly calibrated).
 # camera: source sim + device bus = frames rendered by the real-time simulator process and sent over
 # zenoh (onboard/bus/camera.py, key fpr-camera/<robot>/agent/<i>/image): the agent runs the real
 # pipeline, ArUco detection -> relative-pose EKF -> reconstruction -> onboard.control.
-agent: 0                       # 0-based leg index; keys fpr/<robot>/agent/0/...
-robot_config: config/robot.yaml
 gains_config: config/gains.yaml   # onboard.control gains (thesis Table 4.1)
 rate_hz: 50.0                     # control loop (thesis: 50 Hz; up to 250)
 telemetry_hz: 10.0
 theta0_deg: 45.0                  # leg angle reference until the operator sends one
 realtime_priority: 20             # SCHED_FIFO for the loop (refused without root: a warning, normal scheduling)
 link:
-  url: udp://127.0.0.1:14540     # PX4 SITL onboard link: sends to 14540 + i
-  sysid: 1                       # the vehicle's MAV_SYS_ID (ours is the same)
   heartbeat_hz: 1.0
   timeout_s: 1.0                  # nothing from PX4 this long: link lost, stop commanding
   offboard_prestream_s: 0.5       # PX4 needs the setpoint stream before OFFBOARD
@@ -25,15 +26,9 @@ link:
     SYS_STATUS: 2.0
     EXTENDED_SYS_STATE: 2.0
 bus:
-  robot: fpr
   mode: peer
-  listen: ["tcp/127.0.0.1:7451"]
-  connect: ["tcp/127.0.0.1:7447", "tcp/127.0.0.1:7452", "tcp/127.0.0.1:7453"]   # GCS + the other agents
   multicast_scouting: false
   lease_ms: 1000                  # a silent peer is gone after 1 s (zenoh default: 10 s)
-battery:                          # f_max = a_f V + b_f (thesis Table C.1, quadrotor 1)
-  a_f: 8.02
-  b_f: -61.66
 camera:                           # onboard.estimation.config.CameraConfig (defaults: Pi Camera V2, Table D.1)
   source: sim
   device: bus                     # from the simulator over zenoh (onboard.bus.camera.ZenohCamera)

@@ -55,7 +55,8 @@ def build_wheel(out_dir: Path, root: Path | None = None) -> Path:
     """Copy the tree to a temporary dir, build, return the wheel's path in ``out_dir``."""
     root = root or project_root()
     if not (root / "pyproject.toml").is_file():
-        raise BuildError(f"{root}: no pyproject.toml, not the project root")
+        raise BuildError(f"{root}: no pyproject.toml, not the project root (installed without -e: "
+                         "run from a checkout or give --wheel)")
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="fpr-build-") as tmp:
         src = Path(tmp) / "src"

@@ -17,6 +17,7 @@ liveliness:
   endpoint: tcp/{host}:7447
   timeout_s: 20
 hosts:                            # index: the 0-based agent (leg) index, as on the bus
-  - {name: pi1, host: 192.168.1.11, index: 0, agent_config: ../../config/agents/agent0.yaml}
-  - {name: pi2, host: 192.168.1.12, index: 1, agent_config: ../../config/agents/agent1.yaml}
-  - {name: pi3, host: 192.168.1.13, index: 2, agent_config: ../../config/agents/agent2.yaml}
+  # agent_config: relative to this file (config/agents/uav1.yaml is agent 0, thesis quadrotor 1)
+  - {name: pi1, host: 192.168.1.11, index: 0, agent_config: ../../config/agents/uav1.yaml}
+  - {name: pi2, host: 192.168.1.12, index: 1, agent_config: ../../config/agents/uav2.yaml}
+  - {name: pi3, host: 192.168.1.13, index: 2, agent_config: ../../config/agents/uav3.yaml}

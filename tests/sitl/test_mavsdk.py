@@ -60,12 +60,14 @@ def test_mavsdk_talks_to_the_autopilot_like_to_px4() -> None:
         act.arm()
         assert _wait(lambda: tel.armed(), 10.0)  # heartbeat at 1 Hz of simulated time
         assert rig.autopilots[0].armed
-        off.set_attitude(Attitude(0.0, 0.0, 90.0, 0.1))  # NED: level, nose east; low thrust
+        # NED: level, nose east; idle-low thrust (<= MPC_MANTHR_MIN + 0.01: the land detector keeps
+        # "landed", so Hold after Offboard.stop() stays on the ground and disarming is allowed, as on PX4)
+        off.set_attitude(Attitude(0.0, 0.0, 90.0, 0.05))
         off.start()
         assert _wait(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 10.0), tel.flight_mode()
         assert rig.autopilots[0].main_mode == MainMode.OFFBOARD
         assert rig.endpoints[0].stats.setpoints > 0
-        assert rig.autopilots[0].setpoint.thrust == pytest.approx(0.1)
+        assert rig.autopilots[0].setpoint.thrust == pytest.approx(0.05)
         off.stop()
         act.disarm()
         assert _wait(lambda: not tel.armed(), 10.0)

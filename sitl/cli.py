@@ -10,6 +10,10 @@ Subcommands::
 instances on TCP 4560+i) or ``px4-hil:/dev/ttyACM0,...`` (Pixhawks with
 SYS_HITL=1): PX4's simulator MAVLink API, ``sitl.hil``, docs/hil.md. An
 external PX4 runs with ``realtime`` (it serves the offboard ports itself).
+With a PX4 build (``--px4 DIR|TAR.GZ`` or ``FPR_PX4``), ``px4-sitl`` starts
+one PX4 per quadrotor itself (:mod:`sitl.hil.fleet`), with the FPR
+parameters at boot, waits until every PX4 is ready and stops PX4 first;
+``lockstep`` then flies the hover on real PX4 too.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import signal
 import sys
 import time
@@ -42,6 +47,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="builtin (default); px4-sitl: PX4 SITL on TCP 4560+i; px4-hil:/dev/ttyACM0,...: "
                          "Pixhawks with SYS_HITL=1 (docs/hil.md)")
     ap.add_argument("--hil", metavar="YAML", help="HIL simulator-interface settings (sitl.hil.config.HilConfig)")
+    ap.add_argument("--px4", metavar="DIR|TAR.GZ",
+                    help="px4-sitl: start PX4 from this build (bin/px4 + etc/, `make px4_sitl_default` output, "
+                         "or a .tar.gz like ../shared/px4/px4_sitl.tar.gz; default $FPR_PX4); without one, "
+                         "an external PX4 is expected")
+    ap.add_argument("--px4-ready-timeout", type=float, default=60.0, metavar="S",
+                    help="seconds for every started PX4 to be ready (default: %(default)s)")
+    ap.add_argument("--vision", action="store_true",
+                    help="PX4 fuses motion capture (ODOMETRY) instead of GPS (vision_odometry, EKF2_EV_CTRL)")
     ap.add_argument("--joint-offset", action="store_true", help="model the spherical-joint offset d, beta (2.3.3)")
     ap.add_argument("-v", "--verbose", action="store_true")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -74,14 +87,54 @@ def _load(args: argparse.Namespace) -> tuple[FPRModel, SitlConfig]:
     from sitl.hil.factory import parse_autopilot
 
     args.autopilot_spec = parse_autopilot(args.autopilot)
-    if not args.autopilot_spec.builtin and args.cmd != "realtime":
-        raise ConfigError(f"--autopilot {args.autopilot}: `{args.cmd}` runs only 'builtin' (it commands the "
-                          f"built-in autopilot directly); an external PX4 runs with `fpr-sitl realtime`")
+    spec = args.autopilot_spec
+    args.px4_build_spec = (getattr(args, "px4", None) or os.environ.get("FPR_PX4", "").strip() or None) \
+        if spec.kind == "px4-sitl" else None
+    if getattr(args, "px4", None) and spec.kind != "px4-sitl":
+        raise ConfigError(f"--px4 {args.px4}: only with --autopilot px4-sitl")
+    if not spec.builtin and args.cmd != "realtime" and not (args.cmd == "lockstep" and args.px4_build_spec):
+        why = ("give a PX4 build (--px4 DIR|TAR.GZ or FPR_PX4) so it can start PX4 itself"
+               if args.cmd == "lockstep" and spec.kind == "px4-sitl" else
+               "it commands the built-in autopilot directly; an external PX4 runs with `fpr-sitl realtime`")
+        raise ConfigError(f"--autopilot {args.autopilot}: `{args.cmd}` runs only 'builtin' here ({why})")
     params = load_robot(args.robot)
     cfg = load_sitl_config(args.sitl)
     if args.joint_offset:
         cfg = msgspec.structs.replace(cfg, physics=msgspec.structs.replace(cfg.physics, joint_offset=True))
     return FPRModel(params), cfg
+
+
+def _hil_config(args: argparse.Namespace):
+    from sitl.hil.config import HilConfig, load_hil_config
+
+    hil = load_hil_config(args.hil) if getattr(args, "hil", None) else HilConfig()
+    if getattr(args, "vision", False):
+        hil = msgspec.structs.replace(hil, vision_odometry=True)
+    return hil
+
+
+def _start_px4(args: argparse.Namespace, model: FPRModel, cfg: SitlConfig, hil, speed: float | None = None):
+    """Resolve the build and start one PX4 per quadrotor (sitl.hil.fleet); one-line errors."""
+    from sitl.hil.fleet import Px4Fleet
+    from sitl.hil.px4_sitl import Px4Build
+
+    build = Px4Build.resolve(args.px4_build_spec)
+    try:
+        log.info("starting %d PX4 SITL from %s", model.n, build.source)
+        fleet = Px4Fleet.start(build, model.params, cfg, hil, speed_factor=speed)
+    except BaseException:
+        build.close()
+        raise
+    fleet.build = build  # closed with the fleet (unpacked tarball)
+    return fleet
+
+
+def _close_px4(fleet) -> None:
+    if fleet is not None:
+        try:
+            fleet.close()  # PX4 first, then the simulator's TCP sockets
+        finally:
+            fleet.build.close()
 
 
 def _build(model: FPRModel, cfg: SitlConfig) -> tuple[Plant, list[Autopilot], Simulation]:
@@ -94,19 +147,48 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
     from sitl.scenarios.hover import fly_hover
 
     model, cfg = _load(args)
-    plant, aps, sim = _build(model, cfg)
-    plant.reset_flat(args.theta)
-    t0 = time.perf_counter()
-    res = fly_hover(sim, aps, model, duration_s=args.duration, theta_deg=args.theta, climb_m=args.climb)
-    wall = time.perf_counter() - t0
+    fleet = cmds = None
+    ready: list[float] = []
+    try:
+        if args.autopilot_spec.builtin:
+            plant, aps, sim = _build(model, cfg)
+            plant.reset_flat(args.theta)
+        else:  # real PX4 in lockstep, commanded through the agent's MAVLink link (sitl.hil.offboard)
+            from sitl.hil.offboard import Px4Commander
+
+            hil = _hil_config(args)
+            fleet = _start_px4(args, model, cfg, hil)
+            plant = Plant(model.params, cfg)
+            plant.reset_flat(args.theta)
+            sim = Simulation(plant, fleet.clients, cfg.autopilot.rate_hz)
+            ready = fleet.wait_ready(sim, args.px4_ready_timeout)
+            ml = cfg.mavlink
+            cmds = aps = [Px4Commander(i, sim, f"udp://127.0.0.1:{ml.remote_port_base + i}", ml.sysid_base + i)
+                          for i in range(model.n)]
+        t0 = time.perf_counter()
+        res = fly_hover(sim, aps, model, duration_s=args.duration, theta_deg=args.theta, climb_m=args.climb)
+        wall = time.perf_counter() - t0
+        if cmds is not None and not res.armed_ok:
+            why = "; ".join(f"quadrotor {c.index}: {c.last_refusal}" for c in cmds if c.last_refusal)
+            log.error("PX4 refused: %s", why or "arm/offboard not accepted")
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        for c in cmds or []:
+            c.close()
+        _close_px4(fleet)
     err = res.rmse(t0=min(args.duration - 1.0, 6.0))
-    out = {"armed": res.armed_ok, "rmse": err, "sim_s": args.duration, "wall_s": wall, "real_time_factor": args.duration / wall}
+    out = {"armed": res.armed_ok, "rmse": err, "sim_s": args.duration, "wall_s": wall,
+           "real_time_factor": args.duration / wall, "autopilot": args.autopilot}
+    if ready:
+        out["px4_boot_to_ready_s"] = ready
     if args.json:
         print(json.dumps(out))
     else:
         print(
-            f"hover theta={args.theta:.0f} deg: roll {err['roll_deg']:.2f} deg, pitch {err['pitch_deg']:.2f} deg, "
-            f"mean leg {err['mean_theta_deg']:.2f} deg, position {100 * err['position_m']:.1f} cm RMSE; "
+            f"hover theta={args.theta:.0f} deg ({args.autopilot}): roll {err['roll_deg']:.2f} deg, "
+            f"pitch {err['pitch_deg']:.2f} deg, mean leg {err['mean_theta_deg']:.2f} deg, "
+            f"position {100 * err['position_m']:.1f} cm RMSE; "
             f"{args.duration:.0f} s simulated in {wall:.1f} s ({args.duration / wall:.1f}x real time)"
         )
     return 0 if res.armed_ok else 1
@@ -125,27 +207,44 @@ def cmd_realtime(args: argparse.Namespace) -> int:
             sysid_base=ml.sysid_base,
         )
         cfg = msgspec.structs.replace(cfg, mavlink=ml)
+    fleet = None
+    aps: list = []
     if args.autopilot_spec.builtin:
         plant, aps, sim = _build(model, cfg)
+        plant.reset_flat(args.theta)
         eps = [MavlinkEndpoint(a) for a in aps]
     else:  # PX4 serves its offboard ports 14540+i itself (docs/hil.md)
-        from sitl.hil.config import HilConfig, load_hil_config
         from sitl.hil.factory import close_clients, make_clients
 
-        hil = load_hil_config(args.hil) if getattr(args, "hil", None) else HilConfig()
-        aps, eps = make_clients(args.autopilot_spec, model.params, cfg, hil), []
+        hil = _hil_config(args)
+        eps = []
+
+        def _interrupt(*_: object) -> None:  # SIGTERM while PX4 boots: stop like Ctrl-C, PX4 included
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, _interrupt)
         try:  # before the wall clock starts; Ctrl-C here just stops
-            for c in aps:
-                log.info("autopilot %d: waiting for PX4 on %s", c.index, c.link.name)
-                c.connect()
+            if args.px4_build_spec:  # start PX4 ourselves
+                fleet = _start_px4(args, model, cfg, hil, speed=args.speed if args.speed != 1.0 else None)
+                aps = fleet.clients
+            else:
+                aps = make_clients(args.autopilot_spec, model.params, cfg, hil)
+                for c in aps:
+                    log.info("autopilot %d: waiting for PX4 on %s", c.index, c.link.name)
+                    c.connect()
+            plant = Plant(model.params, cfg)
+            plant.reset_flat(args.theta)
+            sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
+            if fleet is not None:  # booting in lockstep, as fast as PX4 answers
+                fleet.wait_ready(sim, args.px4_ready_timeout)
         except (KeyboardInterrupt, OSError) as exc:
-            close_clients(aps)
+            if fleet is not None:
+                _close_px4(fleet)
+            else:
+                close_clients(aps)
             if isinstance(exc, KeyboardInterrupt):
                 return 130
             raise
-        plant = Plant(model.params, cfg)
-        sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
-    plant.reset_flat(args.theta)
     sim.every(1.0 / cfg.autopilot.rate_hz, lambda s: [e.poll(s.plant.time_usec) for e in eps])
     for e in eps:
         log.info("autopilot %d: sysid %d, UDP 127.0.0.1:%d -> %s:%d", e.ap.index, e.ap.sysid, e.local_port, *e.remote)
@@ -171,7 +270,10 @@ def cmd_realtime(args: argparse.Namespace) -> int:
             e.close()
         from sitl.hil.factory import close_clients
 
-        close_clients(aps)
+        if fleet is not None:
+            _close_px4(fleet)  # PX4 first, then the simulator's TCP sockets
+        else:
+            close_clients(aps)
         if bus is not None:
             bus.close()
     log.info("stopped at t = %.1f s (%.2fx real time)", sim.time_s, rtf)

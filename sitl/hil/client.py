@@ -196,7 +196,7 @@ class Px4Client:
             self._bat_sock.setblocking(False)
         host = getattr(self.link, "peer_host", None) or "127.0.0.1"
         try:
-            self._bat_sock.sendto(self.sensors.pack([self.sensors.battery_status(battery)]), (host, self.battery_port))
+            self._bat_sock.sendto(self.sensors.pack_battery(battery), (host, self.battery_port))
             self.battery_sent += 1
         except OSError:
             pass  # PX4's MAVLink not up yet (ICMP refused): fine for UDP

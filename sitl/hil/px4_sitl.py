@@ -499,12 +499,12 @@ class Px4Sitl:
             f"FPR_PX4_PORT_{MAV_LOCAL}": str(inst.mavlink_local_port),
             f"FPR_PX4_PORT_{MAV_REMOTE}": str(inst.mavlink_remote_port),
             "PX4_PARAM_MAV_SYS_ID": str(inst.sysid),
-            "PX4_PARAM_SDLOG_BACKEND": "1" if self.ulog else "0",
         })
         if self.speed_factor is not None:
             env["PX4_SIM_SPEED_FACTOR"] = _format_value(self.speed_factor)
         env.update(self.extra_env)
         env.update({f"PX4_PARAM_{k}": v for k, v in self.params[i].items()})
+        env["PX4_PARAM_SDLOG_BACKEND"] = "1" if self.ulog else "0"  # ulog decides, whatever params say
         logf = open(inst.log_path, "wb")  # noqa: SIM115 - PX4 writes it until stop() closes it
         self._logs.append(logf)
         try:

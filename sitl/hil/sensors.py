@@ -122,13 +122,18 @@ class Px4Sensors:
         else:
             self._state.period_us = int(round(interval_us))
 
-    def pack(self, msgs: list) -> bytes:
-        """MAVLink 2 frames of ``msgs`` with consecutive sequence numbers."""
+    def pack(self, msgs: list, enc=None) -> bytes:
+        """MAVLink 2 frames of ``msgs`` with consecutive sequence numbers (``enc``: sender ids)."""
+        enc = self._enc if enc is None else enc
         out = []
         for m in msgs:
-            out.append(m.pack(self._enc))
-            self._enc.seq = (self._enc.seq + 1) % 256
+            out.append(m.pack(enc))
+            enc.seq = (enc.seq + 1) % 256
         return b"".join(out)
+
+    def pack_battery(self, b: HilBattery) -> bytes:
+        """One BATTERY_STATUS frame from PX4's sysid, MAV_COMP_ID_BATTERY."""
+        return self.pack([self.battery_status(b)], self._bat_enc)
 
     # -- messages ---------------------------------------------------------------
     def messages(self, sensor: HilSensor, state: HilState) -> list:

@@ -19,9 +19,19 @@ def test_missing_serial_port_is_one_line(capsys) -> None:
     assert err == "fpr-sitl: serial port /dev/ttyFPRnone0 does not exist (is the Pixhawk plugged in?)"
 
 
-def test_px4_only_in_realtime(capsys) -> None:
+def test_px4_only_in_realtime_or_with_a_build(capsys, monkeypatch) -> None:
+    monkeypatch.delenv("FPR_PX4", raising=False)
     assert main(["--autopilot", "px4-sitl", "lockstep", "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "give a PX4 build (--px4 DIR|TAR.GZ or FPR_PX4)" in err
+    assert main(["--autopilot", "px4-hil:/dev/ttyFPRnone0", "lockstep", "--duration", "1"]) == 2
     assert "fpr-sitl realtime" in capsys.readouterr().err
+    assert main(["--autopilot", "px4-sitl", "--px4", "/nonexistent", "scenario", "x.yaml"]) == 2
+    assert "`scenario` runs only 'builtin'" in capsys.readouterr().err
+    assert main(["--px4", "/nonexistent", "lockstep"]) == 2
+    assert "--px4 /nonexistent: only with --autopilot px4-sitl" in capsys.readouterr().err
+    assert main(["--autopilot", "px4-sitl", "--px4", "/nonexistent/px4", "lockstep"]) == 2
+    assert capsys.readouterr().err == "fpr-sitl: PX4 build /nonexistent/px4: no such file or directory\n"
     assert main(["--autopilot", "ardupilot", "realtime"]) == 2
     assert capsys.readouterr().err.count("\n") == 1
 

@@ -18,6 +18,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mav
 
 from onboard.link.mavlink_link import LinkConfig, MavLink
 from sitl.autopilot.autopilot import MainMode, MavResult, OffboardSetpoint
@@ -30,6 +31,12 @@ __all__ = ["Px4Commander", "PX4_LINK_STREAMS"]
 #: what the commander asks PX4 for on the offboard link (the agent's defaults, lighter)
 PX4_LINK_STREAMS = {"ATTITUDE_QUATERNION": 50.0, "BATTERY_STATUS": 5.0, "SYS_STATUS": 2.0,
                     "EXTENDED_SYS_STATE": 5.0, "LOCAL_POSITION_NED": 10.0}
+#: PX4's onboard-mode streams nobody here reads, turned off (MAV_CMD_SET_MESSAGE_INTERVAL -1): parsing
+#: them cost the simulator's process a sixth of its time with 3 PX4 in lockstep
+QUIET = (mav.MAVLINK_MSG_ID_HIGHRES_IMU, mav.MAVLINK_MSG_ID_ATTITUDE, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+         mav.MAVLINK_MSG_ID_ODOMETRY, mav.MAVLINK_MSG_ID_ALTITUDE, mav.MAVLINK_MSG_ID_VFR_HUD,
+         mav.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, mav.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+         mav.MAVLINK_MSG_ID_ATTITUDE_TARGET, mav.MAVLINK_MSG_ID_GPS_RAW_INT, 290, 291)  # ESC_INFO, ESC_STATUS
 
 
 @dataclass
@@ -49,6 +56,7 @@ class Px4Commander:
         self.command_timeout_s = command_timeout_s
         self.setpoint: OffboardSetpoint | None = None
         self.last_refusal = ""
+        self._quieted = False
         self._task = sim.every(1.0 / poll_hz, self._poll)
 
     # -- what fly_hover reads ---------------------------------------------------------
@@ -70,7 +78,13 @@ class Px4Commander:
         return self.link.state.main_mode
 
     def _poll(self, sim: Simulation) -> None:
-        self.link.poll(sim.time_s)
+        st = self.link.poll(sim.time_s)
+        if st.alive and not self._quieted:
+            self._quieted = True
+            cfg = self.link.cfg
+            for mid in QUIET:
+                self.link.mav.command_long_send(cfg.sysid, cfg.autopilot_compid, mav.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                                0, mid, -1, 0, 0, 0, 0, 0)
         for e in self.link.take_events():
             log.info("quadrotor %d link: %s", self.index, e)
 

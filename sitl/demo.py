@@ -47,7 +47,8 @@ import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable
 
 from onboard.configfile import ConfigError
 from onboard.configpaths import resolve
@@ -104,8 +105,20 @@ def _setup_logging(logs: Path) -> list[logging.Handler]:
     return [fh, so]
 
 
-def _inputs(args: argparse.Namespace) -> tuple[Path, Path, Path, int, Phases, SitlConfig]:
-    """Robot, simulator config file, script, n, phases, simulator config: checked before anything starts."""
+@dataclass(frozen=True)
+class DemoInputs:
+    """What a run flies, read and checked before anything starts."""
+
+    robot: Path                # the robot config (absolute)
+    n: int                     # its n_legs: one agent per leg
+    sitl_path: Path
+    sitl: SitlConfig
+    script: Path               # the scripted operator (absolute)
+    phases: Phases
+
+
+def _inputs(args: argparse.Namespace) -> DemoInputs:
+    """The robot, simulator config and script of ``args``; DemoError (config / script) if one is bad."""
     from gcs.teleop.phases import load_phases
     from onboard.model import load_robot
     from sitl.config import load_sitl_config
@@ -124,7 +137,7 @@ def _inputs(args: argparse.Namespace) -> tuple[Path, Path, Path, int, Phases, Si
         phases = load_phases(script)
     except ConfigError as exc:
         raise DemoError("script", str(exc)) from None
-    return robot, sitl_path, script, n, phases, sitl
+    return DemoInputs(robot, n, sitl_path, sitl, script, phases)
 
 
 def _assessment(py: str, mcap: Path, script: Path, out: Path, report: Path | None, logs: Path,
@@ -142,7 +155,8 @@ def _assessment(py: str, mcap: Path, script: Path, out: Path, report: Path | Non
     return json.loads(result.read_text())
 
 
-def _wait_ready(monitor: Monitor, timeout_s: float, checkpoint: Any) -> None:
+def _wait_ready(monitor: Monitor, timeout_s: float, checkpoint: Callable[[str], None]) -> None:
+    """Until every agent is ready (PX4 link up, marker tracked by the real pipeline); DemoError after ``timeout_s``."""
     end = time.monotonic() + timeout_s
     why = ["starting"]
     while time.monotonic() < end:
@@ -184,20 +198,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
             raise DemoError(stage, f"{name} exited with code {rc}: {children.tail(name)}")
 
     try:
-        robot, sitl_path, script, n, phases, sitl = _inputs(args)
+        inp = _inputs(args)
+        robot, n, script, phases = inp.robot, inp.n, inp.script, inp.phases
         ports = Ports.from_base(args.port_base, n) if args.port_base else Ports.standard(n)
         busy = busy_ports(ports)
         if busy:
             raise DemoError("ports", f"{', '.join(busy)} already in use (another demo, PX4 or fpr-agent?): "
                             "try --port-base N")
         try:
-            agent_cfgs, gcs_cfg = write_configs(out, ports, args.robot_name, robot, n, sitl, sitl_path, out)
+            agent_cfgs, gcs_cfg = write_configs(out, ports, args.robot_name, robot, n, inp.sitl, inp.sitl_path, out)
         except ConfigError as exc:
             raise DemoError("config", str(exc)) from None
         log.info("demo: output in %s; robot %s (n = %d); script %s (%.0f s)", out, robot, n, script, phases.end)
         py = sys.executable
         life_s = phases.end + args.ready_timeout + 120
-        sim = [py, "-m", "sitl.demo_sim", "--robot", str(robot), "--sitl", str(sitl_path), "--autopilot", args.autopilot,
+        sim = [py, "-m", "sitl.demo_sim", "--robot", str(robot), "--sitl", str(inp.sitl_path), "--autopilot", args.autopilot,
                "--duration", str(life_s), "--robot-name", args.robot_name,
                "--remote-port-base", str(ports.agent_mavlink), "--local-port-base", str(ports.autopilot_mavlink),
                "--bus-listen", endpoint(ports.sim_bus), "--bus-connect", endpoint(ports.gcs)]
@@ -210,7 +225,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             # --duration bounds an orphan's life should the demo itself be killed (SIGKILL)
             children.start(f"agent{i}", [py, "-m", "onboard.agent", "--config", str(p), "--duration", str(life_s)])
         monitor = Monitor(args.robot_name, ports.monitor_bus, [endpoint(p) for p in ports.agent_bus], n)
-        # ---- stage: every agent ready (PX4 link up, marker tracked by the real pipeline)
+        # ---- stage: every agent ready
         _wait_ready(monitor, args.ready_timeout, checkpoint)
         log.info("demo: all %d agents ready (%.1f s after start); starting the ground station", n, time.monotonic() - t_start)
         # ---- stage: the ground station plays the script and records

@@ -110,6 +110,10 @@ def test_programs_find_their_configs_in_the_documented_order(installed: Installe
         assert "robot explicit:" in installed.run("fpr-model", "--config", str(mine), FPR_CONFIG_DIR=str(tmp_path)).stdout
     finally:
         shutil.rmtree(installed.cwd / "config")
+    r = installed.run("python", "-c", "from onboard.runtime.config import load_agent_config as load; "
+                      "c = load('config/agents/uav1.yaml'); print(c.robot_config); print(c.gains_config)")
+    assert r.returncode == 0, r.stderr
+    assert [Path(p) for p in r.stdout.split()] == [installed.site / "fpr_config" / f for f in ("robot.yaml", "gains.yaml")]
     r = installed.run("fpr-model", "--config", "config/nope.yaml")
     assert r.returncode != 0
     assert "config/nope.yaml: cannot read" in r.stderr and "the packaged defaults" in r.stderr

@@ -118,11 +118,13 @@ def test_aborts_and_lands_when_pushed_out_of_the_box(params):
 
 
 def test_stops_commanding_when_the_pilot_takes_over(params):
+    """The pilot switches to Hold (PX4 refuses POSCTL without an RC link, as this SITL has none)."""
     with SitlQuad(params, _cfg(), port_base=free_port_pair()) as q:
-        q.sim.every(0.1, lambda s: q.autopilot.set_mode(int(MainMode.POSCTL)) if s.time_s > 10.0 else None)
+        q.sim.every(0.1, lambda s: q.autopilot.set_mode(int(MainMode.AUTO), int(SubMode.LOITER))
+                    if s.time_s > 10.0 else None)
         with pytest.raises(FlightAborted, match="left OFFBOARD.*pilot has control; nothing commanded"):
             fly_over_mavlink(q.vehicle, q.mass, FlightProfile(hover_s=30.0))
-        assert q.autopilot.main_mode == MainMode.POSCTL
+        assert (q.autopilot.main_mode, q.autopilot.sub_mode) == (MainMode.AUTO, SubMode.LOITER)
 
 
 def test_robot_flight_needs_confirmation_and_an_autopilot(capsys):

@@ -27,10 +27,14 @@ from typing import Callable, Protocol
 import numpy as np
 
 from onboard.link.mavlink_link import MavLink, PendingCommand
+from onboard.model.rotations import quat_to_rot
 
 from .controller import PDGains
 from .flight import FlightProfile, VehicleSample, fly_calibration
 from .hoverlog import HoverLog
+
+#: MAV_LANDED_STATE_ON_GROUND (EXTENDED_SYS_STATE.landed_state)
+MAV_LANDED_STATE_ON_GROUND = 1
 
 __all__ = ["Clock", "WallClock", "FlightAborted", "SafetyLimits", "MavlinkVehicle", "fly_over_mavlink",
            "nominal_f_max"]
@@ -79,6 +83,8 @@ class SafetyLimits:
     connect_timeout_s: float = 10.0
     command_timeout_s: float = 3.0
     min_voltage_v: float = 0.0          # refuse to take off below this (0: no check)
+    #: after the descent: idle thrust until PX4's land detector says landed (it refuses to disarm before)
+    land_detect_s: float = 6.0
 
 
 def nominal_f_max(voltage: float, a_f: float, b_f: float) -> float:
@@ -194,8 +200,8 @@ class MavlinkVehicle:
             raise FlightAborted(f"vehicle is not on the ground (landed_state {st.landed_state})")
         if st.battery_v < lim.min_voltage_v:
             raise FlightAborted(f"battery at {st.battery_v:.2f} V, below the {lim.min_voltage_v:g} V needed")
-        q = np.asarray(st.q_enu_flu)
-        tilt = math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)))))
+        r33 = quat_to_rot(np.asarray(st.q_enu_flu))[2, 2]   # cos(tilt)
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, r33))))
         if tilt > 10.0:
             raise FlightAborted(f"vehicle tilted {tilt:.0f} deg on the ground")
 
@@ -231,6 +237,10 @@ class MavlinkVehicle:
             self.link.land(self.clock.now())
             self.wait(0.1)
             return "PX4 asked to land (AUTO.LAND)"
+        end = self.clock.now() + self.limits.land_detect_s
+        while st.landed_state != MAV_LANDED_STATE_ON_GROUND and self.clock.now() < end:
+            self.command(0.0, np.asarray(st.q_enu_flu))   # PX4: "Disarming denied: not landed"
+            self.wait(0.01)
         p = self.link.disarm(self.clock.now())
         end = self.clock.now() + self.limits.command_timeout_s
         while not p.done and self.clock.now() < end:

@@ -296,10 +296,16 @@ class Px4Instance:
 
 
 def origin_command(hil) -> tuple[str, ...]:
-    """``commander set_ekf_origin LAT LON ALT`` at the simulator's home (``HilConfig``): with
-    motion capture only (no GPS), EKF2 then has a global position, which PX4 needs to arm in
-    Hold, its mode before OFFBOARD (``Commander::custom_command`` ``set_ekf_origin``)."""
-    return ("commander", "set_ekf_origin", f"{hil.home_lat_deg:.9f}", f"{hil.home_lon_deg:.9f}", f"{hil.home_alt_m:.3f}")
+    """``commander set_ekf_origin LAT LON 0`` at the simulator's home (``HilConfig``).
+
+    With motion capture only (no GPS), EKF2 then has a global position, which PX4 needs to
+    arm in Hold, its mode before OFFBOARD (``Commander::custom_command`` ``set_ekf_origin``
+    → ``Ekf::setEkfGlobalOrigin``). The origin altitude is 0, not ``home_alt_m``: once EKF2
+    holds an altitude reference of its own (0), a different one *moves* the local frame
+    (``resetVerticalPositionTo(alt_ref - current_alt)``) — with 488 m, PX4's local z read
+    −488 m in one run of three. PX4's global altitudes are then heights above the origin.
+    """
+    return ("commander", "set_ekf_origin", f"{hil.home_lat_deg:.9f}", f"{hil.home_lon_deg:.9f}", "0")
 
 
 def _format_value(v: float) -> str:

@@ -225,3 +225,34 @@ def test_mavsdk_flies_real_px4(px4_build, ports, no_px4_left) -> None:
             stop.set()
             th.join(5.0)
             m.destroy()
+
+
+def test_px4_reads_hil_gps_time_as_utc(px4_build, ports, no_px4_left) -> None:
+    """HIL_GPS.time_usec is UTC: PX4's sensor_gps.time_utc_usec is now, not 1970 + simulator time."""
+    with single_quad_px4(px4_build, ports) as rig:
+        rig.sim.run(0.5)
+        out = rig.px4.command(0, "listener", "sensor_gps")
+        utc = next(int(ln.split(":")[1]) for ln in out.splitlines() if ln.strip().startswith("time_utc_usec"))
+        assert abs(utc * 1e-6 - time.time()) < 300.0, out
+
+
+def test_motion_capture_mode_arms_and_agrees_with_the_plant(px4_build, ports, no_px4_left) -> None:
+    """--vision: EKF2 on ODOMETRY only (EKF2_GPS_CTRL 0) arms (origin set at boot) and flies; its local
+    frame is the motion-capture frame, z included (an origin altitude other than 0 moved it by 488 m)."""
+    from sitl.hil.config import HilConfig
+
+    hil = HilConfig(vision_odometry=True, connect_timeout_s=20.0, startup_timeout_s=20.0, answer_timeout_s=5.0)
+    with single_quad_px4(px4_build, ports, hil=hil) as rig:
+        link = TimedLink(LinkConfig(url=f"udp://127.0.0.1:{ports[2]}", sysid=1, params=list(PARAMS)))
+        try:
+            agent = Agent(rig, link)
+            rig.sim.every(0.02, agent.tick)
+            assert agent.run_until(lambda: link.state.alive, 10.0)
+            for name, value in (("EKF2_GPS_CTRL", "0"), ("EKF2_EV_CTRL", "15"), ("EKF2_HGT_REF", "3")):
+                assert rig.px4.command(0, "param", "show", name).split(f"{name} [")[1].split(":")[1].split()[0] == value
+            _arm_offboard_climb(agent)  # arm accepted, OFFBOARD, 1 m on PX4's own (vision) height
+            x = rig.plant.hil_state(0)
+            assert np.allclose(link.state.p_enu, x.position_m, atol=0.05), (link.state.p_enu, x.position_m)
+            assert abs(x.position_m[2] - 1.0) < 0.1
+        finally:
+            link.close()

@@ -131,3 +131,36 @@ def test_instance_numbers_do_not_collide(px4_build, ports, no_px4_left) -> None:
             Px4Sitl(px4_build, 1, tcp_port_base=tcp + 2, mavlink_local_base=local + 2,
                     mavlink_remote_base=remote + 2).start()
     assert not px4_processes(px4_build)
+
+
+def test_px4_exits_cleanly_on_sigterm_while_the_simulator_link_is_open(px4_build, ports, no_px4_left) -> None:
+    """Stopped first (its link still open): PX4 shuts down on SIGTERM, exit code 0, no SIGKILL needed."""
+    with single_quad_px4(px4_build, ports) as rig:
+        rig.sim.run(0.5)
+        inst = rig.px4.instances[0]
+        t0 = time.monotonic()
+        rig.px4.stop()
+        assert time.monotonic() - t0 < rig.px4.term_timeout_s
+        assert inst.proc.returncode == 0
+        assert rig.client.link._sock is not None  # the simulator's socket was still open meanwhile
+
+
+def test_fleet_stops_px4_before_closing_the_simulator_sockets() -> None:
+    """Px4Fleet.close: PX4 first (its sim_rcv threads spin at ~97 % CPU if the simulator closes TCP first)."""
+    from sitl.hil.fleet import Px4Fleet
+
+    order: list[str] = []
+
+    class FakePx4:
+        def stop(self) -> None:
+            order.append("px4")
+
+    class FakeClient:
+        def __init__(self, i: int) -> None:
+            self.i = i
+
+        def close(self) -> None:
+            order.append(f"client{self.i}")
+
+    Px4Fleet(FakePx4(), [FakeClient(0), FakeClient(1)]).close()  # type: ignore[arg-type]
+    assert order == ["px4", "client0", "client1"]

@@ -22,7 +22,7 @@ import zenoh
 
 from onboard.bus import keys
 from onboard.bus.codec import Codec, DropCounter, WireFormat
-from onboard.bus.session import BusConfig
+from onboard.bus.session import BusConfig, zenoh_config
 from onboard.messages import AgentInfo, AgentTelemetry, BusMessage, Command, CommandAck, MESSAGE_TYPES, Teleop
 
 from .recorder import Recorder
@@ -35,7 +35,7 @@ _log = logging.getLogger("gcs.bus")
 def loopback_config(listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Config:
     """Peer-mode zenoh config on explicit endpoints (multicast scouting off, 1 s lease),
     built by the bus package's :class:`~onboard.bus.session.BusConfig`."""
-    return BusConfig(listen=list(listen or []), connect=list(connect or [])).to_zenoh()
+    return zenoh_config(BusConfig(listen=list(listen or []), connect=list(connect or [])))
 
 
 class GcsLink:

@@ -148,6 +148,9 @@ class AgentInfo(BusMessage):
     platform_rp_rad: tuple[float, float] = (0.0, 0.0)
     #: False while the marker/EKF estimate is stale: peers treat ζ_i as absent.
     valid: bool = True
+    #: landing: this agent felt the ground (its descent stopped); the agents ramp
+    #: their thrust down together once every fresh peer says so (onboard.runtime.landing)
+    touchdown: bool = False
 
     def _check(self) -> None:
         if self.agent < 0:

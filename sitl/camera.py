@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,8 +50,10 @@ class SimCamera:
         marker: MarkerConfig,
         cfg: CameraSimConfig,
         sink: QueueCamera | None = None,
+        occluded: Callable[[int, float], bool] | None = None,
     ) -> None:
         self.index, self.plant, self.camera, self.marker, self.cfg = index, plant, camera, marker, cfg
+        self.occluded_fn = occluded
         self.sink = sink or QueueCamera(maxlen=4, latest_only=True, name=f"sim-camera-{index}")
         self.rng = np.random.default_rng(cfg.seed * 7919 + index)
         self._body_T_cam = camera.body_T_camera.matrix()
@@ -70,6 +73,8 @@ class SimCamera:
         return self._cam_T_body @ np.linalg.inv(T_b) @ T_p @ self._platform_T_marker
 
     def _occluded(self, t: float) -> bool:
+        if self.occluded_fn is not None and self.occluded_fn(self.index, t):
+            return True
         return any(
             w.start_s <= t < w.end_s and (not w.agents or self.index in w.agents) for w in self.cfg.occlusions
         )
@@ -110,12 +115,17 @@ class SimCamera:
 def attach_cameras(
     sim: Simulation, cameras: list[CameraConfig], marker: MarkerConfig, cfg: CameraSimConfig,
     sinks: list[QueueCamera] | None = None,
+    occluded: Callable[[int, float], bool] | None = None,
 ) -> list[SimCamera]:
-    """One :class:`SimCamera` per agent, captured at ``cfg.rate_hz`` and delivered every autopilot step."""
+    """One :class:`SimCamera` per agent, captured at ``cfg.rate_hz`` and delivered every autopilot step.
+
+    ``occluded(i, t)``: the marker is hidden from agent i at simulator time t
+    (beside ``cfg.occlusions``' fixed windows)."""
     if len(cameras) != sim.plant.n:
         raise ValueError(f"{len(cameras)} camera configs for {sim.plant.n} agents")
     cams = [
-        SimCamera(i, sim.plant, cameras[i], marker, cfg, None if sinks is None else sinks[i]) for i in range(sim.plant.n)
+        SimCamera(i, sim.plant, cameras[i], marker, cfg, None if sinks is None else sinks[i], occluded)
+        for i in range(sim.plant.n)
     ]
 
     def shoot(_: Simulation) -> None:

@@ -1,8 +1,9 @@
 """World disturbances on the simulator clock: wind gusts, payloads attached
 and detached mid-flight (Exp. II, 4.4.2). The stiff board of Exp. IV is
 geometry (``world.board`` → :func:`sitl.plant.mjcf.build_mjcf`); occlusion
-windows belong to the cameras (:mod:`sitl.camera`); the communication cut to
-the agents' side (:mod:`sitl.scenarios.decentralized`)."""
+windows belong to the cameras (:mod:`sitl.camera`) and the pose source
+(:mod:`sitl.sensing`); the communication cut to the in-process bus
+(:class:`sitl.loopback.BusHub`)."""
 
 from __future__ import annotations
 

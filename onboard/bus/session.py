@@ -1,6 +1,7 @@
 """zenoh session wrapper: typed publishers, validating inboxes, presence.
 
-- :class:`BusConfig` (a config Struct): peer mode on loopback by default,
+- :class:`~onboard.bus.config.BusConfig` (a config Struct, no zenoh import):
+  peer mode on loopback by default,
   configurable listen/connect endpoints, multicast scouting off unless asked,
   a short transport lease so a lost drone is noticed in ~1 s (zenoh's default
   lease is 10 s), or a full zenoh JSON5 file for field deployments (TLS,
@@ -29,17 +30,16 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from pathlib import Path
-from typing import Generic, Literal, TypeVar
+from typing import Generic, TypeVar
 
-import msgspec
 import zenoh
 
-from onboard.bus.codec import Codec, DropCounter, WireFormat
+from onboard.bus.codec import Codec, DropCounter
+from onboard.bus.config import BusConfig
 from onboard.messages import BusMessage
-from onboard.configfile import FieldError
+from onboard.runtime.types import Received
 
-__all__ = ["BusConfig", "Bus", "BusError", "TypedPublisher", "Inbox", "Received", "Presence"]
+__all__ = ["BusConfig", "zenoh_config", "Bus", "BusError", "TypedPublisher", "Inbox", "Received", "Presence"]
 
 log = logging.getLogger(__name__)
 
@@ -51,71 +51,24 @@ class BusError(RuntimeError):
     """The zenoh session could not be opened or configured (one line)."""
 
 
-class BusConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
-    """Bus settings of one process (agent, GCS, simulator)."""
-
-    robot: str = "fpr"
-    mode: Literal["peer", "client", "router"] = "peer"
-    #: endpoints this process listens on (``tcp/127.0.0.1:0`` = any free port)
-    listen: list[str] = msgspec.field(default_factory=lambda: ["tcp/127.0.0.1:0"])
-    #: endpoints to connect to (peers, or a router); retried until they appear
-    connect: list[str] = []
-    #: multicast scouting finds peers without endpoints; off by default so that
-    #: parallel runs (tests, several SITLs) never cross-talk
-    multicast_scouting: bool = False
-    #: transport lease [ms]: a peer silent this long is declared gone and its
-    #: liveliness tokens vanish. zenoh's default (10000) is far too slow.
-    lease_ms: int = 1000
-    #: keep-alive messages per lease period
-    keep_alive: int = 4
-    #: zenoh JSON5 file used *instead of* the fields above (except ``robot``)
-    zenoh_config: str | None = None
-    wire: WireFormat = "msgpack"
-
-    def __post_init__(self) -> None:
-        from onboard.bus.keys import KeyError_, check_robot
-
+def zenoh_config(bc: BusConfig) -> zenoh.Config:
+    """The zenoh Config a :class:`~onboard.bus.config.BusConfig` describes."""
+    if bc.zenoh_config is not None:
         try:
-            check_robot(self.robot)
-        except KeyError_ as exc:
-            raise FieldError("robot", self.robot, str(exc)) from None
-        if not 100 <= self.lease_ms <= 60000:
-            raise FieldError("lease_ms", self.lease_ms, "must be in 100..60000 ms")
-        if not 1 <= self.keep_alive <= 20:
-            raise FieldError("keep_alive", self.keep_alive, "must be in 1..20")
-        for name in ("listen", "connect"):
-            for ep in getattr(self, name):
-                if "/" not in ep:
-                    raise FieldError(name, ep, "endpoint must look like 'tcp/host:port'")
-        if self.zenoh_config is not None and not Path(self.zenoh_config).is_file():
-            raise FieldError("zenoh_config", self.zenoh_config, "file not found")
-
-    def to_zenoh(self) -> zenoh.Config:
-        """The zenoh Config this describes."""
-        if self.zenoh_config is not None:
-            try:
-                return zenoh.Config.from_file(self.zenoh_config)
-            except Exception as exc:  # zenoh raises ZError with a message
-                raise BusError(f"{self.zenoh_config}: invalid zenoh config: {exc}") from None
-        cfg = zenoh.Config()
-        try:
-            cfg.insert_json5("mode", json.dumps(self.mode))
-            cfg.insert_json5("listen/endpoints", json.dumps(self.listen))
-            cfg.insert_json5("connect/endpoints", json.dumps(self.connect))
-            cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
-            cfg.insert_json5("transport/link/tx/lease", str(self.lease_ms))
-            cfg.insert_json5("transport/link/tx/keep_alive", str(self.keep_alive))
-        except Exception as exc:
-            raise BusError(f"invalid bus setting: {exc}") from None
-        return cfg
-
-
-class Received(msgspec.Struct, Generic[M]):
-    """A validated message and its arrival time on the receiver's clock."""
-
-    msg: M
-    key: str
-    t_rx: float
+            return zenoh.Config.from_file(bc.zenoh_config)
+        except Exception as exc:  # zenoh raises ZError with a message
+            raise BusError(f"{bc.zenoh_config}: invalid zenoh config: {exc}") from None
+    cfg = zenoh.Config()
+    try:
+        cfg.insert_json5("mode", json.dumps(bc.mode))
+        cfg.insert_json5("listen/endpoints", json.dumps(bc.listen))
+        cfg.insert_json5("connect/endpoints", json.dumps(bc.connect))
+        cfg.insert_json5("scouting/multicast/enabled", json.dumps(bc.multicast_scouting))
+        cfg.insert_json5("transport/link/tx/lease", str(bc.lease_ms))
+        cfg.insert_json5("transport/link/tx/keep_alive", str(bc.keep_alive))
+    except Exception as exc:
+        raise BusError(f"invalid bus setting: {exc}") from None
+    return cfg
 
 
 class Inbox(Generic[M]):
@@ -294,7 +247,7 @@ class Bus:
     # -- lifecycle ---------------------------------------------------------
     def open(self) -> Bus:
         if self._session is None:
-            zcfg = self.cfg.to_zenoh()
+            zcfg = zenoh_config(self.cfg)
             try:
                 self._session = zenoh.open(zcfg)
             except Exception as exc:

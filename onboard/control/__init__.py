@@ -6,21 +6,22 @@ argument). The agent runtime calls :meth:`Controller.step` at 50–250 Hz.
 Usage::
 
     from onboard.model import load_robot
-    from onboard.control import Controller, ControlInput, AgentInfo, load_gains, make_chi
+    from onboard.control import Controller, ControlInput, load_gains, make_chi
 
     params = load_robot("config/robot.yaml")
     ctrl = Controller(params, load_gains("config/gains.yaml"), index=0)
     out = ctrl.step(ControlInput(
         t=t,                                   # seconds, monotonic
         quat_p=quat_p_fp,                      # platform attitude in F_Fp (4.21)
-        agents=[zeta_0, zeta_1, None],         # ζ_j (AgentInfo), None = stale peer
+        agents=[zeta_0, zeta_1, None],         # ζ_j (onboard.messages.AgentInfo), None = stale peer
         chi_d=make_chi(v_d, yaw_rate_d, pitch_d, roll_d, theta_d),
         chi_d_dot=make_chi(v_dot_d, yaw_acc_d, pitch_rate_d, roll_rate_d, theta_rate_d),
         yaw_local=px4_yaw_zup, battery_v=volts))
     out.u_f, out.quat       # → the MAVLink link (converts z-up/FLU to NED/FRD)
 
 Inputs (:class:`ControlInput`): the platform attitude ᶠᵖ𝔮_p, every agent's
-information vector ζ_j = (θ_j, ᶠᵖv_j, ᶠᵖ𝔮_j, f_t,j) as :class:`AgentInfo`
+information vector ζ_j = (θ_j, ᶠᵖv_j, ᶠᵖ𝔮_j, f_t,j) as
+:class:`onboard.messages.AgentInfo`
 (own entry required, peers ``None`` when stale), teleop χᵈ and χ̇ᵈ (4.25),
 desired contact force / interaction wrench, battery voltage, own local yaw,
 the scheme (:class:`Mode`: AUTO, C, NC) and optionally the law
@@ -57,11 +58,10 @@ from onboard.control.config import (
     load_gains,
 )
 from onboard.control.controller import Controller
-from onboard.control.interface import AgentInfo, ControlInput, ControlInputError, ControlOutput, Mode
+from onboard.control.interface import ControlInput, ControlInputError, ControlOutput, Mode
 from onboard.control.reference import make_chi
 
 __all__ = [
-    "AgentInfo",
     "BatteryThrust",
     "ControlGains",
     "ControlInput",

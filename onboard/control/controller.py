@@ -32,7 +32,6 @@ from onboard.control import allocation, terms
 from onboard.control.config import BatteryThrust, ControlGains, Law
 from onboard.control.impedance import ImpedanceLaw, contact_force_estimate, desired_wrench
 from onboard.control.interface import (
-    AgentInfo,
     ControlInput,
     ControlInputError,
     ControlOutput,
@@ -46,7 +45,7 @@ from onboard.control.setpoints import saturate_thrusts, setpoint
 from onboard.control.tracking import tracking_error
 from onboard.model import dynamics_spatial
 from onboard.model.params import RobotParams
-from onboard.model.rotations import QUAT_NORM_TOL, quat_to_rot
+from onboard.model.rotations import QUAT_NORM_TOL, body_z_f, quat_to_rot, yaw_f
 
 Array = NDArray[np.float64]
 
@@ -99,18 +98,6 @@ def _normalised(x: object) -> Quat | None:
 def _enum(cls: type[E], value: object) -> E:
     """``cls(value)``, skipping the Enum lookup when ``value`` already is a member."""
     return value if type(value) is cls else cls(value)  # type: ignore[return-value]
-
-
-def _yaw_of_quat(q: Quat) -> float:
-    """ZYX yaw of a unit quaternion (A.72): atan2(R₂₁, R₁₁)."""
-    q0, q1, q2, q3 = q
-    return math.atan2(2.0 * (q1 * q2 + q0 * q3), q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3)
-
-
-def _body_z(q: Quat) -> tuple[float, float, float]:
-    """Third column of R(q) (A.60): the body z axis (thrust direction)."""
-    q0, q1, q2, q3 = q
-    return (2.0 * (q1 * q3 + q0 * q2), 2.0 * (q2 * q3 - q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
 
 
 class Controller:
@@ -193,15 +180,13 @@ class Controller:
             for j, a in enumerate(agents):
                 if a is None:
                     continue
-                V[j] = a.v
-                theta[j] = a.theta
-                if a.quat is not None:
-                    quats[j] = qj = _normalised(a.quat)
-                    if qj is None:
-                        return None
-                if a.thrust is not None:
-                    thrust[j] = ft = float(a.thrust)
-                    scalars.append(ft)
+                V[j] = a.v_fp_mps
+                theta[j] = a.theta_rad
+                quats[j] = qj = _normalised(a.q_fp)
+                if qj is None:
+                    return None
+                thrust[j] = ft = float(a.thrust_n)
+                scalars.append(ft)
             quat_p = np.asarray(inp.quat_p, dtype=float)
             chi_d = np.asarray(inp.chi_d, dtype=float)
             chi_d_dot = np.asarray(inp.chi_d_dot, dtype=float)
@@ -245,18 +230,18 @@ class Controller:
         for j, a in enumerate(agents):
             if a is None:
                 continue
-            if not isinstance(a, AgentInfo):
-                raise ControlInputError(f"agents[{j}] must be an AgentInfo or None, got {type(a).__name__}")
-            if not math.isfinite(a.theta):
-                raise ControlInputError(f"agents[{j}].theta must be finite, got {a.theta!r}")
-            as_vector(a.v, 3, f"agents[{j}].v")
-            if a.quat is not None:
-                _unit_quat(a.quat, f"agents[{j}].quat")
-            if a.thrust is not None and not math.isfinite(a.thrust):
-                raise ControlInputError(f"agents[{j}].thrust must be finite, got {a.thrust!r}")
-        own = agents[self.index]
-        if own is None or own.quat is None:
-            raise ControlInputError(f"agents[{self.index}] (own) must be present with its attitude quat")
+            for name in ("theta_rad", "v_fp_mps", "q_fp", "thrust_n"):
+                if not hasattr(a, name):
+                    raise ControlInputError(f"agents[{j}] must be a zeta (onboard.messages.AgentInfo) or None, "
+                                            f"got {type(a).__name__} without {name}")
+            if not math.isfinite(a.theta_rad):
+                raise ControlInputError(f"agents[{j}].theta_rad must be finite, got {a.theta_rad!r}")
+            as_vector(a.v_fp_mps, 3, f"agents[{j}].v_fp_mps")
+            _unit_quat(a.q_fp, f"agents[{j}].q_fp")
+            if not math.isfinite(a.thrust_n):
+                raise ControlInputError(f"agents[{j}].thrust_n must be finite, got {a.thrust_n!r}")
+        if agents[self.index] is None:
+            raise ControlInputError(f"agents[{self.index}] (own) must be present")
         for name in ("yaw_local", "battery_v", "contact_force"):
             val = getattr(inp, name)
             if val is not None and not math.isfinite(val):
@@ -335,10 +320,8 @@ class Controller:
             for j in range(n):
                 qj = x.quats[j]
                 ft = x.thrust[j]
-                if ft is None and j == i:
-                    ft = self._last_thrust
                 if qj is not None and ft is not None:
-                    zx, zy, zz = _body_z(qj)
+                    zx, zy, zz = body_z_f(qj)
                     f_app[3 * j : 3 * j + 3] = (zx * ft, zy * ft, zz * ft)  # ᶠᵖR_j [0, 0, f_t,j] (4.37)
             beta = tm.Ct_nu - tm.g + J.T @ np.array(f_app)  # Cᵀν − g + τ (3.6)
             self.observer.update(dt, tm.M @ nu, beta)  # first call: 𝒫(t₀)
@@ -362,7 +345,7 @@ class Controller:
         leg_dir = R_p @ fr.l_dir[i]  # unit A_iB_i in F_Fp
         own_quat = x.quats[i]
         assert own_quat is not None
-        sp = setpoint(f_all[i], leg_dir, p.beta, _yaw_of_quat(own_quat), inp.yaw_local, f_max)
+        sp = setpoint(f_all[i], leg_dir, p.beta, yaw_f(own_quat), inp.yaw_local, f_max)
 
         f_all[i] = sp.f
         f_flat = f_all.reshape(-1)

@@ -16,10 +16,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from onboard.control.config import Law
+from onboard.messages import AgentInfo
 
 Array = NDArray[np.float64]
 
-__all__ = ["AgentInfo", "ControlInput", "ControlInputError", "ControlOutput", "Mode"]
+__all__ = ["ControlInput", "ControlInputError", "ControlOutput", "Mode"]
 
 
 class ControlInputError(ValueError):
@@ -35,27 +36,14 @@ class Mode(str, Enum):
 
 
 @dataclass(frozen=True, slots=True)
-class AgentInfo:
-    """Information vector ζ_j of one agent (4.31, 4.36), in F_Fp.
-
-    ``quat`` and ``thrust`` are the extension of (4.36) the impedance law's
-    observer needs (actual attitude, last thrust command); ``None`` if not
-    shared, in which case the agent's last computed thrust vector is used.
-    """
-
-    theta: float  #: leg angle θ_j [rad] (4.18)
-    v: Array  #: (3,) multirotor velocity ᶠᵖv_j [m/s] (4.23)
-    quat: Array | None = None  #: actual attitude ᶠᵖ𝔮_j (4,)
-    thrust: float | None = None  #: last commanded thrust f_t,jᵈ [N]
-
-
-@dataclass(frozen=True, slots=True)
 class ControlInput:
     """Everything one control step needs.
 
-    ``agents[j]`` is ζ_j for every agent, the own entry included (it must be
-    present and carry ``quat``, the own attitude ᶠᵖ𝔮_i); a peer is ``None``
-    when its ζ_j is missing or stale (the caller judges staleness).
+    ``agents[j]`` is ζ_j (:class:`onboard.messages.AgentInfo`, 4.36: θ_j,
+    ᶠᵖv_j, ᶠᵖ𝔮_j, f_t,j) for every agent, the own entry included (it must be
+    present: its attitude ᶠᵖ𝔮_i is the own attitude, its thrust the own last
+    command, as shared); a peer is ``None`` when its ζ_j is missing or stale
+    (the caller judges staleness).
     ``chi_d``/``chi_d_dot`` are χᵈ, χ̇ᵈ (6+n,) in the order of (4.25), see
     :func:`onboard.control.reference.make_chi`.
     """

@@ -6,13 +6,12 @@ way the agent loop uses them.  Pure: no devices, no clock — the agent calls
 
 * :meth:`on_gyro` at the control rate with the autopilot's body rate,
 * :meth:`on_frame` whenever the camera delivers a frame (capture stamp),
-* :meth:`agent_state` / :meth:`robot_state` to get ζᵢ and the robot state.
+* :meth:`agent_state` to get ζᵢ (4.36) and the own part of the state.
 """
 
 from __future__ import annotations
 
 from collections import Counter
-from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,7 +20,7 @@ from onboard.estimation.aruco import MarkerDetection, MarkerDetector
 from onboard.estimation.camera import Frame
 from onboard.estimation.config import EstimationConfig
 from onboard.estimation.ekf import EkfOutput, RelativePoseEKF
-from onboard.estimation.reconstruct import AgentState, RobotState, Zeta, reconstruct_agent, robot_state
+from onboard.estimation.reconstruct import AgentState, reconstruct_agent
 from onboard.model.geometry import joint_positions
 from onboard.model.params import RobotParams
 
@@ -74,7 +73,3 @@ class AgentEstimator:
         return reconstruct_agent(
             self.params, self.agent, out.T, roll_rad, pitch_rad, v_body_mps, t_s, thrust_n, not out.stale, self._anchors
         )
-
-    def robot_state(self, own: AgentState, peers: Sequence[Zeta | None]) -> RobotState:
-        """Robot state (4.24, 2.21, 4.25) from the own state and the peers' ζⱼ."""
-        return robot_state(self.params, own, peers)

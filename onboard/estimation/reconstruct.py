@@ -6,11 +6,13 @@ body velocity:
 * leg angle ``θᵢ`` (4.17–4.18);
 * platform roll/pitch in the flat frame ``F_Fp`` (4.19–4.21) and ``ᶠᵖR_p``;
 * ``ᶠᵖT_bᵢ = ᶠᵖT_p ᵖT_bᵢ`` (4.22) and ``ᶠᵖvᵢ = ᶠᵖRᵢ ᵇⁱvᵢ`` (4.23);
-* the information vector ``ζᵢ = [θᵢ, ᶠᵖvᵢ, ᶠᵖqᵢ, f_t,iᵈ]`` (4.31, 4.36).
+* the information vector ``ζᵢ = [θᵢ, ᶠᵖvᵢ, ᶠᵖqᵢ, f_t,iᵈ]`` (4.31, 4.36), as
+  the one ζ type of the project, :class:`onboard.messages.AgentInfo`.
 
-Then, with the peers' ``ζⱼ``, the robot state ``q = [0₃, ᶠᵖq_p, θ]`` (4.24),
-``ν = J⁺ ᶠᵖv`` (forward kinematics 2.21 in ``F_Fp``) and the teleoperable
-set ``χ = [ᶠᵖv_p, ᶠᵖψ̇_p, ᶠᵖϑ_p, ᶠᵖφ_p, θ]`` (4.25).
+The robot state built from the own estimate and the peers' ``ζⱼ``,
+``q = [0₃, ᶠᵖq_p, θ]`` (4.24) and ``ν = J⁺ ᶠᵖv`` (2.21), is computed in one
+place: the controller's step (:mod:`onboard.control.controller`), which also
+substitutes the NC scheme's desired values for absent peers (4.32).
 
 ``F_Fp`` has the platform's origin and yaw and zero roll/pitch; it is the
 same frame on every agent, so the ``ζⱼ`` of all agents can be stacked.
@@ -20,46 +22,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from onboard.model.geometry import frames, joint_positions
-from onboard.model.kinematics import jacobian
+from onboard.messages import AgentInfo
+from onboard.model.geometry import joint_positions
 from onboard.model.params import RobotParams
-from onboard.model.rotations import euler_zyx_to_quat, rot_to_quat
+from onboard.model.rotations import rot_to_quat
 
 Array = NDArray[np.float64]
 
 __all__ = [
-    "Zeta",
     "AgentState",
-    "RobotState",
     "leg_angle",
     "flat_rotation",
     "platform_roll_pitch",
     "reconstruct_agent",
-    "robot_state",
 ]
-
-
-@dataclass(frozen=True)
-class Zeta:
-    """Information vector ζᵢ of agent ``agent`` (4.36; 4.31 is its first 4 entries)."""
-
-    agent: int
-    stamp_s: float
-    theta_rad: float  #: θᵢ (4.18)
-    v_fp_mps: Array  #: ᶠᵖvᵢ (3,) (4.23)
-    q_fp: Array  #: ᶠᵖqᵢ (4,) attitude of multirotor i in F_Fp, w first
-    thrust_n: float = 0.0  #: last commanded thrust magnitude f_t,iᵈ (4.30)
-    platform_rp_rad: tuple[float, float] = (0.0, 0.0)  #: this agent's ᶠᵖφ_p, ᶠᵖϑ_p (4.21)
-    valid: bool = True  #: False while the agent's estimate is stale
-
-    def vector(self) -> Array:
-        """``[θ, ᶠᵖv(3), ᶠᵖq(4), f_t]`` (9,) as in (4.36)."""
-        return np.concatenate(([self.theta_rad], self.v_fp_mps, self.q_fp, [self.thrust_n]))
 
 
 @dataclass(frozen=True)
@@ -72,17 +52,7 @@ class AgentState:
     R_fp_p: Array  #: ᶠᵖR_p = Ry(ϑ_p) Rx(φ_p)
     T_fp_b: Array  #: ᶠᵖT_bᵢ (4.22)
     v_fp_mps: Array  #: ᶠᵖvᵢ (4.23)
-    zeta: Zeta
-
-
-@dataclass(frozen=True)
-class RobotState:
-    """Reconstructed robot state (4.24, 2.21, 4.25) on one agent."""
-
-    q: Array  #: [0₃, ᶠᵖq_p, θ] (7+n,)
-    nu: Array  #: [ᶠᵖv_p, ᵖω_p, θ̇] (6+n,)
-    chi: Array  #: [ᶠᵖv_p(3), ᶠᵖψ̇_p, ᶠᵖϑ_p, ᶠᵖφ_p, θ(n)] (6+n,)
-    missing: tuple[int, ...]  #: peers whose ζ was absent or invalid (their θ/v were substituted)
+    zeta: AgentInfo  #: ζᵢ (4.36): θᵢ, ᶠᵖvᵢ, ᶠᵖqᵢ, f_t,iᵈ, platform roll/pitch (4.21)
 
 
 def _angle(u: Array, v: Array) -> float:
@@ -144,39 +114,9 @@ def reconstruct_agent(
     q_fp = rot_to_quat(R_fp_i)
     if q_fp[0] < 0:
         q_fp = -q_fp
-    z = Zeta(i, float(stamp_s), theta, v_fp, q_fp, float(thrust_n), (phi_p, th_p), bool(valid))
+    z = AgentInfo(
+        agent=i, theta_rad=theta, v_fp_mps=(float(v_fp[0]), float(v_fp[1]), float(v_fp[2])),
+        q_fp=(float(q_fp[0]), float(q_fp[1]), float(q_fp[2]), float(q_fp[3])), thrust_n=float(thrust_n),
+        platform_rp_rad=(phi_p, th_p), valid=bool(valid), stamp_s=float(stamp_s),
+    )
     return AgentState(theta, phi_p, th_p, R_fp_p, T_fp_b, v_fp, z)
-
-
-def robot_state(params: RobotParams, own: AgentState, peers: Sequence[Zeta | None]) -> RobotState:
-    """Robot state on agent ``own.zeta.agent`` from its own estimate and the peers' ζⱼ.
-
-    ``peers`` has one entry per agent (the own entry is ignored).  A peer that
-    is ``None`` or not ``valid`` is replaced by the own leg angle and zero
-    velocity and listed in ``missing`` — the NC-controller instead passes ζⱼᵈ
-    built from the desired state (Section 4.3.2).
-    """
-    n = params.n
-    if len(peers) != n:
-        raise ValueError(f"peers: expected {n} entries (one per agent), got {len(peers)}")
-    me = own.zeta.agent
-    theta = np.empty(n)
-    v = np.zeros(3 * n)
-    missing = []
-    for j in range(n):
-        zj = own.zeta if j == me else peers[j]
-        if zj is None or not zj.valid:
-            theta[j] = own.theta_rad
-            missing.append(j)
-            continue
-        theta[j] = zj.theta_rad
-        v[3 * j : 3 * j + 3] = zj.v_fp_mps
-    phi, th = own.platform_roll_rad, own.platform_pitch_rad
-    q_fp_p = euler_zyx_to_quat(phi, th, 0.0)  # quaternion of ᶠᵖR_p = Ry(ϑ) Rx(φ)
-    q = np.concatenate((np.zeros(3), q_fp_p, theta))  # (4.24)
-    J = jacobian(params, frames(params, q))
-    nu = np.linalg.solve(J, v) if J.shape[0] == J.shape[1] else np.linalg.lstsq(J, v, rcond=None)[0]  # (2.21)
-    # yaw rate: third row of D⁻¹ with ω = D η̇ (A.78): ψ̇ = (sin φ ω_y + cos φ ω_z) / cos ϑ
-    psi_dot = (math.sin(phi) * nu[4] + math.cos(phi) * nu[5]) / math.cos(th)
-    chi = np.concatenate((nu[0:3], [psi_dot, th, phi], theta))  # (4.25)
-    return RobotState(q, nu, chi, tuple(missing))

@@ -25,8 +25,10 @@ What it does (issue 6):
 - drops and counts garbage bytes, messages from another sysid, another
   component, or addressed to another target.
 
-The :class:`VehicleState` it exposes is in the thesis' z-up frames only
-(world ENU, body FLU): nothing above this module sees NED.
+The :class:`~onboard.runtime.types.VehicleState` it fills (the agent's own
+type) is in the thesis' z-up frames only (world ENU, body FLU): nothing above
+this module sees NED. It is the agent's
+:class:`~onboard.runtime.ports.AutopilotPort` on a real autopilot.
 """
 
 from __future__ import annotations
@@ -35,25 +37,25 @@ import logging
 import math
 import os
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
-import msgspec  # noqa: E402
 from pymavlink.dialects.v20 import common as mav  # noqa: E402
 
-from onboard.configfile import FieldError  # noqa: E402
 from onboard.link import frames  # noqa: E402
 from onboard.link.px4 import MAIN_MODE_OFFBOARD, decode_custom_mode, param_int_from_float  # noqa: E402
 from onboard.link.transport import Transport, open_transport  # noqa: E402
-from onboard.link.url import UrlError, parse_url  # noqa: E402
+from onboard.link.config import STREAM_NAMES, LinkConfig  # noqa: E402
+from onboard.model.rotations import rotate_f, rotate_inv_f  # noqa: E402
+from onboard.runtime.types import VehicleState  # noqa: E402
 
-__all__ = ["LinkConfig", "VehicleState", "PendingCommand", "MavLink", "STREAM_IDS", "FORCE_MAGIC"]
+__all__ = ["LinkConfig", "PendingCommand", "MavLink", "STREAM_IDS", "FORCE_MAGIC"]
 
 log = logging.getLogger(__name__)
 
-#: Messages whose rate the link requests, by name.
+#: Messages whose rate the link requests, by name (LinkConfig.streams_hz).
 STREAM_IDS: dict[str, int] = {
     "ATTITUDE_QUATERNION": mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
     "HIGHRES_IMU": mav.MAVLINK_MSG_ID_HIGHRES_IMU,
@@ -63,6 +65,7 @@ STREAM_IDS: dict[str, int] = {
     "SYS_STATUS": mav.MAVLINK_MSG_ID_SYS_STATUS,
     "EXTENDED_SYS_STATE": mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
 }
+assert set(STREAM_IDS) == set(STREAM_NAMES)
 FORCE_MAGIC = 21196  # PX4: param2 of ARM_DISARM forcing (flight termination on disarm)
 _TYPE_MASK_IGNORE_RATES = (
     mav.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
@@ -72,92 +75,6 @@ _TYPE_MASK_IGNORE_RATES = (
 #: a gap this long between setpoints means the stream stopped (PX4 needs > 2 Hz)
 _STREAM_GAP_S = 0.5
 _NOT_AUTOPILOT = (mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_TYPE_GIMBAL, mav.MAV_TYPE_CAMERA)
-
-
-def _default_streams() -> dict[str, float]:
-    return {
-        "ATTITUDE_QUATERNION": 100.0,
-        "HIGHRES_IMU": 100.0,
-        "ODOMETRY": 50.0,
-        "LOCAL_POSITION_NED": 10.0,
-        "BATTERY_STATUS": 5.0,
-        "SYS_STATUS": 2.0,
-        "EXTENDED_SYS_STATE": 2.0,
-    }
-
-
-class LinkConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
-    """MAVLink link of one agent (section ``link`` of config/agents/uavN.yaml)."""
-
-    url: str = "udp://127.0.0.1:14540"
-    sysid: int = 1                       # the vehicle's MAV_SYS_ID; ours is the same
-    compid: int = mav.MAV_COMP_ID_ONBOARD_COMPUTER
-    autopilot_compid: int = mav.MAV_COMP_ID_AUTOPILOT1
-    heartbeat_hz: float = 1.0
-    timeout_s: float = 1.0               # nothing valid from PX4 this long -> link lost
-    command_timeout_s: float = 0.3       # resend a command without ack after this
-    command_retries: int = 5
-    offboard_prestream_s: float = 0.5    # setpoints streamed before OFFBOARD is requested
-    streams_hz: dict[str, float] = msgspec.field(default_factory=_default_streams)
-    params: list[str] = msgspec.field(default_factory=lambda: ["MC_BAT_SCALE_EN"])
-
-    def __post_init__(self) -> None:
-        try:
-            parse_url(self.url)
-        except UrlError as exc:
-            raise FieldError("url", self.url, str(exc).split(": ", 1)[-1]) from None
-        for name in ("sysid", "compid", "autopilot_compid"):
-            v = getattr(self, name)
-            if not 1 <= v <= 255:
-                raise FieldError(name, v, "must be in 1..255")
-        for name in ("heartbeat_hz", "timeout_s", "command_timeout_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise FieldError(name, v, "must be > 0")
-        if not (math.isfinite(self.offboard_prestream_s) and self.offboard_prestream_s >= 0):
-            raise FieldError("offboard_prestream_s", self.offboard_prestream_s, "must be >= 0")
-        for k, hz in self.streams_hz.items():
-            if k not in STREAM_IDS:
-                raise FieldError(f"streams_hz.{k}", hz, f"unknown stream, one of {sorted(STREAM_IDS)}")
-            if not (math.isfinite(hz) and 0 < hz <= 1000):
-                raise FieldError(f"streams_hz.{k}", hz, "must be in (0, 1000] Hz")
-
-
-@dataclass
-class VehicleState:
-    """What PX4 told us, in z-up frames (world ENU, body FLU). Times: ``now`` of poll."""
-
-    detected: bool = False
-    alive: bool = False
-    autopilot: int = -1
-    vehicle_type: int = -1
-    armed: bool = False
-    main_mode: int = 0
-    sub_mode: int = 0
-    mode: str = ""
-    landed_state: int = 0                # MAV_LANDED_STATE (0 unknown, 1 on ground, 2 in air...)
-    q_enu_flu: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
-    omega_flu: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    t_attitude: float = -math.inf
-    gyro_flu: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    accel_flu: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    t_imu: float = -math.inf
-    p_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    v_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    v_body_flu: tuple[float, float, float] = (0.0, 0.0, 0.0)  # ^{bi}v_i of eq. (4.23)
-    t_velocity: float = -math.inf
-    battery_v: float = 0.0
-    battery_remaining: float = -1.0      # 0..1, -1 unknown
-    battery_current_a: float = -1.0
-    t_battery: float = -math.inf
-    t_heartbeat: float = -math.inf
-    t_rx: float = -math.inf
-    params: dict[str, float] = field(default_factory=dict)
-    status_texts: list[str] = field(default_factory=list)
-
-    @property
-    def offboard(self) -> bool:
-        return self.main_mode == MAIN_MODE_OFFBOARD
 
 
 @dataclass
@@ -353,10 +270,10 @@ class MavLink:
         st = self.state
         if m.child_frame_id in (mav.MAV_FRAME_BODY_FRD, mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED):
             st.v_body_flu = frames.frd_to_flu(v)
-            st.v_enu = _rotate(st.q_enu_flu, st.v_body_flu)
+            st.v_enu = rotate_f(st.q_enu_flu, st.v_body_flu)
         else:  # world-frame velocity (MAV_FRAME_LOCAL_NED)
             st.v_enu = frames.ned_to_enu(v)
-            st.v_body_flu = _rotate_inv(st.q_enu_flu, st.v_enu)
+            st.v_body_flu = rotate_inv_f(st.q_enu_flu, st.v_enu)
         if all(math.isfinite(c) for c in (m.x, m.y, m.z)):
             st.p_enu = frames.ned_to_enu((m.x, m.y, m.z))
         st.t_velocity = now
@@ -369,7 +286,7 @@ class MavLink:
         st.p_enu = frames.ned_to_enu((m.x, m.y, m.z))
         if now - st.t_velocity > 0.1 or not self.cfg.streams_hz.get("ODOMETRY"):
             st.v_enu = frames.ned_to_enu(v)
-            st.v_body_flu = _rotate_inv(st.q_enu_flu, st.v_enu)
+            st.v_body_flu = rotate_inv_f(st.q_enu_flu, st.v_enu)
             st.t_velocity = now
 
     def _on_battery_status(self, m: Any, now: float) -> None:
@@ -556,17 +473,3 @@ class MavLink:
     def land(self, now: float) -> PendingCommand:
         """Ask PX4 itself to land (AUTO.LAND); the agent normally descends in offboard."""
         return self._command(now, mav.MAV_CMD_NAV_LAND, (), "px4_land")
-
-
-def _rotate(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, float]:
-    """R(q) v for a unit quaternion w first (thesis A.38)."""
-    w, x, y, z = q
-    vx, vy, vz = v
-    # t = 2 q_v x v ; v' = v + w t + q_v x t
-    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
-    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
-
-
-def _rotate_inv(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, float]:
-    w, x, y, z = q
-    return _rotate((w, -x, -y, -z), v)

@@ -4,6 +4,12 @@ Conventions (thesis A.1): quaternions are Hamilton, scalar first
 ``[q0, q1, q2, q3]``; ``R`` maps body coordinates to world coordinates
 (A.38); ZYX Euler angles are ``[roll, pitch, yaw]`` with
 ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (A.43).
+
+This is the project's one rotation module: every other module (agent, link,
+simulator, tools) calls it. The ``*_f`` helpers at the end take and return
+plain float tuples, for the hot paths where numpy's call overhead dominates;
+they compute the same formulas (pinned against scipy's ``Rotation`` in
+``tests/model/test_rotations.py``).
 """
 
 from __future__ import annotations
@@ -214,3 +220,61 @@ def euler_rate_matrix_zyx_dot(roll: float, pitch: float, roll_dot: float, pitch_
             [0.0, -roll_dot * cp, -pitch_dot * st * cp - roll_dot * ct * sp],
         ]
     )
+
+
+# -- plain-float helpers (hot paths: the agent's tick, the MAVLink link) ------
+Quat = tuple[float, float, float, float]
+Vec3 = tuple[float, float, float]
+
+
+def rotate_f(q: tuple[float, ...], v: tuple[float, ...]) -> Vec3:
+    """``R(q) v`` for a unit quaternion, w first (A.38, A.60), as floats."""
+    w, x, y, z = q
+    vx, vy, vz = v
+    # t = 2 q_v × v ; v' = v + w t + q_v × t
+    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
+
+
+def rotate_inv_f(q: tuple[float, ...], v: tuple[float, ...]) -> Vec3:
+    """``R(q)ᵀ v`` (the inverse rotation, A.47), as floats."""
+    w, x, y, z = q
+    return rotate_f((w, -x, -y, -z), v)
+
+
+def yaw_f(q: tuple[float, ...]) -> float:
+    """ZYX yaw of a unit quaternion (A.72): ``atan2(R₂₁, R₁₁)``."""
+    q0, q1, q2, q3 = q
+    return math.atan2(2.0 * (q1 * q2 + q0 * q3), q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3)
+
+
+def roll_pitch_f(q: tuple[float, ...]) -> tuple[float, float]:
+    """ZYX roll and pitch of a unit quaternion (A.72): ``atan2(R₃₂, R₃₃)``, ``−asin(R₃₁)``."""
+    q0, q1, q2, q3 = q
+    r31 = 2.0 * (q1 * q3 - q0 * q2)
+    r32 = 2.0 * (q2 * q3 + q0 * q1)
+    r33 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    return math.atan2(r32, r33), -math.asin(max(-1.0, min(1.0, r31)))
+
+
+def body_z_f(q: tuple[float, ...]) -> Vec3:
+    """Third column of ``R(q)`` (A.60): the body z axis, i.e. the thrust direction."""
+    q0, q1, q2, q3 = q
+    return (2.0 * (q1 * q3 + q0 * q2), 2.0 * (q2 * q3 - q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
+
+
+def unit_f(q: tuple[float, ...], default: Quat = (1.0, 0.0, 0.0, 0.0)) -> Quat:
+    """``q / |q|`` as floats; ``default`` if ``q`` is not 4 finite numbers of norm > 0.5."""
+    if len(q) != 4:
+        return default
+    w, x, y, z = (float(c) for c in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not (math.isfinite(n) and n > 0.5):
+        return default
+    return (w / n, x / n, y / n, z / n)
+
+
+def level_with_yaw_f(q: tuple[float, ...]) -> Quat:
+    """The level attitude (zero roll and pitch) with the heading of ``q``."""
+    h = 0.5 * yaw_f(q)
+    return (math.cos(h), 0.0, 0.0, math.sin(h))

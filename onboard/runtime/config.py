@@ -13,10 +13,11 @@ from pathlib import Path
 
 import msgspec
 
-from onboard.bus.session import BusConfig
+from onboard.bus.config import BusConfig
 from onboard.configfile import FieldError, check_finite, load
 from onboard.estimation.config import CameraConfig, EkfConfig, EstimationConfig, MarkerConfig
-from onboard.link.mavlink_link import LinkConfig
+from onboard.link.config import LinkConfig
+from onboard.runtime.landing import LandingConfig
 
 __all__ = ["AgentConfig", "BatteryConfig", "FailsafeConfig", "load_agent_config", "estimation_config"]
 
@@ -83,6 +84,7 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     ekf: EkfConfig = msgspec.field(default_factory=EkfConfig)
     battery: BatteryConfig = msgspec.field(default_factory=BatteryConfig)
     failsafe: FailsafeConfig = msgspec.field(default_factory=FailsafeConfig)
+    landing: LandingConfig = msgspec.field(default_factory=LandingConfig)
 
     def __post_init__(self) -> None:
         if not 0 <= self.agent <= 63:

@@ -15,16 +15,17 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
+from onboard.control.config import Law
 from onboard.messages import AgentInfo, Teleop
-from onboard.model.rotations import quat_to_euler_zyx
 from onboard.runtime.config import FailsafeConfig
-from onboard.runtime.interfaces import OwnEstimate, Reference
+from onboard.runtime.types import Estimate, Reference
 
 __all__ = ["Supervisor", "MarkerAction"]
 
 MarkerAction = str  # "ok" | "hold" | "descend"
+
+#: Teleop.controller (the wire's name of the law) -> Law
+_LAW = {"motion": Law.PID, "impedance": Law.IMPEDANCE}
 
 
 def _zero_rates(chi: Sequence[float]) -> list[float]:
@@ -77,7 +78,7 @@ class Supervisor:
         now: float,
         teleop: Teleop | None,
         t_rx: float | None,
-        own: OwnEstimate | None,
+        own: Estimate | None,
         peers: Sequence[AgentInfo | None],
     ) -> tuple[Reference, bool]:
         """χ^d for this tick and whether teleop is fresh (else: holding current χ)."""
@@ -89,34 +90,33 @@ class Supervisor:
             if not teleop.theta_rad:
                 chi += [self.theta0] * self.n
                 chi_dot += [0.0] * self.n
-            ref = Reference(chi, chi_dot, tuple(teleop.wrench_d), teleop.contact_force_n, teleop.controller,
-                            teleop.comm_mode)
+            ref = Reference(chi, chi_dot, tuple(teleop.wrench_d), teleop.contact_force_n,
+                            _LAW[teleop.controller], teleop.comm_mode)
         else:
             if self._teleop_hold is None:
                 self._teleop_hold = self._current_chi(own, peers)
                 self.events.append("teleop silent: holding the current chi")
-            ctrl = self._last_ref.controller if self._last_ref else "motion"
-            ref = Reference(list(self._teleop_hold), [0.0] * (6 + self.n), (0.0,) * 6, 0.0, ctrl, "auto")
+            law = self._last_ref.law if self._last_ref else Law.PID
+            ref = Reference(list(self._teleop_hold), [0.0] * (6 + self.n), (0.0,) * 6, 0.0, law, "auto")
         self._last_ref = ref
         return ref, fresh
 
-    def _current_chi(self, own: OwnEstimate | None, peers: Sequence[AgentInfo | None]) -> list[float]:
+    def _current_chi(self, own: Estimate | None, peers: Sequence[AgentInfo | None]) -> list[float]:
         if self._last_ref is not None:
             theta = list(self._last_ref.chi_d[6 : 6 + self.n])
         else:
             theta = [self.theta0] * self.n
         roll = pitch = 0.0
         if own is not None:
-            r, p, _ = quat_to_euler_zyx(np.asarray(own.q_p_fp, float))
-            roll, pitch = float(r), float(p)
-            theta[self.index] = own.theta
+            roll, pitch = own.zeta.platform_rp_rad
+            theta[self.index] = own.zeta.theta_rad
         for j, z in enumerate(peers):
             if z is not None and j != self.index and j < self.n:
                 theta[j] = z.theta_rad
         return [0.0, 0.0, 0.0, 0.0, pitch, roll, *theta]
 
     # -- marker / EKF -----------------------------------------------------------
-    def marker(self, now: float, own: OwnEstimate | None) -> MarkerAction:
+    def marker(self, now: float, own: Estimate | None) -> MarkerAction:
         stale = own is None or own.ekf_stale or own.marker_age_s > self.cfg.marker_stale_s
         if not stale:
             if self._stale_since is not None:
@@ -135,13 +135,14 @@ class Supervisor:
         """The last safe reference with zero velocities (latched when the marker went stale)."""
         if self._marker_hold is None:
             self._marker_hold = _zero_rates(ref.chi_d)
-        return Reference(list(self._marker_hold), [0.0] * len(ref.chi_d), (0.0,) * 6, 0.0, ref.controller, ref.comm_mode)
+        return Reference(list(self._marker_hold), [0.0] * len(ref.chi_d), (0.0,) * 6, 0.0, ref.law, ref.comm_mode)
 
-    def descent_reference(self, ref: Reference) -> Reference:
-        """Controlled descent: the held reference sinking at ``descent_rate_mps`` (F_Fp z up)."""
+    def descent_reference(self, ref: Reference, rate_mps: float | None = None) -> Reference:
+        """Controlled descent: the held reference sinking at ``rate_mps`` (default
+        ``descent_rate_mps``; F_Fp z up)."""
         chi = _zero_rates(self._marker_hold if self._marker_hold is not None else ref.chi_d)
-        chi[2] = -self.cfg.descent_rate_mps
-        return Reference(chi, [0.0] * len(chi), (0.0,) * 6, 0.0, ref.controller, ref.comm_mode)
+        chi[2] = -(self.cfg.descent_rate_mps if rate_mps is None else rate_mps)
+        return Reference(chi, [0.0] * len(chi), (0.0,) * 6, 0.0, ref.law, ref.comm_mode)
 
     @property
     def marker_stale_for(self) -> float:

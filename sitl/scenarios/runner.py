@@ -3,13 +3,19 @@
 Kinds: ``hover`` (take off, climb, hold a flat configuration) and
 ``trajectory`` (then track smooth roll / pitch / leg-angle sinusoids, thesis
 4.4.1 Scenario I). Controllers: ``truth`` (centralized, ground truth,
-:mod:`sitl.truth_controller`; hover only) or the decentralized ``C`` / ``NC``
-controllers of ``onboard/control`` with 4.4.1 pose noise
-(:mod:`sitl.scenarios.decentralized`). Criteria: RMS errors of roll, pitch,
-mean leg angle (and position, ``truth`` only) after ``after_s``.
-``ground_station``: the operator's reference comes from a scripted operator
-through the ground station's shaping (``gcs.teleop``), optionally envelope
-protected (``gcs.envelope``, issue 8 item 2).
+:mod:`sitl.truth_controller`; hover only: a check of the plant) or ``C`` /
+``NC``: **the shipped agent** ×n (:func:`sitl.scenarios.fly.lockstep_agents`:
+the agent core, its failsafes, estimator, controller and setpoints, on
+in-process ports), commanded by a scripted ground station
+(:class:`sitl.scenarios.fly.Operator`: arm, OFFBOARD, teleop, land).
+Sensing: ground truth with the 4.4.1 pose noise, or rendered cameras through
+the agent's ArUco + EKF. ``teleop_script`` (YAML ``ground_station``): the
+operator's reference comes from a script through the ground station's
+shaping (``gcs.teleop``), optionally envelope protected (``gcs.envelope``).
+``land_at_s``: the operator commands ``land`` then; landing criteria check the
+touchdown and that every agent disarmed.
+Criteria: RMS errors of roll, pitch, mean leg angle (and position, ``truth``
+only) after ``after_s``, and the others of :class:`Criteria`.
 """
 
 from __future__ import annotations
@@ -20,24 +26,26 @@ from typing import Literal
 
 import msgspec
 
-from onboard.configfile import FieldError, check_finite, load
 import numpy as np
-
-from onboard.control import Mode, load_gains
-from onboard.control.config import Law
-from onboard.model import FPRModel
-from sitl.autopilot.autopilot import Autopilot
-from sitl.config import BoardConfig, PayloadConfig, SitlConfig, WindConfig
-from sitl.lockstep import Simulation
-from sitl.plant.plant import Plant
-from sitl.scenarios.decentralized import fly_decentralized
-from sitl.scenarios.hover import fly_hover
-from sitl.world import attach_world
 
 from gcs.teleop.config import TeleopConfig
 from gcs.teleop.script import ScriptStep
+from onboard.configfile import FieldError, check_finite, load
+from onboard.control import load_gains
+from onboard.control.config import ControlGains, Law
+from onboard.messages import Teleop
+from onboard.model import FPRModel
+from onboard.model.rotations import quat_to_rot, rot_z
+from sitl.autopilot.autopilot import Autopilot
+from sitl.config import BoardConfig, PayloadConfig, SitlConfig, WindConfig
+from sitl.lockstep import Simulation
+from sitl.loopback import BusHub
+from sitl.plant.plant import Plant
+from sitl.scenarios.fly import FlightRecord, Operator, Reference, fly, lockstep_agents
+from sitl.scenarios.hover import fly_hover
+from sitl.world import attach_world
 
-__all__ = ["Criteria", "Scenario", "CriterionResult", "ScenarioResult", "load_scenario", "run_scenario"]
+__all__ = ["Criteria", "Scenario", "CriterionResult", "ScenarioResult", "load_scenario", "run_scenario", "fly_scenario"]
 
 
 class Criteria(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -66,6 +74,10 @@ class Criteria(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     margin_min_n: float | None = None
     #: fraction of control steps with some agent's thrust saturated, at most
     saturated_fraction_max: float | None = None
+    #: landing (``land_at_s``): platform vertical speed at touchdown, at most [m/s]
+    touchdown_speed_max_mps: float | None = None
+    #: platform tilt from level over the whole flight, at most [deg]
+    tilt_max_deg: float | None = None
 
     def __post_init__(self) -> None:
         for f in self.__struct_fields__:
@@ -103,7 +115,7 @@ class Window(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
             raise FieldError("end_s", self.end_s, "must be after start_s")
 
 
-class Operator(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+class TargetOperator(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     """A scripted teleoperator who sees the robot and steers the platform to
     ``target_m`` (world), then to each of ``waypoints`` for ``dwell_s`` each
     (thesis 4.4.1 Scenario II: fine positioning to targets)."""
@@ -131,9 +143,9 @@ class Contact(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     start_s: float = 6.0
 
 
-class GroundStation(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
-    """The ground station in the loop: ``script`` (steps of ``gcs.teleop.script``,
-    times from the start) → ``gcs.teleop.TeleopShaper`` (thesis 4.3.1) at
+class TeleopScript(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """The ground station's shaping in the loop: ``script`` (steps of ``gcs.teleop.script``,
+    times from take-off) → ``gcs.teleop.TeleopShaper`` (thesis 4.3.1) at
     ``teleop.rate_hz`` on the simulator clock → χᵈ, χ̇ᵈ to the agents. With
     ``envelope_threshold_n`` the value setpoints are envelope protected
     (``gcs.envelope`` on onboard.wrench's ζ, paper 5.1)."""
@@ -151,10 +163,11 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     trajectory: Trajectory = msgspec.field(default_factory=Trajectory)
     pose_noise_m: float = 0.02  #: 4.4.1
     pose_noise_deg: float = 2.0  #: 4.4.1
-    control_rate_hz: float = 20.0  #: decentralized controllers' rate
+    control_rate_hz: float = 20.0  #: the agents' loop rate (rate_hz)
+    seed: int = 11  #: pose-noise seed (truth sensing)
     comm_cut: Window | None = None  #: hard cut of the peer links (C falls back to NC)
     law: Literal["pid", "impedance"] | None = None  #: None: the gains file's
-    operator: Operator | None = None
+    operator: TargetOperator | None = None
     contact: Contact | None = None
     payloads: list[PayloadConfig] = msgspec.field(default_factory=list)  #: attached mid-flight
     board: BoardConfig | None = None  #: stiff board for contact (Exp. IV)
@@ -173,7 +186,9 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     climb_m: float = 0.6
     climb_time_s: float = 4.0
     joint_offset: bool | None = None  #: override physics.joint_offset
-    ground_station: GroundStation | None = None  #: scripted operator through gcs.teleop (C / NC)
+    ground_station: TeleopScript | None = None  #: scripted operator through gcs.teleop (C / NC)
+    #: the operator commands ``land`` at this time after take-off (C / NC); None: never
+    land_at_s: float | None = None
     criteria: Criteria = msgspec.field(default_factory=Criteria)
 
     def __post_init__(self) -> None:
@@ -185,8 +200,10 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
         if self.kind == "trajectory" and self.controller == "truth":
             raise FieldError("controller", self.controller, "trajectory scenarios need C or NC")
         if self.controller == "truth" and (self.contact or self.operator or self.law or self.ground_station
-                                           or self.sensing != "truth_noise"):
-            raise FieldError("controller", self.controller, "contact, operator and law need C or NC")
+                                           or self.sensing != "truth_noise" or self.land_at_s is not None):
+            raise FieldError("controller", self.controller, "contact, operator, law and landing need C or NC")
+        if self.land_at_s is not None and not 0 < self.land_at_s < self.duration_s:
+            raise FieldError("land_at_s", self.land_at_s, f"must be in (0, duration_s = {self.duration_s:g})")
         if self.criteria.position_rmse_m is not None and self.controller != "truth":
             raise FieldError("criteria.position_rmse_m", self.criteria.position_rmse_m,
                              "the decentralized controllers do not control position (Table 4.1)")
@@ -207,6 +224,10 @@ class ScenarioResult(msgspec.Struct, frozen=True):
     rmse: dict[str, float]
 
 
+#: the climb starts this long after take-off (OFFBOARD accepted by every agent)
+CLIMB_START_S = 0.2
+
+
 def _schedule(sc: Scenario):
     tr = sc.trajectory
     th0 = math.radians(sc.theta_deg)
@@ -221,49 +242,82 @@ def _schedule(sc: Scenario):
     return f
 
 
-def _contact(c: Contact | None):
-    if c is None:
-        return None
-    return lambda t: c.force_n if t >= c.start_s else 0.0
-
-
-def _operator(o: Operator | None):
-    if o is None:
-        return None
-    return o.target
-
-
 def _crit(name: str, value: float, limit: float, passed: object) -> CriterionResult:
     return CriterionResult(name, float(value), float(limit), bool(passed))
 
 
-def _ground_station(gs: GroundStation, sim: Simulation, model: FPRModel):
-    """Run the ground station's shaping at its rate on the simulator clock; the
-    agents read its latest :class:`onboard.messages.Teleop` (``teleop`` hook)."""
-    from gcs.envelope import Envelope, wrench_margin_fn
-    from gcs.teleop import Script, ScriptSource, TeleopShaper
+def scenario_reference(sc: Scenario, model: FPRModel, gains: ControlGains, rate_hz: float) -> Reference:
+    """What the scenario's operator asks for, as the ground station's :class:`Teleop` (4.25).
 
-    env = None
-    if gs.envelope_threshold_n is not None:
-        env = Envelope(wrench_margin_fn(model.params), gs.envelope_threshold_n)
-    shaper = TeleopShaper(gs.teleop, env)
-    source = ScriptSource(Script(steps=list(gs.script)))
-    t0, dt, latest = sim.time_s, 1.0 / gs.teleop.rate_hz, [None]
+    Climb at ``climb_m / climb_time_s`` from take-off + ``CLIMB_START_S``; the
+    trajectory schedule (``kind: trajectory``) with χ̇ᵈ by finite differences; a
+    target operator who sees the robot (truth) and steers it at most
+    ``max_speed`` (4.4.1 Scenario II); or a script through the ground
+    station's shaping (``ground_station``), the climb added to its velocity.
+    Called at ``rate_hz`` on the simulator clock.
+    """
+    n = model.n
+    th0 = math.radians(sc.theta_deg)
+    schedule = _schedule(sc) if sc.kind == "trajectory" else None
+    climb = sc.climb_m / sc.climb_time_s
+    law = Law(sc.law) if sc.law is not None else gains.law
+    controller = "impedance" if law is Law.IMPEDANCE else "motion"
+    comm = "NC" if sc.controller == "NC" else "auto"
+    op, contact, dt = sc.operator, sc.contact, 1.0 / rate_hz
+    shaper = source = None
+    if sc.ground_station is not None:
+        from gcs.envelope import Envelope, wrench_margin_fn
+        from gcs.teleop import Script, ScriptSource, TeleopShaper
 
-    def step(s: Simulation) -> None:
-        t = s.time_s - t0
-        latest[0] = shaper.step(source.poll(t), dt, t)
+        gs = sc.ground_station
+        env = None if gs.envelope_threshold_n is None else Envelope(wrench_margin_fn(model.params), gs.envelope_threshold_n)
+        shaper, source = TeleopShaper(gs.teleop, env), ScriptSource(Script(steps=list(gs.script)))
+    prev: list[tuple[float, float, np.ndarray]] = []
 
-    sim.every(dt, step, offset_s=t0)
-    return lambda _t: latest[0]
+    def reference(t: float, sim: Simulation) -> Teleop:
+        flying = t >= 0.0
+        t = max(0.0, t)
+        if schedule is not None:
+            r, p, th_s = schedule(t)
+        else:
+            r, p, th_s = 0.0, 0.0, th0
+        th = np.broadcast_to(np.asarray(th_s, float), (n,)).copy()
+        r0, p0, th_0 = prev[0] if prev else (r, p, th)
+        prev[:] = [(r, p, th)]
+        v = np.array([0.0, 0.0, climb if flying and CLIMB_START_S <= t < CLIMB_START_S + sc.climb_time_s else 0.0])
+        target = op.target(t) if (op is not None and flying) else None
+        if target is not None:
+            st = sim.plant.state()
+            v_w = op.gain * (np.asarray(target, float) - st.q[0:3])  # type: ignore[union-attr]
+            speed = float(np.linalg.norm(v_w))
+            if speed > op.max_speed:  # type: ignore[union-attr]
+                v_w *= op.max_speed / speed  # type: ignore[union-attr]
+            R_p = quat_to_rot(st.q[3:7])
+            v = rot_z(-math.atan2(R_p[1, 0], R_p[0, 0])) @ v_w  # χᵈ velocity is in F_Fp
+        f_c = contact.force_n if (contact is not None and t >= contact.start_s) else 0.0
+        if shaper is not None and source is not None:
+            msg = shaper.step(source.poll(t), dt, t) if flying else shaper.step(source.poll(0.0), dt, 0.0)
+            reference.limited_steps += int(shaper.status.limited)  # type: ignore[attr-defined]
+            vx, vy, vz = msg.v_p_mps
+            return msgspec.structs.replace(msg, v_p_mps=(vx + v[0], vy + v[1], vz + v[2]), contact_force_n=f_c,
+                                           controller=controller if msg.controller == "motion" else msg.controller,
+                                           comm_mode=comm if msg.comm_mode == "auto" else msg.comm_mode)
+        return Teleop(
+            v_p_mps=(float(v[0]), float(v[1]), float(v[2])), pitch_rad=p, roll_rad=r, theta_rad=th.tolist(),
+            pitch_rate_rps=(p - p0) / dt, roll_rate_rps=(r - r0) / dt, theta_rate_rps=((th - th_0) / dt).tolist(),
+            contact_force_n=f_c, controller=controller, comm_mode=comm,  # type: ignore[arg-type]
+        )
+
+    reference.limited_steps = 0  # type: ignore[attr-defined] - shaper steps the envelope cut back
+    return reference
 
 
 def load_scenario(path: str | Path) -> Scenario:
     return load(path, Scenario)
 
 
-def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str | Path | None = None) -> ScenarioResult:
-    """Fly ``sc``; with ``mcap_path`` the run is recorded (:mod:`sitl.recording`)."""
+def _sitl_config(sc: Scenario, cfg: SitlConfig) -> SitlConfig:
+    """The simulator config with the scenario's world, battery and physics overrides."""
     world = cfg.world
     world = msgspec.structs.replace(
         world,
@@ -278,6 +332,15 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
         )
     if sc.joint_offset is not None:
         cfg = msgspec.structs.replace(cfg, physics=msgspec.structs.replace(cfg.physics, joint_offset=sc.joint_offset))
+    return cfg
+
+
+def fly_scenario(
+    sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str | Path | None = None,
+) -> tuple[FlightRecord, SitlConfig, Simulation, object]:
+    """Fly ``sc`` with the shipped agents (C / NC) and return the record (and the run's
+    simulator config, simulation and recorder, for :func:`run_scenario`)."""
+    cfg = _sitl_config(sc, cfg)
     if sc.yaw_constant_deg is not None:
         import dataclasses
 
@@ -298,44 +361,53 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
             sim, aps, model, duration_s=sc.duration_s, theta_deg=sc.theta_deg, climb_m=sc.climb_m,
             climb_time_s=sc.climb_time_s,
         )
-    else:
-        gains = load_gains(sc.gains)
-        schedule = _schedule(sc) if sc.kind == "trajectory" else None
-        vision = None
-        if sc.sensing == "vision":
-            from onboard.estimation.config import EstimationConfig
-            from onboard.estimation.pipeline import AgentEstimator
-            from sitl.camera import attach_cameras
+        return res, cfg, sim, rec  # type: ignore[return-value]
+    gains = load_gains(sc.gains)
+    hub = BusHub(model.n, lambda: sim.time_s, model.params.name)
+    anchor: list[float] = []  # simulator time of the take-off: fault windows are relative to it
 
-            ec = EstimationConfig()
-            cam_cfg = msgspec.structs.replace(cfg.cameras, enabled=True)
-            if sc.occlusion is not None:
-                from sitl.config import OcclusionWindow
+    def window(w: Window | None, t_sim: float) -> bool:
+        return w is not None and bool(anchor) and w.start_s <= t_sim - anchor[0] < w.end_s
 
-                cam_cfg = msgspec.structs.replace(cam_cfg, occlusions=[
-                    OcclusionWindow(sc.occlusion.start_s + sim.time_s, sc.occlusion.end_s + sim.time_s, list(sc.occluded_agents))
-                ])
-            cams = attach_cameras(sim, [ec.camera] * model.n, ec.marker, cam_cfg)
-            vision = ([AgentEstimator(model.params, i, ec) for i in range(model.n)], cams)
-        teleop = _ground_station(sc.ground_station, sim, model) if sc.ground_station else None
-        res = fly_decentralized(
-            sim, aps, model.params, gains, mode=Mode(sc.controller), duration_s=sc.duration_s,
-            theta_deg=sc.theta_deg, climb_speed=sc.climb_m / sc.climb_time_s, climb_time_s=sc.climb_time_s,
-            control_rate_hz=sc.control_rate_hz, pose_noise_m=sc.pose_noise_m, pose_noise_deg=sc.pose_noise_deg,
-            schedule=schedule,
-            comm_cut=None if sc.comm_cut is None else (sc.comm_cut.start_s, sc.comm_cut.end_s),
-            law=None if sc.law is None else Law(sc.law),
-            contact_force=_contact(sc.contact),
-            operator_target=_operator(sc.operator),
-            operator_gain=sc.operator.gain if sc.operator else 1.5,
-            operator_max_speed=sc.operator.max_speed if sc.operator else 0.6,
-            battery_regulation=sc.battery_regulation,
-            occlusion=None if (sc.occlusion is None or vision is not None)
-            else (sc.occlusion.start_s, sc.occlusion.end_s, tuple(sc.occluded_agents)),
-            vision=vision,
-            teleop=teleop,
-        )
-    rmse = res.rmse(sc.criteria.after_s)
+    if sc.comm_cut is not None:
+        hub.link = lambda kind, src, dst, now: not (kind == "info" and window(sc.comm_cut, now))
+    camera_sim = None
+    if sc.sensing == "vision":
+        camera_sim = msgspec.structs.replace(cfg.cameras, enabled=True)
+    agents = lockstep_agents(
+        sim, aps, model.params, gains, hub, rate_hz=sc.control_rate_hz, theta_deg=sc.theta_deg,
+        sensing="vision" if sc.sensing == "vision" else "truth",
+        pose_noise_m=sc.pose_noise_m, pose_noise_deg=sc.pose_noise_deg, seed=sc.seed,
+        occluded=lambda i, t: window(sc.occlusion, t) and (not sc.occluded_agents or i in sc.occluded_agents),
+        frozen_battery=not sc.battery_regulation, camera_sim=camera_sim,
+    )
+    rate = sc.ground_station.teleop.rate_hz if sc.ground_station else sc.control_rate_hz
+
+    reference = scenario_reference(sc, model, gains, rate)
+    operator = Operator(hub, reference, rate_hz=rate, land_at_s=sc.land_at_s, on_takeoff=anchor.append)
+    res = fly(sim, agents, operator, sc.duration_s, board=cfg.world.board is not None)
+    res.operator_failure = operator.why
+    res.envelope_limited_steps = reference.limited_steps  # type: ignore[attr-defined]
+    return res, cfg, sim, rec
+
+
+def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str | Path | None = None) -> ScenarioResult:
+    """Fly ``sc`` and judge it by its criteria; with ``mcap_path`` the run is recorded (:mod:`sitl.recording`)."""
+    res, cfg, sim, rec = fly_scenario(sc, model, cfg, mcap_path)
+    result = assess(sc, res, model, cfg)
+    if rec is not None:
+        rec.close(sim.time_s, result)  # type: ignore[attr-defined]
+    return result
+
+
+def assess(sc: Scenario, res: FlightRecord, model: FPRModel, cfg: SitlConfig) -> ScenarioResult:
+    """The scenario's criteria on a flight record."""
+    if not res.armed_ok or not res.times_s:
+        return ScenarioResult(sc.name, False, res.armed_ok, [], {})
+    if isinstance(res, FlightRecord):
+        rmse = res.rmse(sc.criteria.after_s, sc.land_at_s if sc.land_at_s is not None else math.inf)
+    else:  # the truth controller's hover
+        rmse = res.rmse(sc.criteria.after_s)
     out = []
     for key, lim in (
         ("roll_deg", sc.criteria.roll_rmse_deg),
@@ -346,23 +418,24 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
         if lim is not None and key in rmse:
             out.append(_crit(f"{key} rmse", rmse[key], lim, rmse[key] <= lim))
     cr = sc.criteria
+    t_end = sc.land_at_s if sc.land_at_s is not None else math.inf
     if cr.payload_estimate_rel_err is not None and hasattr(res, "tau_e_hat"):
         w = 0.0
         for p in cfg.world.payloads:
             if p.attach_s <= cr.after_s and (p.detach_s is None or p.detach_s >= sc.duration_s):
                 w += p.mass_kg * model.params.g
-        est = -float(np.mean(res.series("tau_e_hat", cr.after_s)[:, 2]))
+        est = -float(np.mean(res.series("tau_e_hat", cr.after_s, t_end)[:, 2]))
         err = abs(est - w) / w if w > 0 else math.inf
         rmse["payload_estimate_n"] = est
         out.append(_crit("payload estimate rel. error", err, cr.payload_estimate_rel_err,
-                                   err <= cr.payload_estimate_rel_err))
+                         err <= cr.payload_estimate_rel_err))
     if cr.contact_rmse_n is not None and hasattr(res, "contact_true_n"):
-        e = res.series("contact_true_n", cr.after_s) - res.series("contact_d_n", cr.after_s)
+        e = res.series("contact_true_n", cr.after_s, t_end) - res.series("contact_d_n", cr.after_s, t_end)
         val = float(np.sqrt(np.mean(e**2))) if e.size else math.inf
         out.append(_crit("contact force rmse [N]", val, cr.contact_rmse_n, val <= cr.contact_rmse_n))
     if cr.height_min_m is not None or cr.height_loss_min_m is not None:
         t = np.asarray(res.times_s)
-        z = np.asarray(res.rows)[t >= cr.after_s, 2]
+        z = np.asarray(res.rows)[(t >= cr.after_s) & (t < t_end), 2]
         rmse["height_min_m"] = float(z.min())
         rmse["height_loss_m"] = float(z.max() - z[-1])
         if cr.height_min_m is not None:
@@ -383,7 +456,7 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
                 ok += 1
         rmse["positioning_successes"] = float(ok)
         out.append(_crit("positioning successes", float(ok), float(cr.positioning_successes_min),
-                                   ok >= cr.positioning_successes_min))
+                         ok >= cr.positioning_successes_min))
     if cr.margin_min_n is not None and hasattr(res, "targets"):
         from gcs.envelope import wrench_margin_fn
 
@@ -392,18 +465,47 @@ def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str 
         rmse["margin_min_n"] = float(m)
         out.append(_crit("margin at the command [N] at least", m, cr.margin_min_n, m >= cr.margin_min_n))
     if cr.saturated_fraction_max is not None and hasattr(res, "saturated"):
-        frac = float(np.mean(np.asarray(res.saturated, dtype=float) > 0)) if res.saturated else 0.0
+        sat = res.series("saturated", -math.inf, t_end)
+        frac = float(np.mean(np.asarray(sat, dtype=float) > 0)) if len(sat) else 0.0
         rmse["saturated_fraction"] = frac
         out.append(_crit("saturated fraction at most", frac, cr.saturated_fraction_max,
                          frac <= cr.saturated_fraction_max))
     if sc.comm_cut is not None and hasattr(res, "modes"):
         t = res.times_s
-        in_cut = [m for ti, m in zip(t, res.modes) if sc.comm_cut.start_s + 0.1 <= ti < sc.comm_cut.end_s]
-        after = [m for ti, m in zip(t, res.modes) if ti >= sc.comm_cut.end_s + 0.1]
+        # the agents see the cut once their peers' ζ is older than failsafe.peer_timeout_s (0.2 s)
+        in_cut = [m for ti, m in zip(t, res.modes) if sc.comm_cut.start_s + 0.3 <= ti < sc.comm_cut.end_s]
+        after = [m for ti, m in zip(t, res.modes) if ti >= sc.comm_cut.end_s + 1.0 and ti < t_end]
         fell_back = float(bool(in_cut) and all(m == "NC" for m in in_cut) and bool(after) and all(m == "C" for m in after))
         out.append(_crit("C->NC fallback during the cut, C after", fell_back, 1.0, fell_back == 1.0))
+    if isinstance(res, FlightRecord):
+        rmse["tilt_max_deg"] = float(max(res.tilt_deg)) if res.tilt_deg else math.nan
+        if cr.tilt_max_deg is not None:
+            out.append(_crit("tilt max [deg] at most", rmse["tilt_max_deg"], cr.tilt_max_deg,
+                             rmse["tilt_max_deg"] <= cr.tilt_max_deg))
+        if sc.land_at_s is not None:
+            out += _landing_criteria(sc, res, rmse)
     passed = res.armed_ok and all(c.passed for c in out)
-    result = ScenarioResult(sc.name, passed, res.armed_ok, out, rmse)
-    if rec is not None:
-        rec.close(sim.time_s, result)
-    return result
+    return ScenarioResult(sc.name, passed, res.armed_ok, out, rmse)
+
+
+def _landing_criteria(sc: Scenario, res: FlightRecord, rmse: dict[str, float]) -> list[CriterionResult]:
+    """Every agent disarmed at the end; the touchdown speed (platform, truth)."""
+    out = []
+    final = res.states[-1] if res.states else ()
+    disarmed = float(bool(final) and all(s == "disarmed" for s in final))
+    out.append(_crit(f"every agent disarmed after landing ({', '.join(final)})", disarmed, 1.0, disarmed == 1.0))
+    t = np.asarray(res.times_s)
+    vz = np.asarray(res.vz_mps)
+    z = np.asarray(res.rows)[:, 2]
+    after = t >= sc.land_at_s  # type: ignore[operator]
+    if after.any():
+        z_end = float(z[-1])
+        near = after & (z < z_end + 0.05)  # the last 5 cm of the descent and the touchdown
+        v_td = float(-vz[near].min()) if near.any() else math.nan
+        rmse["touchdown_speed_mps"] = v_td
+        rmse["landing_to_disarm_s"] = next(
+            (float(ti - sc.land_at_s) for ti, st in zip(t, res.states) if all(s == "disarmed" for s in st)), math.nan)  # type: ignore[operator]
+        if sc.criteria.touchdown_speed_max_mps is not None:
+            out.append(_crit("touchdown speed [m/s] at most", v_td, sc.criteria.touchdown_speed_max_mps,
+                             v_td <= sc.criteria.touchdown_speed_max_mps))
+    return out

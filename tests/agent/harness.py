@@ -14,7 +14,8 @@ from onboard.bus.session import Bus, BusConfig
 from onboard.configfile import convert
 from onboard.model import FPRModel, load_robot
 from onboard.runtime.config import AgentConfig
-from onboard.runtime.interfaces import HoverHoldController, PlaceholderEstimator
+from onboard.runtime.control_law import HoverHoldControl
+from onboard.runtime.sensing import PlaceholderEstimator
 from tests.link.px4_peer import Px4Peer, free_udp_port
 from tests.ports import free_tcp_port
 
@@ -31,6 +32,9 @@ class RecordingController:
         self.label = inner.label
         self.refs = []
         self.peers = []
+
+    def reset(self) -> None:
+        self.inner.reset()
 
     def step(self, t, own, peers, ref, vehicle):
         self.refs.append(ref)
@@ -110,8 +114,8 @@ def make_rig(index=0, failsafe=None, estimator=None, start_peer=True, **peer_kw)
     }
     cfg = convert(raw, AgentConfig, "test-agent.yaml")
     params = load_robot(ROBOT_YAML)
-    est = estimator or PlaceholderEstimator(math.radians(45))
-    ctrl = RecordingController(HoverHoldController(FPRModel(params), index, 8.02, -61.66))
+    est = estimator or PlaceholderEstimator(index, math.radians(45))
+    ctrl = RecordingController(HoverHoldControl(FPRModel(params), index, 8.02, -61.66))
     agent = Agent(cfg, est, ctrl, n_agents=params.n)
     peer = Px4Peer(remote_port=udp, sysid=index + 1, **peer_kw)
     if start_peer:

@@ -1,4 +1,4 @@
-"""The real estimation pipeline behind the agent's estimator protocol:
+"""The real estimation pipeline behind the agent's estimator protocol (ZetaEstimator over MarkerPose):
 rendered ArUco frames through a queue camera, PX4-like IMU data, hover truth."""
 
 from __future__ import annotations
@@ -12,20 +12,20 @@ from onboard.estimation.config import EstimationConfig
 from onboard.estimation.render import render_marker
 from onboard.estimation.synthetic import hover_truth
 from onboard.estimation.transforms import cam_T_marker
-from onboard.link.mavlink_link import VehicleState
 from onboard.model import load_robot
 from onboard.model.rotations import rot_to_quat
-from onboard.runtime.adapters import EstimationAdapter
+from onboard.runtime.sensing import MarkerPose, ZetaEstimator
+from onboard.runtime.types import VehicleState
 
 
-def test_estimation_adapter_tracks_theta_and_goes_stale():
+def test_vision_estimator_tracks_theta_and_goes_stale():
     params = load_robot("config/robot.yaml")
     cfg = EstimationConfig()
     body_T_cam = cfg.camera.body_T_camera.matrix()
     plat_T_marker = cfg.marker.platform_T_marker.matrix()
     tr = hover_truth(params, body_T_cam, duration_s=3.0, rate_hz=50.0, seed=1)
     cam = QueueCamera()
-    est = EstimationAdapter(params, 0, cfg, cam)
+    est = ZetaEstimator(params, 0, MarkerPose(params, 0, cfg))
     errs = []
     own = None
     for k, t in enumerate(tr.t):
@@ -36,14 +36,14 @@ def test_estimation_adapter_tracks_theta_and_goes_stale():
             q_enu_flu=tuple(rot_to_quat(tr.R_local[k, 0])), gyro_flu=tuple(tr.omega_body[k, 0]), t_imu=float(t),
             v_body_flu=tuple(tr.v_body[k, 0]),
         )
-        own = est.update(float(t), vs)
+        own = est.update(float(t), vs, [f for f in iter(cam.read, None)])
         if own is not None and t > 1.0:
-            errs.append(abs(own.theta - tr.q[k, 7]))
+            errs.append(abs(own.zeta.theta_rad - tr.q[k, 7]))
     assert own is not None and not own.ekf_stale and own.detection_rate_hz > 5
     assert max(errs) < math.radians(2.0), math.degrees(max(errs))
-    assert abs(np.linalg.norm(own.q_fp) - 1) < 1e-9 and abs(np.linalg.norm(own.q_p_fp) - 1) < 1e-9
+    assert abs(np.linalg.norm(own.zeta.q_fp) - 1) < 1e-9 and own.zeta.valid
     # no more frames: the marker ages and the EKF goes stale (failsafe input)
     t_last = float(tr.t[-1])
     for j in range(1, 60):
-        own = est.update(t_last + 0.02 * j, vs)
-    assert own.marker_age_s > 1.0 and own.ekf_stale
+        own = est.update(t_last + 0.02 * j, vs, [])
+    assert own.marker_age_s > 1.0 and own.ekf_stale and not own.zeta.valid

@@ -10,7 +10,7 @@ import pytest
 from onboard.bus import keys
 from onboard.bus.codec import Codec
 from onboard.messages import AgentInfo, Teleop
-from onboard.runtime.interfaces import PlaceholderEstimator
+from onboard.runtime.sensing import PlaceholderEstimator
 from tests.agent.harness import info, make_rig
 
 
@@ -27,17 +27,17 @@ def test_peers_stale_fall_back_to_nc_and_back():
                 if publish[j]:
                     rig.gcs.session.put(keys.agent_info(rig.robot, j), Codec(AgentInfo).encode(info(j, seq["n"])))
 
-        assert rig.tick_until(lambda: a._comm == "C", each=peers)
+        assert rig.tick_until(lambda: a.core.comm_mode == "C", each=peers)
         assert rig.ctrl.refs[-1].comm_mode == "C"
         got = rig.ctrl.peers[-1]
         assert got[0] is None and got[1].agent == 1 and got[2].theta_rad == pytest.approx(0.78)
         publish[2] = False  # agent 2 goes silent
-        assert rig.tick_until(lambda: a._comm == "NC", each=peers)
+        assert rig.tick_until(lambda: a.core.comm_mode == "NC", each=peers)
         assert rig.ctrl.peers[-1][2] is None and rig.ctrl.refs[-1].comm_mode == "NC"
         assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and t.comm_mode == "NC" and 2 not in t.peers_fresh, each=peers)
         assert "peers stale: NC" in rig.telemetry().alerts
         publish[2] = True
-        assert rig.tick_until(lambda: a._comm == "C", each=peers)
+        assert rig.tick_until(lambda: a.core.comm_mode == "C", each=peers)
     finally:
         rig.close()
 
@@ -56,7 +56,7 @@ def test_nc_requested_by_operator_and_invalid_peer():
                 rig.gcs.session.put(keys.agent_info(rig.robot, j), Codec(AgentInfo).encode(msg))
 
         rig.ticks(1.0, each=each)
-        assert a._comm == "NC"
+        assert a.core.comm_mode == "NC"
         assert rig.ctrl.peers[-1][1] is not None and rig.ctrl.peers[-1][2] is None
     finally:
         rig.close()
@@ -73,9 +73,9 @@ def test_teleop_silence_holds_current_chi():
                 rig.send(Teleop(v_p_mps=(0.2, 0.0, 0.1), yaw_rate_rps=0.1, pitch_rad=0.05, theta_rad=[0.7, 0.8, 0.9], seq=n["s"]))
 
         assert rig.tick_until(lambda: rig.ctrl.refs and rig.ctrl.refs[-1].chi_d[0] == pytest.approx(0.2), each=each)
-        assert rig.agent._teleop_fresh
+        assert rig.agent.core.teleop_fresh
         n["on"] = False
-        assert rig.tick_until(lambda: not rig.agent._teleop_fresh)
+        assert rig.tick_until(lambda: not rig.agent.core.teleop_fresh)
         chi = rig.ctrl.refs[-1].chi_d
         assert chi[:4] == [0.0, 0.0, 0.0, 0.0]  # velocities and yaw rate held at zero
         # the current χ: own θ from the estimate (placeholder: 45°), peers' θ from the last reference
@@ -93,7 +93,7 @@ def test_teleop_silence_holds_current_chi():
 
 
 def test_marker_loss_holds_then_descends():
-    est = PlaceholderEstimator(math.radians(45), always_fresh=False)
+    est = PlaceholderEstimator(0, math.radians(45), always_fresh=False)
     rig = make_rig(estimator=est, failsafe={"marker_stale_s": 0.3, "descent_after_s": 0.8, "descent_rate_mps": 0.25})
     try:
         a = rig.agent
@@ -112,7 +112,7 @@ def test_marker_loss_holds_then_descends():
         assert rig.tick_until(lambda: a.state == "offboard", each=each)
         assert rig.ctrl.refs[-1].chi_d[0] == pytest.approx(0.3)
         marker["on"] = False
-        assert rig.tick_until(lambda: a._holding, each=each)
+        assert rig.tick_until(lambda: a.core.holding, each=each)
         chi = rig.ctrl.refs[-1].chi_d
         assert chi[:4] == [0.0] * 4 and chi[6:] == pytest.approx([0.8] * 3)  # last safe reference, stopped
         assert a.state == "offboard"
@@ -120,7 +120,8 @@ def test_marker_loss_holds_then_descends():
         info_rec = rig.gcs.inbox(keys.agent_info(rig.robot, 0), AgentInfo)
         assert rig.tick_until(lambda: (r := info_rec.latest(keys.agent_info(rig.robot, 0))) is not None and not r.msg.valid, each=each)
         assert rig.tick_until(lambda: a.state == "landing", each=each)
-        assert rig.ctrl.refs[-1].chi_d[2] == pytest.approx(-0.25) and rig.ctrl.refs[-1].chi_d[0] == 0.0
+        # on the ground height (the peer never moves): the slow touchdown speed, min(0.25, 0.15)
+        assert rig.ctrl.refs[-1].chi_d[2] == pytest.approx(-0.15) and rig.ctrl.refs[-1].chi_d[0] == 0.0
     finally:
         rig.close()
 
@@ -137,9 +138,9 @@ def test_bad_bus_payloads_are_counted_not_raised():
         s.put(keys.agent_info(rig.robot, 2), Codec(AgentInfo).encode(info(1, 1)))  # ζ_1 on agent 2's key
         s.put(keys.teleop(rig.robot), Codec(Teleop, "json").encode(Teleop()))  # JSON on the msgpack bus
         assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and t.bus_rx_dropped >= 4)
-        assert a.peers_in.drops["version"] == 1 and a.cmd_in.drops.total == 2
-        assert rig.tick_until(lambda: a.mismatched_info >= 1)  # dropped, never used as zeta_2
+        assert a.port.peers_in.drops["version"] == 1 and a.port.cmd_in.drops.total == 2
+        assert rig.tick_until(lambda: a.core.mismatched_info >= 1)  # dropped, never used as zeta_2
         assert a.state == "ready"
-        assert a.controller_errors == 0
+        assert a.core.controller_errors == 0
     finally:
         rig.close()

@@ -13,10 +13,10 @@ import pytest
 
 from onboard.agent import main
 from onboard.configfile import ConfigError
-from onboard.link.mavlink_link import VehicleState
 from onboard.model import load_robot
 from onboard.runtime.config import load_agent_config
-from onboard.runtime.interfaces import OwnEstimate, Reference
+from onboard.messages import AgentInfo
+from onboard.runtime.types import Estimate, Reference, VehicleState
 from onboard.runtime.loop import ManualClock, MonotonicClock, RateLoop
 
 
@@ -107,28 +107,27 @@ def test_cli_help():
     assert out.returncode == 0 and "--config" in out.stdout and "fpr-agent" in out.stdout
 
 
-def test_control_adapter_gives_a_setpoint():
+def test_decentralized_control_gives_a_setpoint():
     """The real onboard.control.Controller behind the agent's protocol (NC, hover)."""
     from onboard.control.config import BatteryThrust, load_gains
-    from onboard.runtime.adapters import ControlAdapter
+    from onboard.runtime.control_law import DecentralizedControl
 
     params = load_robot("config/robot.yaml")
-    ctl = ControlAdapter(params, load_gains("config/gains.yaml"), 0, BatteryThrust(8.02, -61.66))
+    ctl = DecentralizedControl(params, load_gains("config/gains.yaml"), 0, BatteryThrust(8.02, -61.66))
     th = math.radians(45)
-    own = OwnEstimate(t=0.0, theta=th, v_fp=(0.0, 0.0, 0.0), q_fp=(1.0, 0.0, 0.0, 0.0))
+    own = Estimate(AgentInfo(agent=0, theta_rad=th, v_fp_mps=(0.0, 0.0, 0.0)))
     ref = Reference(chi_d=[0.0] * 6 + [th] * 3, chi_d_dot=[0.0] * 9, comm_mode="NC")
     sp = None
     for k in range(5):
-        own.t = 0.02 * k
-        sp = ctl.step(own.t, own, [None, None, None], ref, VehicleState(battery_v=16.0))
+        sp = ctl.step(0.02 * k, own, [None, None, None], ref, VehicleState(battery_v=16.0))
     assert sp.comm_mode == "NC" and 0.0 < sp.thrust_norm < 1.0
     assert 5.0 < sp.thrust_n < 25.0 and abs(np.linalg.norm(sp.q_local) - 1) < 1e-9
 
 
 def test_build_agent_picks_estimator_from_camera_config(tmp_path):
     from onboard.agent import build_agent
-    from onboard.runtime.adapters import ControlAdapter, EstimationAdapter
-    from onboard.runtime.interfaces import HoverHoldController, PlaceholderEstimator
+    from onboard.runtime.control_law import DecentralizedControl, HoverHoldControl
+    from onboard.runtime.sensing import PlaceholderEstimator, ZetaEstimator
     from tests.agent.harness import free_tcp_port
 
     base = f"""
@@ -138,13 +137,13 @@ def test_build_agent_picks_estimator_from_camera_config(tmp_path):
     """
     a = build_agent(load_agent_config(_write(tmp_path, base)), placeholder_control=True)
     try:
-        assert isinstance(a.estimator, PlaceholderEstimator) and isinstance(a.controller, HoverHoldController)
+        assert isinstance(a.core.estimator, PlaceholderEstimator) and isinstance(a.core.control, HoverHoldControl)
     finally:
         a.close()
     p = _write(tmp_path, base.replace("agent: 1", "agent: 1\n        camera: {source: sim}"))
     a = build_agent(load_agent_config(p))
     try:
-        assert isinstance(a.estimator, EstimationAdapter) and isinstance(a.controller, ControlAdapter)
+        assert isinstance(a.core.estimator, ZetaEstimator) and isinstance(a.core.control, DecentralizedControl)
     finally:
         a.close()
 

@@ -21,7 +21,8 @@ from onboard.messages import Command, CommandAck
 from onboard.bus.session import Bus, BusConfig
 from onboard.configfile import convert
 from onboard.runtime.config import AgentConfig
-from onboard.runtime.interfaces import HoverHoldController, PlaceholderEstimator
+from onboard.runtime.control_law import HoverHoldControl
+from onboard.runtime.sensing import PlaceholderEstimator
 from onboard.runtime.loop import ManualClock
 from tests.agent.harness import free_tcp_port
 
@@ -47,8 +48,8 @@ def test_agents_command_the_sitl_autopilots_in_lockstep():
                 },
                 AgentConfig, f"sitl-agent-{i}",
             )
-            ctrl = HoverHoldController(rig.model, i, 8.02, -61.66)
-            agents.append(Agent(cfg, PlaceholderEstimator(math.radians(45)), ctrl, n_agents=rig.params.n, clock=clock))
+            ctrl = HoverHoldControl(rig.model, i, 8.02, -61.66)
+            agents.append(Agent(cfg, PlaceholderEstimator(i, math.radians(45)), ctrl, n_agents=rig.params.n, clock=clock))
         gcs = Bus(BusConfig(robot=robot, listen=[f"tcp/127.0.0.1:{free_tcp_port()}"], connect=[f"tcp/127.0.0.1:{ports[0]}"])).open()
         acks = gcs.inbox(keys.all_agents(robot, "ack"), CommandAck, restart_after_s=0.0)
         seen: list[CommandAck] = []
@@ -81,13 +82,14 @@ def test_agents_command_the_sitl_autopilots_in_lockstep():
         assert all(r.result == "accepted" and r.state == "offboard" for r in res), res
         assert all(ap.main_mode.name == "OFFBOARD" for ap in rig.autopilots)
         assert all(e.stats.setpoints > 20 for e in rig.endpoints)
-        assert all(r.result == "accepted" for r in command(3, "land"))
-        # hover share below the real hover throttle: the robot stays on the ground, so
-        # the autopilot reports ON_GROUND and the agents disarm by themselves
-        assert step(lambda: all(a.state == "disarmed" for a in agents))
+        assert all(r.result == "accepted" and r.state == "landing" for r in command(3, "land"))
+        # the placeholder does not fly (no feedback), so the touchdown and the disarm
+        # that follows are flown by the scenarios with the real controller
+        # (tests/sitl/test_scenarios.py); here: kill ends it from any state
+        assert all(r.result == "accepted" and r.state == "disarmed" for r in command(4, "kill"))
         assert not any(ap.armed for ap in rig.autopilots)
-        assert all(r.result == "accepted" for r in command(4, "arm"))
-        assert all(r.result == "accepted" and r.state == "disarmed" for r in command(5, "kill"))
+        assert all(r.result == "accepted" for r in command(5, "arm"))
+        assert all(r.result == "accepted" and r.state == "disarmed" for r in command(6, "kill"))
         assert not any(ap.armed for ap in rig.autopilots)
         assert all(sum(a.link.drops.values()) == a.link.drops["unhandled"] for a in agents)
     finally:

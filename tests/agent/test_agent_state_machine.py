@@ -45,7 +45,8 @@ def test_full_sequence_with_acks(rig):
     assert rig.tick_until(lambda: rig.ack(5) is not None)
     assert rig.ack(5).result == "accepted" and a.state == "landing"
     assert rig.tick_until(lambda: rig.ctrl.refs[-1].chi_d[2] < 0)  # descending in F_Fp
-    assert rig.ctrl.refs[-1].chi_d[2] == pytest.approx(-a.cfg.failsafe.descent_rate_mps)
+    # the peer never left the ground height noted before arming: the slow touchdown speed
+    assert rig.ctrl.refs[-1].chi_d[2] == pytest.approx(-a.cfg.landing.slow_rate_mps)
     peer.landed_state = mav.MAV_LANDED_STATE_ON_GROUND  # touchdown
     assert rig.tick_until(lambda: a.state == "disarmed")
     assert not peer.armed
@@ -97,9 +98,9 @@ def test_px4_link_lost_stops_commanding_and_reports(rig):
     assert rig.tick_until(lambda: a.state == "armed")
     peer.pause()
     assert rig.tick_until(lambda: a.state == "link_down")
-    sent = a.setpoints_sent
+    sent = a.core.setpoints_sent
     rig.ticks(0.3)
-    assert a.setpoints_sent == sent  # nothing commanded while PX4 is gone
+    assert a.core.setpoints_sent == sent  # nothing commanded while PX4 is gone
     rig.command(2, "offboard")
     assert rig.tick_until(lambda: rig.ack(2) is not None)
     assert rig.ack(2).result == "rejected" and rig.ack(2).reason == "PX4 link down"
@@ -107,7 +108,7 @@ def test_px4_link_lost_stops_commanding_and_reports(rig):
     assert "PX4 link down" in rig.telemetry().alerts and rig.telemetry().state == "link_down"
     peer.pause(False)
     assert rig.tick_until(lambda: a.state == "armed")  # PX4 still armed: resume there
-    assert rig.tick_until(lambda: a.setpoints_sent > sent)
+    assert rig.tick_until(lambda: a.core.setpoints_sent > sent)
 
 
 def test_px4_leaving_offboard_is_followed(rig):
@@ -125,7 +126,7 @@ def test_placeholders_are_visible_and_controller_reset_on_offboard(rig):
     a = rig.agent
     resets = []
     rig.ctrl.reset = lambda: resets.append(True)
-    assert {"placeholder estimator", "placeholder controller"} <= a.alerts
+    assert {"placeholder estimator", "placeholder controller"} <= a.core.alerts
     assert rig.tick_until(lambda: a.state == "ready")
     rig.command(1, "arm")
     assert rig.tick_until(lambda: a.state == "armed")

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from onboard.messages import AgentInfo, Teleop
 from onboard.runtime.config import FailsafeConfig
 from onboard.runtime.failsafe import Supervisor
-from onboard.runtime.interfaces import OwnEstimate
+from onboard.runtime.types import Estimate
+from onboard.control.config import Law
 from onboard.runtime.loop import LoopStats
 
 Z = AgentInfo(agent=1, theta_rad=0.7, v_fp_mps=(0.0, 0.0, 0.0))
@@ -22,7 +23,8 @@ def sup(**kw):
 
 
 def own(t, age=0.0, stale=False, theta=0.8):
-    return OwnEstimate(t=t, theta=theta, v_fp=(0.0, 0.0, 0.0), q_fp=(1.0, 0.0, 0.0, 0.0), marker_age_s=age, ekf_stale=stale)
+    zeta = AgentInfo(agent=0, theta_rad=theta, v_fp_mps=(0.0, 0.0, 0.0), stamp_s=t)
+    return Estimate(zeta, marker_age_s=age, ekf_stale=stale)
 
 
 def test_comm_mode_hysteresis():
@@ -42,12 +44,12 @@ def test_teleop_hold_latches_current_chi():
     s = sup(teleop_timeout_s=1.0)
     tel = Teleop(v_p_mps=(0.5, 0.0, 0.0), theta_rad=[0.6, 0.7, 0.8], contact_force_n=5.0, controller="impedance")
     ref, fresh = s.reference(0.0, tel, 0.0, own(0.0), [None, None, None])
-    assert fresh and ref.chi_d[0] == 0.5 and ref.contact_force_n == 5.0 and ref.controller == "impedance"
+    assert fresh and ref.chi_d[0] == 0.5 and ref.contact_force_n == 5.0 and ref.law is Law.IMPEDANCE
     ref, fresh = s.reference(1.0, tel, 0.0, own(1.0), [None, None, None])
     assert fresh  # exactly at the limit: still fresh
     ref, fresh = s.reference(1.01, tel, 0.0, own(1.01, theta=0.65), [None, Z, None])
     assert not fresh and ref.chi_d == [0, 0, 0, 0, 0.0, 0.0, 0.65, 0.7, 0.8]
-    assert ref.contact_force_n == 0.0 and ref.controller == "impedance"  # no push while holding
+    assert ref.contact_force_n == 0.0 and ref.law is Law.IMPEDANCE  # no push while holding
     ref2, _ = s.reference(3.0, tel, 0.0, own(3.0, theta=0.9), [None, None, None])
     assert ref2.chi_d == ref.chi_d  # latched
     ref3, fresh = s.reference(3.1, tel, 3.05, own(3.1), [None, None, None])

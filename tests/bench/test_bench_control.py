@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from onboard.control import AgentInfo, ControlInput, Controller, Law, Mode, load_gains, make_chi
+from onboard.control import ControlInput, Controller, Law, Mode, load_gains, make_chi
 from onboard.control.observers import FirstOrderObserver
 from onboard.control.reference import teleop_reference
 from onboard.control.setpoints import saturate_thrusts, setpoint
@@ -20,13 +20,13 @@ from onboard.control.terms import dynamics_terms, frames_and_jacobian
 from onboard.model import load_robot
 from onboard.model.dynamics_spatial import spatial_constants
 from onboard.model.rotations import euler_zyx_to_quat, quat_from_axis_angle
+from tests.control.zeta import RawZeta, zeta
 
 PARAMS = load_robot("config/robot.yaml")
 GAINS = load_gains("config/gains.yaml")
 THETA = np.radians([50.0, 52.0, 48.0])
 AGENTS = [
-    AgentInfo(
-        theta=float(THETA[j]),
+    zeta(theta=float(THETA[j]),
         v=np.array([0.05, -0.02, 0.01]) * (j + 1),
         quat=quat_from_axis_angle([0.1 * j, 1.0, 0.2], 0.15),
         thrust=11.5 + 0.1 * j,

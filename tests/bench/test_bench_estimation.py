@@ -13,7 +13,7 @@ from onboard.estimation.aruco import MarkerDetector
 from onboard.estimation.camera import Frame
 from onboard.estimation.config import EstimationConfig
 from onboard.estimation.ekf import RelativePoseEKF
-from onboard.estimation.reconstruct import reconstruct_agent, robot_state
+from onboard.estimation.reconstruct import reconstruct_agent
 from onboard.estimation.render import Effects, render_marker
 from onboard.estimation.synthetic import hover_truth
 from onboard.estimation.transforms import cam_T_marker
@@ -108,13 +108,12 @@ def test_bench_ekf_predict_only(benchmark) -> None:
 
 
 def test_bench_reconstruction(benchmark) -> None:
-    """θᵢ, flat frames, ζᵢ (4.17–4.23, 4.36) + robot state via FKM and χ (4.24, 2.21, 4.25)."""
+    """θᵢ, flat frames and ζᵢ (4.17–4.23, 4.36); the robot state (4.24, 2.21) is part of
+    the control step (tests/bench/test_bench_control.py)."""
     anchors = joint_positions(PARAMS)
-    peers = [reconstruct_agent(PARAMS, j, TR.T_pb[3, j], 0.02, -0.01, TR.v_body[3, j], 0.3).zeta for j in range(3)]
 
     def run():
-        own = reconstruct_agent(PARAMS, 0, TR.T_pb[3, 0], 0.02, -0.01, TR.v_body[3, 0], 0.3, 5.0, True, anchors)
-        return robot_state(PARAMS, own, peers)
+        return reconstruct_agent(PARAMS, 0, TR.T_pb[3, 0], 0.02, -0.01, TR.v_body[3, 0], 0.3, 5.0, True, anchors)
 
-    rs = benchmark(run)
-    assert rs.chi.shape == (6 + PARAMS.n,)
+    st = benchmark(run)
+    assert st.zeta.agent == 0 and st.zeta.valid

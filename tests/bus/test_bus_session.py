@@ -16,7 +16,7 @@ import pytest
 from onboard.bus import keys
 from onboard.bus.codec import Codec
 from onboard.messages import AgentInfo, Teleop
-from onboard.bus.session import Bus, BusConfig, BusError
+from onboard.bus.session import Bus, BusConfig, BusError, zenoh_config
 from onboard.configfile import ConfigError, convert
 
 ROBOT = f"t{os.getpid()}"
@@ -99,7 +99,7 @@ def test_duplicates_and_restart(pair):
 
 
 def test_lease_is_short_and_scouting_off():
-    z = BusConfig().to_zenoh()
+    z = zenoh_config(BusConfig())
     assert json.loads(z.get_json("transport/link/tx/lease")) == 1000
     assert json.loads(z.get_json("scouting/multicast/enabled")) is False
     assert json.loads(z.get_json("mode")) == "peer"
@@ -190,13 +190,13 @@ def test_frozen_process_vanishes_by_lease(free_port):
 def test_shipped_zenoh_configs_parse_with_short_lease(name, tmp_path):
     path = f"config/zenoh/{name}"
     cfg = convert({"zenoh_config": path}, BusConfig, "bus.yaml")
-    z = cfg.to_zenoh()
+    z = zenoh_config(cfg)
     assert json.loads(z.get_json("transport/link/tx/lease")) == 1000
     assert json.loads(z.get_json("scouting/multicast/enabled")) is False
     bad = tmp_path / "bad.json5"
     bad.write_text("{ mode: 'peer', transport: { link: { tx: { lease: 'soon' } } } }")
     with pytest.raises(BusError, match="invalid zenoh config"):
-        convert({"zenoh_config": str(bad)}, BusConfig, "bus.yaml").to_zenoh()
+        zenoh_config(convert({"zenoh_config": str(bad)}, BusConfig, "bus.yaml"))
     with pytest.raises(ConfigError, match="file not found"):
         convert({"zenoh_config": "nowhere.json5"}, BusConfig, "bus.yaml")
 

@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from onboard.control import AgentInfo, ControlInput, ControlOutput, Controller
+from onboard.control import ControlInput, ControlOutput, Controller
 from onboard.model import FPRModel, make_q
 from onboard.model.rotations import euler_zyx_to_quat, quat_integrate, quat_to_rot, rot_to_quat, rot_z
+from tests.control.zeta import RawZeta, zeta
 
 
 def yaw_of(R: np.ndarray) -> float:
@@ -55,15 +56,14 @@ class Plant:
         """R_0Fp: the flat platform frame (platform yaw, z up)."""
         return rot_z(yaw_of(quat_to_rot(self.q[3:7])))
 
-    def measurements(self) -> tuple[np.ndarray, list[AgentInfo]]:
+    def measurements(self) -> tuple[np.ndarray, list]:
         n = self.model.n
         Rf = self.flat_rotation()
         R_p = quat_to_rot(self.q[3:7])
         quat_p = rot_to_quat(Rf.T @ R_p)
         v = (self.model.jacobian(self.q) @ self.nu).reshape(n, 3) @ Rf  # ᶠᵖv_i = R_fᵀ v_i
         infos = [
-            AgentInfo(
-                theta=float(self.q[7 + j]),
+            zeta(theta=float(self.q[7 + j]),
                 v=v[j].copy(),
                 quat=rot_to_quat(Rf.T @ self.R_quads[j]),
                 thrust=float(self.thrusts[j]),

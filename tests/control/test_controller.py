@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from onboard.control import (
-    AgentInfo,
     ControlInput,
     ControlInputError,
     Controller,
@@ -19,6 +18,7 @@ from onboard.control import (
 )
 from onboard.model import FPRModel
 from onboard.model.rotations import euler_zyx_to_quat, quat_from_axis_angle
+from tests.control.zeta import RawZeta, zeta
 
 from tests.control.conftest import params_for
 
@@ -30,8 +30,7 @@ def random_input(rng, n: int, t: float, *, missing=(), thrust=True) -> ControlIn
             agents.append(None)
             continue
         agents.append(
-            AgentInfo(
-                theta=float(rng.uniform(0.6, 1.1)),
+            zeta(theta=float(rng.uniform(0.6, 1.1)),
                 v=rng.normal(scale=0.2, size=3),
                 quat=quat_from_axis_angle(rng.normal(size=3), rng.uniform(0, 0.3)),
                 thrust=float(rng.uniform(8, 14)) if thrust else None,
@@ -83,9 +82,9 @@ def test_nc_uses_desired_peer_values_through_the_ikm(rng, params3, gains) -> Non
     own = inp.agents[1]
     ref_theta = out.q_d[7:]
     np.testing.assert_allclose(out.q[[7, 9]], ref_theta[[0, 2]])  # θ_jᵈ for peers
-    assert out.q[8] == own.theta
+    assert out.q[8] == own.theta_rad
     v = FPRModel(params3).inverse_kinematics(out.q, out.nu).reshape(3, 3)
-    np.testing.assert_allclose(v[1], own.v, atol=1e-12)  # own measured velocity
+    np.testing.assert_allclose(v[1], own.v_fp_mps, atol=1e-12)  # own measured velocity
     vd = FPRModel(params3).inverse_kinematics(out.q, out.nu_d).reshape(3, 3)
     np.testing.assert_allclose(v[[0, 2]], vd[[0, 2]], atol=1e-12)  # peers: J νᵈ (4.32)
 
@@ -110,7 +109,7 @@ def test_anti_windup_bounds_the_integral(params3, gains) -> None:
     """A constant, unreachable leg error: ∫ε stops at the configured bound."""
     c = Controller(params3, gains, 0)
     theta = np.radians([40, 40, 40])
-    agents = [AgentInfo(theta=float(t), v=np.zeros(3), quat=np.array([1.0, 0, 0, 0]), thrust=11.0) for t in theta]
+    agents = [zeta(theta=float(t), v=np.zeros(3), quat=np.array([1.0, 0, 0, 0]), thrust=11.0) for t in theta]
     chi = make_chi([0, 0, 0], 0, math.radians(10), 0, np.radians([60, 60, 60]))
     for k in range(3000):
         out = c.step(ControlInput(t=0.01 * k, quat_p=np.array([1.0, 0, 0, 0]), agents=agents, chi_d=chi, chi_d_dot=np.zeros(9)))
@@ -124,7 +123,7 @@ def test_anti_windup_bounds_the_integral(params3, gains) -> None:
 def test_integral_freezes_while_saturated(params3, gains) -> None:
     tight = dataclasses.replace(params3, thrust_max=5.0)  # far below hover thrust
     c = Controller(tight, gains, 0)
-    agents = [AgentInfo(theta=0.7, v=np.zeros(3), quat=np.array([1.0, 0, 0, 0]), thrust=5.0) for _ in range(3)]
+    agents = [zeta(theta=0.7, v=np.zeros(3), quat=np.array([1.0, 0, 0, 0]), thrust=5.0) for _ in range(3)]
     chi = make_chi([0, 0, 0], 0, 0, 0, [0.9, 0.9, 0.9])
     for k in range(50):
         out = c.step(ControlInput(t=0.01 * k, quat_p=np.array([1.0, 0, 0, 0]), agents=agents, chi_d=chi, chi_d_dot=np.zeros(9)))
@@ -176,8 +175,8 @@ def test_bad_peer_values_are_rejected(rng, params3, gains) -> None:
     c = Controller(params3, gains, 0)
     inp = random_input(rng, 3, 0.0)
     agents = list(inp.agents)
-    agents[2] = AgentInfo(theta=float("nan"), v=np.zeros(3))
-    with pytest.raises(ControlInputError, match=r"agents\[2\]\.theta"):
+    agents[2] = RawZeta(float("nan"), np.zeros(3))
+    with pytest.raises(ControlInputError, match=r"agents\[2\]\.theta_rad"):
         c.step(ControlInput(**{**_fields(inp), "agents": agents}))
 
 
@@ -200,7 +199,7 @@ def test_bad_index_is_refused(params3, gains) -> None:
 def test_singular_measured_configuration_gives_finite_flagged_output(params3, gains) -> None:
     """All legs measured at θ = 0 (J exactly singular): finite output, flagged."""
     c = Controller(params3, gains, 0)
-    agents = [AgentInfo(theta=0.0, v=np.array([0.1, 0.0, 0.0]), quat=np.array([1.0, 0, 0, 0]), thrust=11.0) for _ in range(3)]
+    agents = [zeta(theta=0.0, v=np.array([0.1, 0.0, 0.0]), quat=np.array([1.0, 0, 0, 0]), thrust=11.0) for _ in range(3)]
     chi = make_chi([0, 0, 0], 0, 0, 0, [0.9, 0.9, 0.9])
     for k in range(3):
         out = c.step(ControlInput(t=0.01 * k, quat_p=np.array([1.0, 0, 0, 0]), agents=agents, chi_d=chi, chi_d_dot=np.zeros(9)))

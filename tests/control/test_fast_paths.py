@@ -11,7 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from onboard.control import AgentInfo, ControlInput, ControlInputError, Controller
+from tests.control.zeta import RawZeta
+from onboard.control import ControlInput, ControlInputError, Controller
 from onboard.control.setpoints import attitude_from_thrust, quat_from_rotation, rebase_yaw, setpoint
 from onboard.control.tracking import orientation_error, tracking_error
 from onboard.model.geometry import frames, leg_rotations
@@ -77,11 +78,11 @@ def test_frames_with_a_given_platform_rotation_are_the_same(rng) -> None:
 @pytest.mark.parametrize(
     ("peer", "words"),
     [
-        (AgentInfo(theta=0.8, v=np.zeros(3), quat=np.array([np.nan, 0, 0, 1.0])), r"agents\[1\]\.quat"),
-        (AgentInfo(theta=0.8, v=np.zeros(3), quat=np.array([1.0, 0, 0])), r"agents\[1\]\.quat must have 4"),
-        (AgentInfo(theta=0.8, v=np.zeros(3), quat=np.array([1.0, 0, 0, 0.5])), r"agents\[1\]\.quat .* norm"),
-        (AgentInfo(theta=0.8, v=np.zeros(3), thrust=math.inf), r"agents\[1\]\.thrust"),
-        (AgentInfo(theta=0.8, v=np.array([0.0, np.inf, 0.0])), r"agents\[1\]\.v"),
+        (RawZeta(0.8, np.zeros(3), np.array([np.nan, 0, 0, 1.0])), r"agents\[1\]\.q_fp"),
+        (RawZeta(0.8, np.zeros(3), np.array([1.0, 0, 0])), r"agents\[1\]\.q_fp must have 4"),
+        (RawZeta(0.8, np.zeros(3), np.array([1.0, 0, 0, 0.5])), r"agents\[1\]\.q_fp .* norm"),
+        (RawZeta(0.8, np.zeros(3), thrust_n=math.inf), r"agents\[1\]\.thrust_n"),
+        (RawZeta(0.8, np.array([0.0, np.inf, 0.0])), r"agents\[1\]\.v_fp_mps"),
     ],
 )
 def test_bad_peer_attitude_or_thrust_names_the_field(rng, params3, gains, peer, words) -> None:

@@ -9,8 +9,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from onboard.control import AgentInfo, ControlInput, Controller, Law, Mode, ObserverKind, load_gains, make_chi
+from onboard.control import ControlInput, Controller, Law, Mode, ObserverKind, load_gains, make_chi
 from onboard.model.rotations import quat_from_axis_angle, quat_to_rot
+from tests.control.zeta import RawZeta, zeta
 
 from tests.control.conftest import GAINS_YAML, params_for
 
@@ -28,8 +29,7 @@ def quats(draw, max_angle=1.2):
 
 @st.composite
 def agent(draw):
-    return AgentInfo(
-        theta=draw(st.floats(0.02, 1.55)),
+    return zeta(theta=draw(st.floats(0.02, 1.55)),
         v=np.array([draw(small) for _ in range(3)]),
         quat=draw(quats()),
         thrust=draw(st.one_of(st.none(), st.floats(0.0, 40.0))),

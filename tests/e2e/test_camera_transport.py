@@ -104,8 +104,8 @@ def test_frames_cross_zenoh_and_the_detector_finds_the_marker(buses) -> None:
 
 def test_build_agent_selects_the_zenoh_camera(tmp_path) -> None:
     from onboard.agent import build_agent
-    from onboard.runtime.adapters import EstimationAdapter
     from onboard.runtime.config import load_agent_config
+    from onboard.runtime.sensing import ZetaEstimator
 
     port = free_tcp_port()
     p = tmp_path / "a.yaml"
@@ -117,8 +117,8 @@ camera: {{source: sim, device: bus}}
 """)
     a = build_agent(load_agent_config(p))
     try:
-        assert isinstance(a.estimator, EstimationAdapter)
-        cam = a.estimator.camera
+        assert isinstance(a.core.estimator, ZetaEstimator)
+        cam = a.driver.camera
         assert isinstance(cam, ZenohCamera) and cam.key == camera_key(f"b{port}", 0)
     finally:
         a.close()

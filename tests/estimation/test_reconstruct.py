@@ -8,14 +8,16 @@ import pytest
 from onboard.estimation.camera import Frame
 from onboard.estimation.config import EstimationConfig
 from onboard.estimation.pipeline import AgentEstimator
-from onboard.estimation.reconstruct import Zeta, flat_rotation, leg_angle, reconstruct_agent, robot_state
+from onboard.control import ControlInput, Controller, Mode, load_gains
+from onboard.estimation.reconstruct import flat_rotation, leg_angle, reconstruct_agent
 from onboard.estimation.render import render_marker
 from onboard.estimation.synthetic import hover_truth
 from onboard.estimation.transforms import cam_T_marker
 from onboard.model import FPRModel, load_robot
-from onboard.model.rotations import quat_to_euler_zyx, quat_to_rot, rot_to_euler_zyx, rot_y, rot_x, rot_z
+from onboard.model.rotations import euler_zyx_to_quat, quat_to_euler_zyx, quat_to_rot, rot_to_euler_zyx, rot_y, rot_x, rot_z
 
 CFG = EstimationConfig()
+GAINS = load_gains("config/gains.yaml")
 BODY_T_CAM = CFG.camera.body_T_camera.matrix()
 
 
@@ -49,39 +51,25 @@ def test_exact_reconstruction_from_true_relative_poses(params) -> None:
             assert np.allclose(a.T_fp_b[:3, 3], Rz @ (tr.p_quads[k, i] - tr.q[k, :3]), atol=1e-9)
             assert np.allclose(a.v_fp_mps, Rz @ tr.v_world[k, i], atol=1e-9)  # (4.23)
             assert np.allclose(quat_to_rot(a.zeta.q_fp), a.T_fp_b[:3, :3])
-            assert a.zeta.vector().shape == (9,) and a.zeta.thrust_n == 9.0  # (4.36)
+            z = a.zeta  # ζᵢ (4.36)
+            assert (z.agent, z.theta_rad, z.thrust_n, z.v_fp_mps) == (i, a.theta_rad, 9.0, tuple(a.v_fp_mps))
             agents.append(a)
+        # the robot state (4.24) and ν by FKM (2.21), computed once: in the controller's step
         zetas = [a.zeta for a in agents]
         for i in range(params.n):
-            rs = robot_state(params, agents[i], zetas)
-            assert rs.missing == ()
+            a = agents[i]
+            out = Controller(params, GAINS, i).step(ControlInput(
+                t=0.0, quat_p=euler_zyx_to_quat(a.platform_roll_rad, a.platform_pitch_rad, 0.0), agents=zetas,
+                chi_d=np.r_[np.zeros(6), tr.q[k, 7:]], chi_d_dot=np.zeros(6 + params.n), mode=Mode.C))
+            assert out.mode is Mode.C
             q_t = tr.q[k].copy()
             q_t[:3] = 0.0
-            assert np.allclose(rs.q[7:], q_t[7:]) and np.allclose(quat_to_euler_zyx(rs.q[3:7])[:2], e[:2])  # (4.24)
+            assert np.allclose(out.q[7:], q_t[7:]) and np.allclose(quat_to_euler_zyx(out.q[3:7])[:2], e[:2])  # (4.24)
             # ν from FKM in F_Fp equals the true ν with v_p rotated into F_Fp (2.21)
             v = np.concatenate([Rz @ tr.v_world[k, j] for j in range(params.n)])
-            nu_ref = model.forward_kinematics(rs.q, v)
-            assert np.allclose(rs.nu, nu_ref, atol=1e-9)
-            assert np.allclose(rs.nu[:3], Rz @ tr.nu[k, :3], atol=2e-3)
-            assert np.allclose(rs.nu[6:], tr.nu[k, 6:], atol=2e-3)
-            # χ (4.25): [v_p, ψ̇_p, ϑ_p, φ_p, θ]
-            assert np.allclose(rs.chi[:3], rs.nu[:3]) and np.allclose(rs.chi[6:], rs.q[7:])
-            assert rs.chi[4] == pytest.approx(e[1]) and rs.chi[5] == pytest.approx(e[0])
-        # yaw rate from ω_p (A.78): compare with the finite-difference yaw rate
-        e2 = quat_to_euler_zyx(tr.q[min(k + 1, 299), 3:7])
-        e1 = quat_to_euler_zyx(tr.q[min(k + 1, 299) - 1, 3:7])
-        assert rs.chi[3] == pytest.approx((e2[2] - e1[2]) * 100.0, abs=2e-3)
-
-
-def test_missing_peers_are_reported(params) -> None:
-    tr = _truth(params)
-    a0 = reconstruct_agent(params, 0, tr.T_pb[0, 0], 0.0, 0.0, np.zeros(3), 0.0)
-    peers: list[Zeta | None] = [None] * params.n
-    rs = robot_state(params, a0, peers)
-    assert rs.missing == tuple(range(1, params.n))
-    assert np.allclose(rs.q[7:], a0.theta_rad)
-    with pytest.raises(ValueError, match="peers"):
-        robot_state(params, a0, peers[:-1])
+            assert np.allclose(out.nu, model.forward_kinematics(out.q, v), atol=1e-9)
+            assert np.allclose(out.nu[:3], Rz @ tr.nu[k, :3], atol=2e-3)
+            assert np.allclose(out.nu[6:], tr.nu[k, 6:], atol=2e-3)
 
 
 def test_leg_angle_matches_model(params) -> None:

@@ -2,9 +2,10 @@
 
 The paper's simulations crashed when the capacity margin ζ reached zero as
 the legs were swept wide (paper 5.1, Figs 11–12). Here the same thing is
-flown in lockstep SITL (MuJoCo plant, built-in PX4-like autopilots) with the
-real decentralized C-controller of ``onboard/control`` (deployed
-config/gains.yaml) and the real ground-station shaping: a scripted operator
+flown in lockstep SITL (MuJoCo plant, built-in PX4-like autopilots) by the
+shipped agents (their core with the decentralized C-controller of
+``onboard/control``, deployed config/gains.yaml) and the real ground-station
+shaping: a scripted operator
 holds the "θ−" button, :class:`gcs.teleop.TeleopShaper` turns it into χᵈ, χ̇ᵈ
 (4.25) at 50 Hz on the simulator clock, and the agents fly that reference.
 
@@ -34,17 +35,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from onboard.control import Mode, load_gains
-from onboard.model import load_robot
-from sitl.autopilot.autopilot import Autopilot
-from sitl.config import load_sitl_config
-from sitl.lockstep import Simulation
-from sitl.plant.plant import Plant
-from sitl.scenarios.decentralized import fly_decentralized
-
-from gcs.envelope import Envelope, wrench_margin_fn
-from gcs.teleop import Script, ScriptSource, TeleopConfig, TeleopShaper, ValueAxis
+from gcs.envelope import wrench_margin_fn
+from gcs.teleop import Script, TeleopConfig, ValueAxis
 from gcs.teleop.script import ScriptStep
+from onboard.model import FPRModel, load_robot
+from sitl.config import load_sitl_config
+from sitl.scenarios.runner import Criteria, Scenario, TeleopScript, fly_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -97,45 +93,31 @@ class Flight:
 
 
 def fly_sweep(envelope_on: bool, incline_deg: tuple[float, float] = (0.0, 0.0), seed: int = 11) -> Flight:
-    params = load_robot(ROOT / "config" / "robot.yaml")
+    """The shipped agents fly the operator's sweep through the ground station's shaping."""
+    model = FPRModel(load_robot(ROOT / "config" / "robot.yaml"))
     cfg = load_sitl_config(ROOT / "config" / "sitl.yaml")
-    gains = load_gains(ROOT / "config" / "gains.yaml")
-    plant = Plant(params, cfg)
-    plant.reset_flat(45.0)
-    aps = [Autopilot(i, params, cfg) for i in range(params.n)]
-    sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
-
-    margin = wrench_margin_fn(params)
-    envelope = Envelope(margin, THRESHOLD) if envelope_on else None
     # the operator may ask for any leg angle in (0, 90)°: only the envelope protects
     wide = ValueAxis(initial=0.0, min=-30.0, max=30.0, step=2.0, rate_limit=10.0, cutoff_hz=1.0)
-    tcfg = TeleopConfig(rate_hz=RATE_HZ, n_legs=params.n, roll=wide, pitch=wide,
+    tcfg = TeleopConfig(rate_hz=RATE_HZ, n_legs=model.n, roll=wide, pitch=wide,
                         theta=ValueAxis(initial=45.0, min=5.0, max=85.0, step=1.0, rate_limit=10.0, cutoff_hz=1.0))
-    shaper = TeleopShaper(tcfg, envelope)
-    source = ScriptSource(operator_script(incline_deg))
     duration = DURATION_S + (TILT_S if incline_deg != (0.0, 0.0) else 0.0)
-    t0 = sim.time_s
-    latest: list = [None]
-    limited = [0]
-
-    def ground_station(s: Simulation) -> None:  # 50 Hz on the simulator clock
-        t = s.time_s - t0
-        latest[0] = shaper.step(source.poll(t), 1.0 / RATE_HZ, t)
-        limited[0] += int(shaper.status.limited)
-
-    sim.every(1.0 / RATE_HZ, ground_station, offset_s=t0)
-    res = fly_decentralized(
-        sim, aps, params, gains, mode=Mode.C, duration_s=duration, theta_deg=45.0,
-        climb_speed=0.25, climb_time_s=3.0, seed=seed, teleop=lambda _t: latest[0],
+    sc = Scenario(
+        name="envelope-sweep", controller="C", duration_s=duration, theta_deg=45.0, climb_m=0.75, climb_time_s=3.0,
+        seed=seed, gains=str(ROOT / "config" / "gains.yaml"),
+        ground_station=TeleopScript(script=operator_script(incline_deg).steps, teleop=tcfg,
+                                    envelope_threshold_n=THRESHOLD if envelope_on else None),
+        criteria=Criteria(after_s=1.0),
     )
-    assert res.armed_ok
+    res = fly_scenario(sc, model, cfg)[0]
+    assert res.armed_ok, res.operator_failure
+    margin = wrench_margin_fn(model.params)
     t = np.asarray(res.times_s)
     rows = np.asarray(res.rows)
     tg = np.asarray(res.targets)
     m_cmd = np.array([margin(math.radians(d[0]), math.radians(d[1]), np.radians(d[2:])) for d in tg])
     return Flight(
         t=t, rows=rows, targets=tg, saturated=np.asarray(res.saturated), margin_cmd=m_cmd,
-        limited_steps=limited[0], theta_cmd_min=float(tg[:, 2:].min()),
+        limited_steps=res.envelope_limited_steps, theta_cmd_min=float(tg[:, 2:].min()),
         z0=float(rows[np.searchsorted(t, SWEEP_START_S), 2]),
     )
 

@@ -79,3 +79,53 @@ def test_quat_normalized_accepts_drift_refuses_garbage() -> None:
         rt.quat_normalized([1.1, 0, 0, 0])
     with pytest.raises(rt.QuaternionError, match="finite"):
         rt.quat_normalized([math.nan, 0, 0, 1])
+
+
+# -- the plain-float helpers against scipy's Rotation (the test oracle) -----
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+from onboard.model.rotations import (  # noqa: E402
+    body_z_f,
+    level_with_yaw_f,
+    roll_pitch_f,
+    rotate_f,
+    rotate_inv_f,
+    unit_f,
+    yaw_f,
+)
+
+
+def _scipy(q: np.ndarray) -> Rotation:
+    return Rotation.from_quat([q[1], q[2], q[3], q[0]])  # scipy is scalar last
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=4, max_size=4), st.lists(st.floats(-10, 10), min_size=3, max_size=3))
+def test_float_helpers_match_scipy(qv, v) -> None:
+    q = np.asarray(qv, float)
+    if np.linalg.norm(q) < 0.1:
+        return
+    q = q / np.linalg.norm(q)
+    r = _scipy(q)
+    tq = tuple(q.tolist())
+    np.testing.assert_allclose(rotate_f(tq, tuple(v)), r.apply(v), atol=1e-9)
+    np.testing.assert_allclose(rotate_inv_f(tq, tuple(v)), r.inv().apply(v), atol=1e-9)
+    np.testing.assert_allclose(body_z_f(tq), r.as_matrix()[:, 2], atol=1e-12)
+    yaw, pitch, roll = r.as_euler("ZYX")  # intrinsic ZYX = R = Rz(yaw) Ry(pitch) Rx(roll) (A.43)
+    def wrap(a: float) -> float:
+        return (a + math.pi) % (2 * math.pi) - math.pi
+
+    if abs(pitch) < 1.5:  # away from gimbal lock, where roll/yaw are not unique
+        assert wrap(yaw_f(tq) - yaw) == pytest.approx(0.0, abs=1e-9)
+        r_f, p_f = roll_pitch_f(tq)
+        assert wrap(r_f - roll) == pytest.approx(0.0, abs=1e-9) and p_f == pytest.approx(pitch, abs=1e-9)
+        lvl = _scipy(np.asarray(level_with_yaw_f(tq))).as_euler("ZYX")
+        assert wrap(lvl[0] - yaw) == pytest.approx(0.0, abs=1e-9)
+        np.testing.assert_allclose(lvl[1:], [0.0, 0.0], atol=1e-9)
+    assert unit_f(tuple(2 * q)) == pytest.approx(tq)
+
+
+def test_unit_f_refuses_garbage() -> None:
+    assert unit_f((float("nan"), 0.0, 0.0, 0.0)) == (1.0, 0.0, 0.0, 0.0)
+    assert unit_f((0.1, 0.0, 0.0, 0.0)) == (1.0, 0.0, 0.0, 0.0)
+    assert unit_f((1.0, 0.0, 0.0)) == (1.0, 0.0, 0.0, 0.0)

@@ -24,7 +24,6 @@ def test_scenario_run_is_recorded(tmp_path, monkeypatch, capsys) -> None:
         summary = r.get_summary()
         counts = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
         schemas = {s.name: s for s in summary.schemas.values()}
-        assert counts["fpr/fpr-thesis/sim/truth"] == pytest.approx(16.0 * 50, abs=2)
         assert counts["fpr/fpr-thesis/sim/scenario"] == 1
         assert json.loads(schemas["fpr.SimTruth"].data)["$id"].startswith("fpr.SimTruth")
         truths, states, result = [], [], None
@@ -37,6 +36,9 @@ def test_scenario_run_is_recorded(tmp_path, monkeypatch, capsys) -> None:
             else:
                 result = json.loads(m.data)
     assert result["passed"] and result["name"] == "comm-cut-C"
+    # 50 Hz truth over the whole run: the 16 s after take-off and the agents' start-up before it
+    span = truths[-1].t_s - truths[0].t_s
+    assert 16.0 < span < 18.0 and len(truths) == pytest.approx(span * 50 + 1, abs=2)
     assert truths[-1].q[2] > truths[0].q[2] + 0.5  # it flew
     assert any(s.armed and s.main_mode == 6 for s in states)
 

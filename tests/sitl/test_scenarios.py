@@ -24,21 +24,29 @@ def test_scenario_passes(path, monkeypatch) -> None:
 
 
 def test_decentralized_scheme_is_really_decentralized() -> None:
-    """NC gets no peer information: its result differs from C's on the same seed."""
+    """The shipped agents, C then NC on the same seed: NC gets no peer information
+    (its scheme is NC throughout), and its flight differs from C's."""
+    import msgspec
     import numpy as np
 
-    from onboard.control import Mode, load_gains
-    from sitl.scenarios.decentralized import fly_decentralized
+    from onboard.control import load_gains
+    from sitl.loopback import BusHub
+    from sitl.scenarios.fly import Operator, fly, lockstep_agents
+    from sitl.scenarios.runner import Scenario, scenario_reference
     from tests.sitl.helpers import make_rig
 
     g = load_gains(ROOT / "config" / "gains.yaml")
     rows = {}
-    for mode in (Mode.C, Mode.NC):
+    for mode in ("C", "NC"):
         rig = make_rig()
-        res = fly_decentralized(rig.sim, rig.autopilots, rig.params, g, mode=mode, duration_s=5.0)
-        assert set(res.modes) == {mode.value}
+        sc = msgspec.convert({"name": mode, "controller": mode, "duration_s": 5.0, "criteria": {"after_s": 1.0}}, Scenario)
+        hub = BusHub(rig.params.n, lambda: rig.sim.time_s)
+        agents = lockstep_agents(rig.sim, rig.autopilots, rig.params, g, hub, rate_hz=20.0)
+        res = fly(rig.sim, agents, Operator(hub, scenario_reference(sc, rig.model, g, 20.0), rate_hz=20.0), 5.0)
+        assert res.armed_ok
+        assert set(res.modes) == {mode}
         rows[mode] = np.asarray(res.rows)
-    assert not np.allclose(rows[Mode.C], rows[Mode.NC])
+    assert not np.allclose(rows["C"], rows["NC"])
 
 
 @pytest.mark.parametrize("name", ["battery-sag-regulated", "occlusion-2s-C"])

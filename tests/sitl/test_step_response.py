@@ -75,20 +75,8 @@ def test_robot_without_estimation_errors_holds_still_and_steps_cleanly(params3) 
                            "script": [{"t": 9.0, "set": {"roll": STEP_DEG}}]},
         "criteria": {"after_s": 5.0},
     }, runner.Scenario)
-    captured = {}
-    fly = runner.fly_decentralized
-
-    def keep(*a, **k):
-        captured["res"] = fly(*a, **k)
-        return captured["res"]
-
-    runner.fly_decentralized = keep
-    try:
-        result = runner.run_scenario(sc, FPRModel(params3), cfg)
-    finally:
-        runner.fly_decentralized = fly
-    assert result.armed
-    res = captured["res"]
+    res = runner.fly_scenario(sc, FPRModel(params3), cfg)[0]
+    assert res.armed_ok
     t = np.asarray(res.times_s)
     w = np.asarray(res.rows)
     hold = (t >= 5.0) & (t < 9.0)

@@ -1,0 +1,410 @@
+"""The agent's logic, once, without I/O: :meth:`AgentCore.step` ``(now, inputs) -> outputs``.
+
+Every agent runs this: ``fpr-agent`` on the Raspberry Pi (:mod:`onboard.agent`,
+MAVLink + zenoh + the rate loop around it), the real-time SITL demo (the same
+program), and the lockstep scenarios (``sitl.loopback``: in-process ports).
+What it does each step, in order:
+
+1. follow the autopilot link (up/down) and its own transitions (failsafes,
+   auto-disarm), collect the answers to earlier requests;
+2. ground-station commands with acknowledgements, as a state machine::
+
+       link_down -> ready -> armed -> offboard -> landing -> disarmed
+           (arm)     (offboard)  (land)    (touchdown: disarm)
+
+3. estimate (the plugged :class:`~onboard.runtime.ports.StateEstimator`: ζ_i, 4.36),
+   peers' ζ_j judged fresh on arrival time, teleop χ^d (4.25);
+4. the failsafes of :class:`~onboard.runtime.failsafe.Supervisor` (C → NC,
+   teleop hold, marker hold and controlled descent) and the landing: a
+   descent, then a PX4-detectable touchdown (:mod:`onboard.runtime.landing`);
+5. control (the plugged :class:`~onboard.runtime.ports.ControlLaw`) → the
+   setpoint for the autopilot;
+6. ζ_i to the peers and, at ``telemetry_hz``, the telemetry.
+
+Time is the ``now`` argument (monotonic or simulator seconds); nothing here
+reads a clock, a socket or a device.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import msgspec
+
+from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck
+from onboard.runtime.config import AgentConfig
+from onboard.runtime.failsafe import Supervisor
+from onboard.runtime.landing import Touchdown
+from onboard.runtime.ports import ControlLaw, StateEstimator
+from onboard.runtime.types import (
+    LANDED_IN_AIR,
+    AutopilotAction,
+    AutopilotRequest,
+    CoreInputs,
+    CoreOutputs,
+    Estimate,
+    Received,
+    Reference,
+    Setpoint,
+    VehicleState,
+)
+from onboard.model.rotations import unit_f
+
+__all__ = ["AgentCore", "STATES"]
+
+log = logging.getLogger("fpr.agent")
+
+STATES = ("link_down", "ready", "armed", "offboard", "landing", "disarmed")
+
+
+@dataclass
+class _Action:
+    """A ground-station command being carried out (acked when the autopilot answers)."""
+
+    cmd: Command
+    token: int | None                    # the request waiting for its answer; None: not sent yet
+    t_start: float
+    target_state: str
+
+
+class AgentCore:
+    """One agent's logic; :meth:`step` is the whole tick."""
+
+    def __init__(self, cfg: AgentConfig, n_agents: int, estimator: StateEstimator, control: ControlLaw) -> None:
+        self.cfg = cfg
+        self.i = cfg.agent
+        self.n = n_agents
+        if not 0 <= self.i < n_agents:
+            raise ValueError(f"agent index {self.i} out of range for a robot with {n_agents} legs")
+        self.estimator = estimator
+        self.control = control
+        self.sup = Supervisor(cfg.failsafe, n_agents, self.i, math.radians(cfg.theta0_deg))
+        self.touchdown = Touchdown(cfg.landing, cfg.failsafe.descent_rate_mps)
+        self.state = "link_down"
+        self.alerts: set[str] = set()
+        for part in (estimator, control):  # make stand-ins visible to the operator
+            label = str(getattr(part, "label", ""))
+            if "placeholder" in label.lower():
+                self.alerts.add(label.split(" (")[0])
+        # counters (telemetry, tests)
+        self.controller_errors = 0
+        self.estimator_errors = 0
+        self.mismatched_info = 0
+        self.setpoints_sent = 0
+        # what the last step saw and did
+        self.own: Estimate | None = None
+        self.last_own: Estimate | None = None
+        self.peers: list[AgentInfo | None] = [None] * n_agents
+        self.reference: Reference | None = None
+        self.setpoint: Setpoint | None = None
+        self.comm_mode = "NC"
+        self.holding = False
+        self.teleop_fresh = False
+        # internal
+        self._actions: list[_Action] = []
+        self._acked: OrderedDict[int, CommandAck] = OrderedDict()
+        self._tokens = 0
+        self._seq_info = self._seq_telem = self._seq_ack = 0
+        self._t_telem = -math.inf
+        self._t_state = 0.0
+        self._last_thrust = 0.0
+        self._out = CoreOutputs()
+
+    # -- state ---------------------------------------------------------------
+    def _set_state(self, now: float, new: str, why: str) -> None:
+        if new != self.state:
+            log.info("agent %d: %s -> %s (%s)", self.i, self.state, new, why)
+            if new == "offboard":
+                self.control.reset()  # no integrator wound up on the ground
+            if new == "landing":
+                self.touchdown.start(now)
+            self.state = new
+            self._t_state = now
+
+    def _event(self, text: str, level: int = logging.WARNING) -> None:
+        log.log(level, "agent %d: %s", self.i, text)
+
+    def _request(self, action: AutopilotAction) -> int:
+        self._tokens += 1
+        self._out.requests.append(AutopilotRequest(action, self._tokens))
+        return self._tokens
+
+    # -- the step ------------------------------------------------------------
+    def step(self, now: float, inp: CoreInputs) -> CoreOutputs:
+        """One step at ``now``. Raises only on a bug; the caller counts it and goes on."""
+        self._out = out = CoreOutputs()
+        vs = inp.vehicle
+        for ev in inp.link_events:
+            self._event(ev)
+        self._track_link(now, vs)
+        for cmd in inp.commands:
+            self._on_command(now, cmd, vs)
+        self._service_actions(now, inp)
+        self._track_autopilot(now, vs)
+
+        own = self._estimate(now, inp)
+        peers = self._fresh_peers(now, inp.peers)
+        if self.state in ("ready", "armed", "disarmed"):
+            self.touchdown.on_ground(vs)
+        elif self.state == "landing":
+            ev = self.touchdown.update(now, vs, all(p.touchdown for p in peers if p is not None))
+            if ev:
+                self._event(ev, logging.INFO)
+        tele = inp.teleop
+        ref, self.teleop_fresh = self.sup.reference(
+            now, tele.msg if tele else None, tele.t_rx if tele else None, own, peers
+        )
+        ref = self._failsafe_reference(now, own, ref, vs)
+        self.comm_mode = self.sup.comm_mode(now, peers, ref.comm_mode)
+        ref.comm_mode = self.comm_mode
+        for ev in self.sup.take_events():
+            self._event(ev)
+        self.own, self.peers, self.reference = own, peers, ref
+        out.setpoint = self._control(now, own, peers, ref, vs)
+        out.info = self._info(now, own)
+        if now - self._t_telem >= 1.0 / self.cfg.telemetry_hz:
+            self._t_telem = now
+            out.telemetry = self.telemetry(now, inp)
+        return out
+
+    # -- autopilot -----------------------------------------------------------
+    def _track_link(self, now: float, vs: VehicleState) -> None:
+        if not vs.alive:
+            if self.state != "link_down":
+                self._set_state(now, "link_down", "autopilot link lost: stopped commanding")
+            self.alerts.add("PX4 link down")
+            return
+        self.alerts.discard("PX4 link down")
+        if self.state == "link_down":
+            self._set_state(now, "armed" if vs.armed else "ready", "autopilot link up")
+        if vs.params.get("MC_BAT_SCALE_EN") == 1:
+            self.alerts.add("MC_BAT_SCALE_EN=1: double battery compensation")
+
+    def _track_autopilot(self, now: float, vs: VehicleState) -> None:
+        """Follow what the autopilot does on its own (failsafes, auto-disarm)."""
+        # only a heartbeat received after our last transition tells its new state
+        if not vs.alive or vs.t_heartbeat <= self._t_state or self._actions:
+            return
+        if self.state in ("armed", "offboard", "landing") and not vs.armed:
+            self._set_state(now, "disarmed", "PX4 disarmed")
+        elif self.state == "offboard" and not vs.offboard:
+            self._event(f"PX4 left OFFBOARD (now {vs.mode})")
+            self._set_state(now, "armed", f"PX4 mode {vs.mode}")
+        elif self.state in ("ready", "disarmed") and vs.armed:
+            self._set_state(now, "armed", "PX4 armed")
+        if self.state == "landing" and self.touchdown.disarm_due(now, vs):
+            self._actions.append(_Action(Command(id=-1, action="disarm"), self._request("disarm"), now, "disarmed"))
+            self._event("touchdown: disarming", logging.INFO)
+
+    def _estimate(self, now: float, inp: CoreInputs) -> Estimate | None:
+        try:
+            own = self.estimator.update(now, inp.vehicle, inp.frames)
+        except Exception as exc:  # noqa: BLE001 - estimation errors must not kill the loop
+            self.estimator_errors += 1
+            if self.estimator_errors == 1 or self.estimator_errors % 100 == 0:
+                log.exception("agent %d: estimator failed (%d): %s", self.i, self.estimator_errors, exc)
+            own = None
+        if own is not None:
+            self.last_own = own
+        return own
+
+    def _fresh_peers(self, now: float, received: "list[Received[AgentInfo] | None] | tuple") -> list[AgentInfo | None]:
+        out: list[AgentInfo | None] = []
+        timeout = self.cfg.failsafe.peer_timeout_s
+        for j in range(self.n):
+            rec = received[j] if j < len(received) else None
+            if j == self.i or rec is None or now - rec.t_rx > timeout:
+                out.append(None)
+                continue
+            z = rec.msg
+            if z.agent != j:
+                self.mismatched_info += 1
+                out.append(None)
+                continue
+            out.append(z if z.valid else None)
+        return out
+
+    def _failsafe_reference(self, now: float, own: Estimate | None, ref: Reference, vs: VehicleState) -> Reference:
+        action = self.sup.marker(now, own)
+        self.holding = action != "ok"
+        if action == "ok":
+            self.alerts.discard("marker stale")
+        else:
+            self.alerts.add("marker stale")
+        if action == "descend" and self.state == "offboard":
+            self._set_state(now, "landing", f"marker stale > {self.cfg.failsafe.descent_after_s:g} s: controlled descent")
+        if self.state == "landing":
+            if action == "ok":
+                self.sup.hold_reference(ref)
+            return self.sup.descent_reference(ref, self.touchdown.descent_rate(vs))
+        if action in ("hold", "descend"):
+            return self.sup.hold_reference(ref)
+        return ref
+
+    def _control(
+        self, now: float, own: Estimate | None, peers: list[AgentInfo | None], ref: Reference, vs: VehicleState
+    ) -> Setpoint | None:
+        if not vs.alive or own is None or self.state == "link_down":
+            return None
+        try:
+            sp = self.control.step(now, own, peers, ref, vs)
+            if not (math.isfinite(sp.thrust_norm) and math.isfinite(sp.thrust_n)):
+                raise ValueError(f"non-finite thrust {sp.thrust_n!r} N / u_f {sp.thrust_norm!r}")
+        except Exception as exc:  # noqa: BLE001 - count, alert, send nothing this tick
+            self.controller_errors += 1
+            self.alerts.add("controller error")
+            if self.controller_errors == 1 or self.controller_errors % 100 == 0:
+                log.exception("agent %d: controller failed (%d): %s", self.i, self.controller_errors, exc)
+            return None
+        self.alerts.discard("controller error")
+        if self.state == "landing":
+            sp = self.touchdown.shape(now, sp, vs)
+        self.setpoints_sent += 1
+        self._last_thrust = sp.thrust_n
+        self.setpoint = sp
+        return sp
+
+    # -- commands ------------------------------------------------------------
+    def _ack(self, now: float, cmd: Command, result: str, reason: str = "") -> None:
+        self._seq_ack += 1
+        ack = CommandAck(
+            id=cmd.id, agent=self.i, action=cmd.action, result=result,  # type: ignore[arg-type]
+            state=self.state, reason=reason, stamp_s=now, seq=self._seq_ack,  # type: ignore[arg-type]
+        )
+        if cmd.id >= 0:
+            self._acked[cmd.id] = ack
+            if len(self._acked) > 256:
+                self._acked.popitem(last=False)
+            self._out.acks.append(ack)
+        level = logging.INFO if result == "accepted" else logging.WARNING
+        log.log(level, "agent %d: command %d %s %s%s", self.i, cmd.id, cmd.action, result, f" ({reason})" if reason else "")
+
+    def _on_command(self, now: float, cmd: Command, vs: VehicleState) -> None:
+        if not cmd.addresses(self.i):
+            return
+        if cmd.id in self._acked:  # the GCS resent it: answer again (new seq), do not redo
+            self._seq_ack += 1
+            self._out.acks.append(msgspec.structs.replace(self._acked[cmd.id], seq=self._seq_ack, stamp_s=now))
+            return
+        if any(a.cmd.id == cmd.id for a in self._actions):
+            return
+        st, a = self.state, cmd.action
+        if st == "link_down":
+            return self._ack(now, cmd, "rejected", "PX4 link down")
+        if a == "kill":
+            for x in self._actions:
+                if x.cmd.id >= 0:
+                    self._ack(now, x.cmd, "failed", "superseded by kill")
+            self._actions = [_Action(cmd, self._request("force_disarm"), now, "disarmed")]
+            return None
+        if any(x.cmd.id >= 0 for x in self._actions):
+            return self._ack(now, cmd, "rejected", f"busy with {self._actions[0].cmd.action}")
+        if a == "arm":
+            if st not in ("ready", "disarmed"):
+                return self._ack(now, cmd, "rejected", f"cannot arm in state {st}")
+            self._actions.append(_Action(cmd, self._request("arm"), now, "armed"))
+        elif a == "offboard":
+            if st != "armed":
+                return self._ack(now, cmd, "rejected", f"offboard needs state armed, not {st}")
+            self._actions.append(_Action(cmd, None, now, "offboard"))  # sent once the stream runs
+        elif a == "land":
+            if st == "offboard":
+                self._set_state(now, "landing", "land command")
+                return self._ack(now, cmd, "accepted")
+            if st == "landing":
+                return self._ack(now, cmd, "accepted", "already landing")
+            if st == "armed" and vs.landed_state != LANDED_IN_AIR:  # on the ground: just disarm
+                self._actions.append(_Action(cmd, self._request("disarm"), now, "disarmed"))
+                return None
+            if st == "armed":  # flying but not in OFFBOARD (the autopilot took over): it lands itself
+                self._actions.append(_Action(cmd, self._request("land"), now, "landing"))
+                return None
+            return self._ack(now, cmd, "rejected", f"cannot land in state {st}")
+        elif a == "disarm":
+            if st in ("ready", "disarmed"):
+                return self._ack(now, cmd, "accepted", "already disarmed")
+            if vs.landed_state == LANDED_IN_AIR:
+                return self._ack(now, cmd, "rejected", "in the air: use land (or kill)")
+            self._actions.append(_Action(cmd, self._request("disarm"), now, "disarmed"))
+        return None
+
+    def _service_actions(self, now: float, inp: CoreInputs) -> None:
+        results = {r.token: r for r in inp.results}
+        keep: list[_Action] = []
+        for act in self._actions:
+            if act.token is None:  # offboard waiting for the setpoint stream
+                if inp.stream_running:
+                    act.token = self._request("offboard")
+                elif now - act.t_start > self.cfg.failsafe.offboard_wait_s:
+                    self._ack(now, act.cmd, "failed", "setpoint stream did not start")
+                    continue
+                keep.append(act)
+                continue
+            res = results.get(act.token)
+            if res is None:
+                keep.append(act)
+                continue
+            if res.accepted:
+                self._set_state(now, act.target_state, f"{act.cmd.action} acknowledged by PX4")
+                self._ack(now, act.cmd, "accepted")
+            else:
+                self._ack(now, act.cmd, "failed", f"PX4: {res.detail}")
+        self._actions = keep
+
+    # -- output --------------------------------------------------------------
+    def _info(self, now: float, own: Estimate | None) -> AgentInfo | None:
+        """ζ_i (4.36) for the peers: the estimate with the last commanded thrust."""
+        if own is None:
+            return None
+        self._seq_info += 1
+        try:
+            return msgspec.structs.replace(
+                own.zeta, agent=self.i, thrust_n=max(0.0, self._last_thrust), valid=own.zeta.valid and not self.holding,
+                touchdown=self.state == "landing" and self.touchdown.contact, stamp_s=now, seq=self._seq_info,
+            )
+        except (ValueError, TypeError, msgspec.ValidationError) as exc:  # an estimate that is not a valid ζ
+            self.estimator_errors += 1
+            log.debug("agent %d: invalid zeta not published: %s", self.i, exc)
+            return None
+
+    def telemetry(self, now: float, inp: CoreInputs) -> AgentTelemetry:
+        own, vs = self.own or self.last_own, inp.vehicle
+        self._seq_telem += 1
+        alerts = sorted(self.alerts)
+        peers = self.peers
+        if any(p is None for j, p in enumerate(peers) if j != self.i):
+            alerts.append("peers stale: NC")
+        if not self.teleop_fresh:
+            alerts.append("teleop silent: holding chi")
+        sp = self.setpoint
+        scale_en = vs.params.get("MC_BAT_SCALE_EN", -1)
+        return AgentTelemetry(
+            agent=self.i, state=self.state, link_ok=vs.alive, px4_mode=vs.mode, armed=vs.armed,  # type: ignore[arg-type]
+            battery_v=_finite(vs.battery_v), battery_remaining=_finite(vs.battery_remaining, -1.0),
+            mc_bat_scale_en=int(scale_en) if math.isfinite(scale_en) else -1,
+            link_rx_dropped=inp.link_rx_dropped,
+            f_max_n=_finite(sp.f_max_n if sp else 0.0),
+            detection_rate_hz=_finite(own.detection_rate_hz if own else 0.0),
+            marker_age_s=_finite(own.marker_age_s if own else -1.0, -1.0),
+            ekf_stale=bool(own.ekf_stale) if own else True,
+            comm_mode=self.comm_mode,  # type: ignore[arg-type]
+            peers_fresh=[j for j, p in enumerate(peers) if p is not None],
+            holding=self.holding, teleop_fresh=self.teleop_fresh, thrust_norm=_finite(sp.thrust_norm if sp else 0.0),
+            quat_enu_flu=unit_f(vs.q_enu_flu), acc_z_mps2=_finite(vs.accel_flu[2]),
+            v_enu_mps=_vec3(vs.v_enu), p_enu_m=_vec3(vs.p_enu),
+            loop_rate_hz=inp.loop.rate_hz, loop_period_mean_s=inp.loop.period_mean_s,
+            loop_jitter_p99_s=inp.loop.jitter_p99_s, loop_overruns=inp.loop.overruns,
+            bus_rx_dropped=inp.bus_rx_dropped, alerts=alerts, stamp_s=now, seq=self._seq_telem,
+        )
+
+
+def _finite(x: float, default: float = 0.0) -> float:
+    return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else default
+
+
+def _vec3(v: tuple[float, ...]) -> tuple[float, float, float]:
+    return (_finite(v[0]), _finite(v[1]), _finite(v[2]))
+

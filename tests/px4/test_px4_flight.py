@@ -99,6 +99,7 @@ class Agent:
         return pending
 
     def mode_after(self, t0: float) -> tuple[float, str]:
+        """The first mode change after ``t0``."""
         return next((t, m) for t, m in self.link.mode_changes if t > t0)
 
 
@@ -147,15 +148,22 @@ def _fly(rig: Px4Rig, link: TimedLink, rc_act: int, failsafe_mode: str) -> None:
         assert st.battery_v < 12.55  # the plant's sag under load, which PX4's own simulator would not show
         # offboard hold on SET_ATTITUDE_TARGET
         hold = np.array([r for r in agent.truth if r[0] > rig.sim.time_s - 2.0])
-        assert np.all(np.abs(hold[:, 1] - 1.0) < 0.1), hold[:, 1].min()
+        # on PX4's own height estimate (baro-referenced EKF2): within 0.25 m, 0.1 m on average
+        assert np.all(np.abs(hold[:, 1] - 1.0) < 0.25) and abs(hold[:, 1].mean() - 1.0) < 0.1, hold[:, 1].min()
         assert np.sqrt(np.mean(hold[:, 2] ** 2)) < 2.0 and np.sqrt(np.mean(hold[:, 3] ** 2)) < 2.0
         # offboard loss: stop the stream
         agent.streaming = False
         t_stop = agent.t_last_sp
         assert agent.run_until(lambda: st.mode != "OFFBOARD", 3.0), "PX4 stayed in OFFBOARD without setpoints"
-        t_fs, mode = agent.mode_after(t_stop)
-        assert mode == failsafe_mode
-        assert COM_OF_LOSS_T - 0.05 <= t_fs - t_stop <= COM_OF_LOSS_T + 0.25, t_fs - t_stop
+        changes = [(t - t_stop, m) for t, m in link.mode_changes if t > t_stop]
+        t_leave = changes[0][0]  # PX4 leaves OFFBOARD ...
+        assert COM_OF_LOSS_T - 0.05 <= t_leave <= COM_OF_LOSS_T + 0.25, changes
+        # ... for COM_OBL_RC_ACT's mode; on the way to AUTO.LAND PX4 may show AUTO.LOITER for
+        # 40-240 ms (OFFBOARD can no longer run: Hold replaces it until the failsafe's action)
+        assert agent.run_until(lambda: st.mode == failsafe_mode, 0.5), changes
+        changes = [(t - t_stop, m) for t, m in link.mode_changes if t > t_stop]
+        t_fs = next(t for t, m in changes if m == failsafe_mode)
+        assert t_fs <= COM_OF_LOSS_T + 0.4 and [m for _, m in changes][-1] == failsafe_mode, changes
         assert st.armed
         if rc_act == 5:  # Hold: stays up, then our land and disarm
             rig.sim.run(2.0)

@@ -67,3 +67,29 @@ def test_bench_lockstep_1s_cameras_on(benchmark) -> None:
     cams = attach_cameras(rig.sim, [CameraConfig()] * 3, MarkerConfig(), CameraSimConfig(enabled=True))
     benchmark.pedantic(rig.sim.run, args=(1.0,), rounds=3, iterations=1)
     assert all(c.captured > 0 for c in cams)
+
+
+@pytest.mark.parametrize("rate_hz", [20.0, 50.0])
+def test_bench_lockstep_1s_with_the_shipped_agents(benchmark, rate_hz) -> None:
+    """1 s of hover flown by the shipped agent core x3 (truth + 4.4.1 noise, cameras
+    off) on in-process ports, the agents at ``rate_hz``; target (issue 14) >= 5x real time."""
+    from onboard.control import load_gains
+    from sitl.loopback import BusHub
+    from sitl.scenarios.fly import Operator, fly, lockstep_agents
+    from sitl.scenarios.runner import Scenario, scenario_reference
+    from tests.sitl.conftest import ROOT
+
+    import msgspec
+
+    rig = make_rig()
+    gains = load_gains(ROOT / "config" / "gains.yaml")
+    hub = BusHub(rig.params.n, lambda: rig.sim.time_s)
+    agents = lockstep_agents(rig.sim, rig.autopilots, rig.params, gains, hub, rate_hz=rate_hz)
+    sc = msgspec.convert({"name": "bench", "controller": "C", "duration_s": 5.0, "criteria": {"after_s": 1.0}}, Scenario)
+    op = Operator(hub, scenario_reference(sc, rig.model, gains, rate_hz), rate_hz=rate_hz)
+    assert fly(rig.sim, agents, op, 4.0).armed_ok
+    for fn in (op.step, lambda s: [d.tick(s.time_s) for d in agents]):
+        rig.sim.every(1.0 / rate_hz, fn, offset_s=rig.sim.time_s)
+    benchmark.pedantic(rig.sim.run, args=(1.0,), rounds=5, iterations=1, warmup_rounds=1)
+    assert all(a.main_mode == MainMode.OFFBOARD for a in rig.autopilots)
+    print(f"\nshipped agents at {rate_hz:g} Hz: {1.0 / benchmark.stats['mean']:.1f}x real time")

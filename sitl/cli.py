@@ -274,6 +274,9 @@ def cmd_realtime(args: argparse.Namespace) -> int:
             _close_px4(fleet)  # PX4 first, then the simulator's TCP sockets
         else:
             close_clients(aps)
+            if args.autopilot_spec.kind == "px4-sitl":
+                log.warning("stop the external PX4 instances too: PX4's sim_rcv thread spins at ~100 %% CPU "
+                            "once the simulator has closed its TCP port (docs/hil.md)")
         if bus is not None:
             bus.close()
     log.info("stopped at t = %.1f s (%.2fx real time)", sim.time_s, rtf)

@@ -38,21 +38,32 @@ exactly as PX4's ``Tools/simulation/sitl_multiple_run.sh`` does
   etc. turned into overridable variables, first in ``PATH``;
 * ``N`` (``px4_instance``), which also names PX4's machine-wide lock
   ``/tmp/px4_lock-N`` (an fcntl lock) and socket ``/tmp/px4-sock-N``: by
-  default the lowest free block of ``n`` numbers, so several launchers on
-  one machine do not collide (``first_instance`` forces one);
+  default the lowest free numbers (taken again if another launcher won the
+  race), so several launchers on one machine do not collide
+  (``first_instance`` forces ``first_instance + i``); PX4's other links
+  (GCS 18570 + N, payload 14280 + N: :attr:`Px4Instance.payload_port`) stay
+  on N;
 * the flight log off (``SDLOG_BACKEND=0``; ``SDLOG_MODE=-1`` does not stop
   the logger in this build) unless ``ulog=True``;
 * ``PX4_SIM_SPEED_FACTOR`` if ``speed_factor`` is given (rcS then scales
   its loss timeouts; an explicit ``COM_OF_LOSS_T`` in ``params`` wins).
 
-:meth:`Px4Sitl.wait_ready` returns once every instance printed commander's
-``Ready for takeoff!`` (all health and arming checks pass: sensors,
-EKF2 aligned, ... — PX4 needs the simulator's sensors for that, so the
-simulator must run meanwhile: pass ``step``, or run it in another thread).
-It raises a one-line :class:`Px4Error` on timeout (naming the instance and
-why: never connected to the simulator, or PX4's last ``Preflight Fail``)
-and when an instance exits (with the tail of its ``px4.log``).
-:meth:`alive` / :meth:`check` detect a crash at any time.
+* ``after_boot`` shell commands, run on each instance once its startup
+  script returned (e.g. :func:`origin_command` for motion capture only).
+
+:meth:`Px4Sitl.wait_ready` returns once every instance is ready: commander
+printed ``Ready for takeoff!`` (``Commander::checkAndInformReadyForTakeoff``:
+it could arm for a takeoff — sensors, EKF2 aligned) *and* ``commander
+check`` says ``Preflight check: OK`` (``vehicle_status.pre_flight_checks_pass``:
+it can arm in its current mode — Hold, which also needs a global position).
+PX4 needs the simulator's sensors for that, so the simulator must run
+meanwhile: pass ``step``, or run it in another thread (:meth:`ready` is the
+non-blocking poll). It raises a one-line :class:`Px4Error` on timeout
+(naming the instance and why: never connected to the simulator, PX4's last
+``Preflight Fail``, or cannot arm in its mode) and when an instance exits
+(with the tail of its ``px4.log``). :meth:`alive` / :meth:`check` detect a
+crash at any time; :meth:`command` runs a ``pxh>`` console command
+(``px4-<module> --instance N ...``) and returns its output.
 
 **Stop PX4 before (or together with) closing the simulator's TCP sockets**:
 when the simulator closes first, PX4's ``sim_rcv`` threads spin at ~97 %

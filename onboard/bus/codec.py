@@ -1,9 +1,11 @@
 """Wire codec for bus messages: msgpack (default) or JSON, validated on decode.
 
-A payload that is not valid msgpack/JSON, has the wrong message type (tag
-``msg``), the wrong schema version, a missing/unknown field or a bad value
-is *never* raised into a loop: :meth:`Codec.try_decode` returns None and
-counts it in a :class:`DropCounter` by reason.
+A payload that is larger than its type can be (:data:`MAX_PAYLOAD_BYTES`,
+refused before any decoding: a 200k-element array took 296 ms to decode),
+not valid msgpack/JSON, of the wrong message type (tag ``msg``), the wrong
+schema version, with a missing/unknown field or a bad value is *never*
+raised into a loop: :meth:`Codec.try_decode` returns None and counts it in a
+:class:`DropCounter` by reason.
 """
 
 from __future__ import annotations
@@ -13,15 +15,28 @@ from typing import Generic, Literal, TypeVar
 
 import msgspec
 
-from onboard.messages import BusMessage
+from onboard.messages import AgentInfo, AgentTelemetry, BusMessage, Command, CommandAck, SimTruth, Teleop
 
 M = TypeVar("M", bound=BusMessage)
 WireFormat = Literal["msgpack", "json"]
 
-__all__ = ["Codec", "DecodeError", "DropCounter", "WireFormat", "classify"]
+__all__ = ["Codec", "DecodeError", "DropCounter", "WireFormat", "classify", "MAX_PAYLOAD_BYTES"]
 
 #: Drop reasons, in the order they are checked.
-REASONS = ("malformed", "type", "version", "invalid", "stale", "duplicate")
+REASONS = ("oversize", "malformed", "type", "version", "invalid", "stale", "duplicate")
+
+#: Largest payload of each message type [bytes], about 4x the largest real one
+#: (n = 8 legs, every optional list full, JSON): ζ 258, teleop 545, telemetry
+#: with ten alerts 1471, an ack with a 200-character reason 320.
+MAX_PAYLOAD_BYTES: dict[type[BusMessage], int] = {
+    AgentInfo: 1024,
+    Teleop: 4096,
+    Command: 1024,
+    CommandAck: 2048,
+    AgentTelemetry: 16384,
+    SimTruth: 16384,
+}
+DEFAULT_MAX_BYTES = 16384
 
 
 class DecodeError(ValueError):
@@ -55,11 +70,12 @@ def classify(exc: Exception) -> str:
 class Codec(Generic[M]):
     """Encoder/decoder of one message type (reuse it: it caches buffers)."""
 
-    __slots__ = ("typ", "fmt", "_enc", "_dec")
+    __slots__ = ("typ", "fmt", "max_bytes", "_enc", "_dec")
 
-    def __init__(self, typ: type[M], fmt: WireFormat = "msgpack") -> None:
+    def __init__(self, typ: type[M], fmt: WireFormat = "msgpack", max_bytes: int | None = None) -> None:
         self.typ = typ
         self.fmt = fmt
+        self.max_bytes = max_bytes if max_bytes is not None else MAX_PAYLOAD_BYTES.get(typ, DEFAULT_MAX_BYTES)
         if fmt == "msgpack":
             self._enc = msgspec.msgpack.Encoder()
             self._dec = msgspec.msgpack.Decoder(typ)
@@ -76,6 +92,8 @@ class Codec(Generic[M]):
 
     def decode(self, data: bytes | bytearray | memoryview) -> M:
         """Decode and validate; raise :class:`DecodeError` naming the reason."""
+        if len(data) > self.max_bytes:
+            raise DecodeError("oversize", f"{self.typ.__name__}: {len(data)} bytes > {self.max_bytes}")
         try:
             return self._dec.decode(data)
         except (msgspec.DecodeError, msgspec.ValidationError) as exc:

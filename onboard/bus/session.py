@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -34,8 +35,9 @@ from typing import Generic, TypeVar
 
 import zenoh
 
-from onboard.bus.codec import Codec, DropCounter
-from onboard.bus.config import BusConfig
+from onboard.bus.codec import Codec, DropCounter, WireFormat
+from onboard.bus.config import _FIELD_NAMES, BusConfig, security_problems, tls_files, tls_path_problem
+from onboard.configpaths import resolve
 from onboard.messages import BusMessage
 from onboard.runtime.types import Received
 
@@ -51,24 +53,114 @@ class BusError(RuntimeError):
     """The zenoh session could not be opened or configured (one line)."""
 
 
-def zenoh_config(bc: BusConfig) -> zenoh.Config:
-    """The zenoh Config a :class:`~onboard.bus.config.BusConfig` describes."""
-    if bc.zenoh_config is not None:
-        try:
-            return zenoh.Config.from_file(bc.zenoh_config)
-        except Exception as exc:  # zenoh raises ZError with a message
-            raise BusError(f"{bc.zenoh_config}: invalid zenoh config: {exc}") from None
-    cfg = zenoh.Config()
+def _as_json(cfg: zenoh.Config) -> dict:
+    """The whole zenoh configuration as zenoh's JSON structure."""
     try:
-        cfg.insert_json5("mode", json.dumps(bc.mode))
-        cfg.insert_json5("listen/endpoints", json.dumps(bc.listen))
-        cfg.insert_json5("connect/endpoints", json.dumps(bc.connect))
-        cfg.insert_json5("scouting/multicast/enabled", json.dumps(bc.multicast_scouting))
-        cfg.insert_json5("transport/link/tx/lease", str(bc.lease_ms))
-        cfg.insert_json5("transport/link/tx/keep_alive", str(bc.keep_alive))
-    except Exception as exc:
-        raise BusError(f"invalid bus setting: {exc}") from None
+        out = json.loads(str(cfg))
+    except ValueError:  # pragma: no cover - str() of a zenoh Config is its JSON
+        out = {k: json.loads(cfg.get_json(k)) for k in ("mode", "listen", "connect", "scouting", "transport",
+                                                         "access_control")}
+    return out if isinstance(out, dict) else {}
+
+
+def zenoh_config(bc: BusConfig) -> zenoh.Config:
+    """The zenoh Config a :class:`~onboard.bus.config.BusConfig` describes.
+
+    Refused (:class:`BusError`, one line naming the file and the field) if it
+    reaches beyond loopback without TLS, mutual authentication and access
+    control (:func:`~onboard.bus.config.security_problems`), unless
+    ``insecure: true``; or if a TLS file it names cannot be used.
+    """
+    if bc.zenoh_config is not None:
+        path = resolve(bc.zenoh_config)
+        try:
+            cfg = zenoh.Config.from_file(str(path))
+        except Exception as exc:  # zenoh raises ZError with a message
+            raise BusError(f"{path}: invalid zenoh config: {exc}") from None
+        source, field_of = str(path), (lambda f: f)
+    else:
+        cfg = zenoh.Config()
+        source, field_of = "bus", (lambda f: "bus." + _FIELD_NAMES.get(f, f))
+        try:
+            for key, value in _flat(bc.as_zenoh()):
+                cfg.insert_json5(key, json.dumps(value))
+        except Exception as exc:
+            raise BusError(f"invalid bus setting: {exc}") from None
+        if bc.access_control is not None:
+            acl_path = resolve(bc.access_control)
+            try:
+                acl = zenoh.Config.from_file(str(acl_path)).get_json("access_control")
+                cfg.insert_json5("access_control", acl)
+            except Exception as exc:
+                raise BusError(f"{acl_path}: invalid zenoh config (bus.access_control): {exc}") from None
+            if not json.loads(acl).get("enabled"):
+                raise BusError(f"{acl_path}: bus.access_control names a file whose access_control is not enabled")
+    conf = _as_json(cfg)
+    problems = security_problems(conf)
+    if problems and not bc.insecure:
+        field, value, reason = problems[0]
+        raise BusError(f"{source}: field '{field_of(field)}' = {value!r}: {reason} (or set bus.insecure: true)")
+    if problems:
+        log.warning("%s: INSECURE bus (%s): anyone on the network can command the robot", source, problems[0][2])
+    for field, tls_path in tls_files(conf):
+        why = tls_path_problem(tls_path, private=field.endswith("_private_key"))
+        if why is not None:
+            raise BusError(f"{source}: field '{field_of(field)}' = {tls_path!r}: {why}")
     return cfg
+
+
+def _flat(d: dict, prefix: str = "") -> list[tuple[str, object]]:
+    """``{"a": {"b": 1}}`` -> ``[("a/b", 1)]``, stopping at the sections zenoh takes whole."""
+    out: list[tuple[str, object]] = []
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and key not in ("transport/link/tls", "access_control"):
+            out.extend(_flat(v, key + "/"))
+        else:
+            out.append((key, v))
+    return out
+
+
+class _Streams:
+    """The ``seq`` streams seen on one key from one sender (issue 17).
+
+    A stream is (last seq, arrival time). A ``seq`` within ``window`` at or
+    below a stream's last is a duplicate / out of order; one within
+    ``window`` above it continues that stream; anything else starts a new
+    stream (at most ``limit``; the least recently fed is forgotten). So a
+    stranger's ``seq = 2**62`` is a stream of its own and cannot silence the
+    real sender, and a sender that restarts from 0 is accepted at once. A
+    stream silent for ``restart_after_s`` is forgotten.
+    """
+
+    __slots__ = ("last", "t")
+
+    def __init__(self) -> None:
+        self.last: list[int] = []
+        self.t: list[float] = []
+
+    def admit(self, seq: int, t_rx: float, window: int, restart_after_s: float, limit: int) -> bool:
+        last, t = self.last, self.t
+        best = -1
+        for k in range(len(last) - 1, -1, -1):
+            if t_rx - t[k] >= restart_after_s:
+                del last[k], t[k]
+                best = -1 if best < 0 else best - 1 if best > k else best
+                continue
+            d = seq - last[k]
+            if -window <= d <= 0:
+                return False                      # duplicate / out of order in this stream
+            if 0 < d <= window and (best < 0 or last[k] > last[best]):
+                best = k
+        if best < 0:
+            if len(last) >= limit:
+                oldest = t.index(min(t))
+                del last[oldest], t[oldest]
+            last.append(seq)
+            t.append(t_rx)
+        else:
+            last[best], t[best] = seq, t_rx
+        return True
 
 
 class Inbox(Generic[M]):
@@ -76,10 +168,20 @@ class Inbox(Generic[M]):
 
     ``latest(key)`` keeps the newest message per concrete key (ζ of each peer,
     teleop); ``drain()`` returns the queue of everything that arrived (commands).
-    A ``seq`` not larger than the last one on the same key is dropped as
-    ``duplicate`` unless the key was silent for ``restart_after_s`` (the sender
-    restarted and counts from 0 again).
+
+    Sequence numbers are tracked per key *and per sender* (zenoh's
+    ``source_info``, which :class:`TypedPublisher` attaches; samples without it
+    share one anonymous sender per key), in streams (:class:`_Streams`): a
+    ``seq`` at or up to ``seq_window`` below the last of its stream is dropped
+    as ``duplicate``; a sender silent for ``restart_after_s`` may start again
+    from 0 (0 disables the check: every message counts). Payloads larger than
+    the type allows are dropped as ``oversize`` before decoding.
     """
+
+    #: streams kept per key and sender (a stranger's made-up ones included)
+    STREAMS = 4
+    #: senders kept per inbox (least recently heard forgotten first)
+    SENDERS = 64
 
     def __init__(
         self,
@@ -89,14 +191,18 @@ class Inbox(Generic[M]):
         queue: int = 64,
         restart_after_s: float = 1.0,
         on_message: Callable[[Received[M]], None] | None = None,
+        seq_window: int = 10_000,
+        max_bytes: int | None = None,
     ) -> None:
         self.typ = typ
-        self.codec: Codec[M] = Codec(typ, wire)
+        self.codec: Codec[M] = Codec(typ, wire, max_bytes)
         self.drops = DropCounter()
         self.received = 0
         self._clock = clock
         self._restart_after_s = restart_after_s
+        self._window = int(seq_window)
         self._latest: dict[str, Received[M]] = {}
+        self._streams: dict[tuple[str, object], _Streams] = {}
         self._queue: deque[Received[M]] = deque(maxlen=queue)
         self._lock = threading.Lock()
         self._on_message = on_message
@@ -119,33 +225,41 @@ class Inbox(Generic[M]):
             t_rx = self._clock()
             if sample.kind != zenoh.SampleKind.PUT:
                 return
-            key = str(sample.key_expr)
-            self.feed(key, sample.payload.to_bytes(), t_rx)
+            si = sample.source_info
+            sender = None if si is None else (si.source_id.zid, si.source_id.eid)
+            self.feed(str(sample.key_expr), sample.payload.to_bytes(), t_rx, sender)
         except Exception:  # noqa: BLE001 - a callback must never raise into zenoh
             self.drops["error"] += 1
             log.exception("bus callback failed")
 
-    def feed(self, key: str, data: bytes, t_rx: float) -> Received[M] | None:
-        """Decode one payload that arrived on ``key`` at ``t_rx`` (receiver clock)."""
+    def feed(self, key: str, data: bytes, t_rx: float, sender: object = None) -> Received[M] | None:
+        """Decode one payload that arrived on ``key`` at ``t_rx`` (receiver clock)
+        from ``sender`` (any hashable id; None: unknown)."""
         msg = self.codec.try_decode(data, self.drops)
         if msg is None:
             return None
         rec = Received(msg, key, t_rx)
         with self._lock:
-            last = self._latest.get(key)
-            if (
-                last is not None
-                and msg.seq <= last.msg.seq
-                and t_rx - last.t_rx < self._restart_after_s
-            ):
-                self.drops["duplicate"] += 1
-                return None
+            if self._restart_after_s > 0:
+                track = (key, sender)
+                streams = self._streams.get(track)
+                if streams is None:
+                    if len(self._streams) >= self.SENDERS:
+                        self._forget_oldest()
+                    streams = self._streams[track] = _Streams()
+                if not streams.admit(msg.seq, t_rx, self._window, self._restart_after_s, self.STREAMS):
+                    self.drops["duplicate"] += 1
+                    return None
             self._latest[key] = rec
             self._queue.append(rec)
             self.received += 1
         if self._on_message is not None:
             self._on_message(rec)
         return rec
+
+    def _forget_oldest(self) -> None:
+        oldest = min(self._streams, key=lambda k: max(self._streams[k].t, default=-math.inf))
+        del self._streams[oldest]
 
     def latest(self, key: str) -> Received[M] | None:
         self._poll()
@@ -173,7 +287,11 @@ class Inbox(Generic[M]):
 
 
 class TypedPublisher(Generic[M]):
-    """Publisher of one message type on one key; assigns ``seq`` if asked."""
+    """Publisher of one message type on one key.
+
+    Each sample carries zenoh's ``source_info`` (this publisher's global id),
+    so receivers track ``seq`` per sender (:class:`Inbox`).
+    """
 
     def __init__(self, pub: zenoh.Publisher, typ: type[M], wire: WireFormat) -> None:
         self._pub = pub
@@ -181,12 +299,19 @@ class TypedPublisher(Generic[M]):
         self.key = str(pub.key_expr)
         self.sent = 0
         self.errors = 0
+        try:
+            self._id = pub.id
+        except Exception:  # noqa: BLE001 - an older zenoh without entity ids: no source_info
+            self._id = None
 
     def put(self, msg: M) -> bool:
         """Encode and publish; False (counted) if the session refused it."""
         data = self.codec.encode(msg)
         try:
-            self._pub.put(data)
+            if self._id is not None:
+                self._pub.put(data, source_info=zenoh.SourceInfo(self._id, self.sent & 0xFFFFFFFF))
+            else:
+                self._pub.put(data)
         except Exception:  # noqa: BLE001 - closed session etc.: never into the loop
             self.errors += 1
             return False

@@ -188,11 +188,19 @@ def test_frozen_process_vanishes_by_lease(free_port):
 
 @pytest.mark.parametrize("name", ["loopback.json5", "field-tls.json5"])
 def test_shipped_zenoh_configs_parse_with_short_lease(name, tmp_path):
+    import zenoh
+
     path = f"config/zenoh/{name}"
-    cfg = convert({"zenoh_config": path}, BusConfig, "bus.yaml")
-    z = zenoh_config(cfg)
+    z = zenoh.Config.from_file(path)
     assert json.loads(z.get_json("transport/link/tx/lease")) == 1000
     assert json.loads(z.get_json("scouting/multicast/enabled")) is False
+    cfg = convert({"zenoh_config": path}, BusConfig, "bus.yaml")
+    if name == "loopback.json5":
+        zenoh_config(cfg)
+    else:  # the field config names the Pi's TLS files (fpr-deploy installs them)
+        with pytest.raises(BusError, match=r"field-tls.json5: field 'transport/link/tls/root_ca_certificate' = "
+                                           r"'/etc/fpr/tls/ca.pem': cannot read"):
+            zenoh_config(cfg)
     bad = tmp_path / "bad.json5"
     bad.write_text("{ mode: 'peer', transport: { link: { tx: { lease: 'soon' } } } }")
     with pytest.raises(BusError, match="invalid zenoh config"):

@@ -96,6 +96,13 @@ def _within(name: str, value: Any, limit: float) -> None:
         raise ValueError(f"{name} must be within ±{limit:g}, got {value!r}")
 
 
+#: physical plausibility of ζ (far beyond any FPR's reach; the core checks the
+#: robot's own limits): a peer's ζ outside these is dropped and counted on decode
+ZETA_MAX_SPEED_MPS = 20.0
+ZETA_MAX_THRUST_N = 200.0
+#: agent indices on the wire (a robot of more legs than this is not an FPR)
+MAX_AGENTS = 64
+
 #: physical plausibility of a teleop reference (far beyond any FPR's reach)
 _TELEOP_LIMITS: tuple[tuple[str, float], ...] = (
     ("v_p_mps", 20.0), ("yaw_rate_rps", 10.0), ("pitch_rad", math.pi / 2), ("roll_rad", math.pi / 2),
@@ -153,11 +160,33 @@ class AgentInfo(BusMessage):
     touchdown: bool = False
 
     def _check(self) -> None:
-        if self.agent < 0:
-            raise ValueError(f"agent must be >= 0, got {self.agent}")
+        # finite is not enough: a forged v = 1e200 m/s made two controllers raise
+        # every tick (issue 17); what no FPR can do is dropped and counted on decode
+        if not 0 <= self.agent < MAX_AGENTS:
+            raise ValueError(f"agent must be in 0..{MAX_AGENTS - 1}, got {self.agent}")
+        if not 0.0 <= self.theta_rad <= math.pi:
+            raise ValueError(f"theta_rad must be an angle between two vectors, in [0, pi], got {self.theta_rad}")
+        vx, vy, vz = self.v_fp_mps
+        if not vx * vx + vy * vy + vz * vz <= ZETA_MAX_SPEED_MPS * ZETA_MAX_SPEED_MPS:
+            raise ValueError(f"v_fp_mps must be at most {ZETA_MAX_SPEED_MPS:g} m/s, got {self.v_fp_mps}")
         _unit("q_fp", self.q_fp)
-        if self.thrust_n < 0.0:
-            raise ValueError(f"thrust_n must be >= 0, got {self.thrust_n}")
+        if not 0.0 <= self.thrust_n <= ZETA_MAX_THRUST_N:
+            raise ValueError(f"thrust_n must be in [0, {ZETA_MAX_THRUST_N:g}] N, got {self.thrust_n}")
+        _within("platform_rp_rad", self.platform_rp_rad, math.pi / 2)
+
+    def fits(self, n: int) -> bool:
+        """Whether a controller of a robot of ``n`` legs can use this ζ (see :meth:`misfit`)."""
+        return self.misfit(n) is None
+
+    def misfit(self, n: int) -> str | None:
+        """Why a controller of a robot of ``n`` legs cannot use this ζ, or None:
+        an agent index beyond the robot, or a leg angle outside the workspace
+        (0, π/2) where J is singular (decoding only refuses what is no angle)."""
+        if self.agent >= n:
+            return f"agent {self.agent} of a {n}-leg robot"
+        if not 0.0 < self.theta_rad < math.pi / 2:
+            return f"theta_rad {self.theta_rad:.6g} outside (0, pi/2)"
+        return None
 
 
 class AgentTelemetry(BusMessage):
@@ -245,6 +274,25 @@ class Teleop(BusMessage):
             raise ValueError(f"theta_rad must be in (0, pi/2) (J is singular at the ends), got {self.theta_rad}")
         if self.contact_force_n < 0.0:
             raise ValueError(f"contact_force_n must be >= 0, got {self.contact_force_n}")
+        if len(self.theta_rad) > MAX_AGENTS:
+            raise ValueError(f"theta_rad has {len(self.theta_rad)} entries, at most {MAX_AGENTS}")
+
+    def fits(self, n: int) -> bool:
+        """Whether this reference is for a robot of ``n`` legs (see :meth:`misfit`)."""
+        return self.misfit(n) is None
+
+    def misfit(self, n: int) -> str | None:
+        """Why this reference cannot drive a robot of ``n`` legs, or None.
+
+        ``theta_rad`` (and ``theta_rate_rps``) hold one leg angle per leg, or
+        none at all (the agent's nominal angle); 2 angles for a 3-leg robot
+        are schema-valid but crashed all three controllers (issue 17).
+        """
+        if self.theta_rad and len(self.theta_rad) != n:
+            return f"theta_rad has {len(self.theta_rad)} leg angles for a {n}-leg robot"
+        if self.theta_rate_rps and len(self.theta_rate_rps) != n:
+            return f"theta_rate_rps has {len(self.theta_rate_rps)} entries for a {n}-leg robot"
+        return None
 
     def chi(self) -> list[float]:
         """χ^d in the order of eq. (4.25)."""
@@ -264,8 +312,18 @@ class Command(BusMessage):
     targets: list[int] = []                       # agent indices; empty = every agent
 
     def _check(self) -> None:
-        if any(t < 0 for t in self.targets):
-            raise ValueError(f"targets must be >= 0, got {self.targets}")
+        if any(not 0 <= t < MAX_AGENTS for t in self.targets):
+            raise ValueError(f"targets must be in 0..{MAX_AGENTS - 1}, got {self.targets}")
+        if self.id < 0:
+            raise ValueError(f"id must be >= 0, got {self.id}")
+
+    def fits(self, n: int) -> bool:
+        """Whether every target is an agent of a robot of ``n`` legs."""
+        return self.misfit(n) is None
+
+    def misfit(self, n: int) -> str | None:
+        bad = [t for t in self.targets if t >= n]
+        return f"targets {bad} are not agents of a {n}-leg robot" if bad else None
 
     def addresses(self, agent: int) -> bool:
         return not self.targets or agent in self.targets

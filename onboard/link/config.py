@@ -10,7 +10,7 @@ import math
 import msgspec
 
 from onboard.configfile import FieldError
-from onboard.link.url import UrlError, parse_url
+from onboard.link.url import UdpUrl, UrlError, parse_host_port, parse_url
 
 __all__ = ["LinkConfig", "STREAM_NAMES"]
 
@@ -45,6 +45,17 @@ class LinkConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     offboard_prestream_s: float = 0.5    # setpoints streamed before OFFBOARD is requested
     streams_hz: dict[str, float] = msgspec.field(default_factory=_default_streams)
     params: list[str] = msgspec.field(default_factory=lambda: ["MC_BAT_SCALE_EN"])
+    #: MAVLink 2 signing (docs/security.md): a file holding the key shared with this
+    #: vehicle's PX4 (onboard.link.signing.load_key); every frame we send is signed and
+    #: every frame we read must be (unsigned, badly signed or replayed: dropped, counted).
+    #: None: no signing (PX4's default)
+    signing_key: str | None = None
+    #: the signing link id of this link (the stream key is link id, sysid, compid)
+    signing_link_id: int = 1
+    #: bound UDP (``udp://[host]:port``): the autopilot's ``host:port``, the only source
+    #: read from and sent to; None: the source of the first valid autopilot HEARTBEAT
+    #: (then only that one). Datagrams from any other source are dropped and counted.
+    autopilot_address: str | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -61,6 +72,19 @@ class LinkConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
                 raise FieldError(name, v, "must be > 0")
         if not (math.isfinite(self.offboard_prestream_s) and self.offboard_prestream_s >= 0):
             raise FieldError("offboard_prestream_s", self.offboard_prestream_s, "must be >= 0")
+        if not 0 <= self.signing_link_id <= 255:
+            raise FieldError("signing_link_id", self.signing_link_id, "must be in 0..255")
+        if self.signing_key is not None and not self.signing_key.strip():
+            raise FieldError("signing_key", self.signing_key, "must name a key file")
+        if self.autopilot_address is not None:
+            parsed = parse_url(self.url) if self.url.startswith("udp") else None
+            if not isinstance(parsed, UdpUrl) or parsed.outgoing:
+                raise FieldError("autopilot_address", self.autopilot_address,
+                                 "only for a bound UDP url (udp://[host]:port); udpout pins its remote already")
+            try:
+                parse_host_port(self.autopilot_address)
+            except UrlError as exc:
+                raise FieldError("autopilot_address", self.autopilot_address, str(exc)) from None
         for k, hz in self.streams_hz.items():
             if k not in STREAM_NAMES:
                 raise FieldError(f"streams_hz.{k}", hz, f"unknown stream, one of {sorted(STREAM_NAMES)}")

@@ -23,7 +23,17 @@ What it does (issue 6):
 - reads MC_BAT_SCALE_EN and warns when PX4 compensates battery voltage
   itself (the agent's u_f would compensate twice, App. C);
 - drops and counts garbage bytes, messages from another sysid, another
-  component, or addressed to another target.
+  component, or addressed to another target;
+- talks to one autopilot endpoint only (issue 17): a bound UDP link pins the
+  configured ``autopilot_address`` or the source of the first valid autopilot
+  HEARTBEAT; datagrams from anywhere else are dropped (``foreign_source``);
+- MAVLink 2 signing with the key file ``signing_key`` (onboard.link.signing):
+  everything sent is signed, anything read unsigned, badly signed or replayed
+  is dropped (``bad_signature``);
+- every field read from the autopilot is checked (finite, physically
+  plausible, a known enum value; only the parameters it asked for): a
+  rejected message is dropped and counted (``invalid``, by type in
+  ``invalid_by_type``), never raised, never stored.
 
 The :class:`~onboard.runtime.types.VehicleState` it fills (the agent's own
 type) is in the thesis' z-up frames only (world ENU, body FLU): nothing above
@@ -46,6 +56,7 @@ from pymavlink.dialects.v20 import common as mav  # noqa: E402
 
 from onboard.link import frames  # noqa: E402
 from onboard.link.px4 import MAIN_MODE_OFFBOARD, decode_custom_mode, param_int_from_float  # noqa: E402
+from onboard.link.signing import load_key, timestamp_now  # noqa: E402
 from onboard.link.transport import Transport, open_transport  # noqa: E402
 from onboard.link.config import STREAM_NAMES, LinkConfig  # noqa: E402
 from onboard.model.rotations import rotate_f, rotate_inv_f  # noqa: E402
@@ -75,6 +86,36 @@ _TYPE_MASK_IGNORE_RATES = (
 #: a gap this long between setpoints means the stream stopped (PX4 needs > 2 Hz)
 _STREAM_GAP_S = 0.5
 _NOT_AUTOPILOT = (mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_TYPE_GIMBAL, mav.MAV_TYPE_CAMERA)
+
+# Plausibility of what the autopilot reports (beyond any quadrotor that carries an FPR):
+_MAX_RATE_RPS = 50.0              # body rates; a 2000 deg/s gyro saturates at 35 rad/s
+_MAX_ACCEL_MPS2 = 20 * 9.80665    # a 16 g accelerometer saturates at 157 m/s^2
+_MAX_SPEED_MPS = 60.0
+_MAX_POSITION_M = 1e5             # EKF local frame
+_MAX_PACK_V = 60.0                # a 14S LiPo is 58.8 V full (the FPR's are 4S, 16.8 V)
+_LANDED_STATES = frozenset(mav.enums["MAV_LANDED_STATE"]) - {mav.MAV_LANDED_STATE_ENUM_END}
+_RESULTS = frozenset(mav.enums["MAV_RESULT"]) - {mav.MAV_RESULT_ENUM_END}
+_INT_PARAMS = (mav.MAV_PARAM_TYPE_INT32, mav.MAV_PARAM_TYPE_UINT32, mav.MAV_PARAM_TYPE_INT8,
+               mav.MAV_PARAM_TYPE_UINT8, mav.MAV_PARAM_TYPE_INT16, mav.MAV_PARAM_TYPE_UINT16)
+#: value ranges of the parameters the agent reads (others: finite only)
+PARAM_RANGES: dict[str, tuple[float, float]] = {
+    "MC_BAT_SCALE_EN": (0, 1),
+    "MPC_LAND_SPEED": (0.0, 10.0),
+    "COM_OF_LOSS_T": (0.0, 60.0),
+    "MPC_THR_HOVER": (0.0, 1.0),
+}
+
+
+def _finite_within(name: str, values: tuple[float, ...], limit: float) -> None:
+    """Raise ValueError unless every value is finite and |value| <= limit."""
+    for v in values:
+        if not (math.isfinite(v) and -limit <= v <= limit):
+            raise ValueError(f"{name} {values} not finite within +-{limit:g}")
+
+
+def _norm_within(name: str, values: tuple[float, ...], limit: float) -> None:
+    if not all(math.isfinite(v) for v in values) or math.sqrt(sum(v * v for v in values)) > limit:
+        raise ValueError(f"{name} {values} not finite with norm <= {limit:g}")
 
 
 @dataclass
@@ -120,13 +161,26 @@ class MavLink:
     def __init__(self, cfg: LinkConfig, transport: Transport | None = None) -> None:
         self.cfg = cfg
         self._sink = _Sink()
-        self.transport: Transport = transport if transport is not None else open_transport(cfg.url)
+        key = load_key(cfg.signing_key) if cfg.signing_key is not None else None  # before opening anything
+        self.transport: Transport = (transport if transport is not None
+                                     else open_transport(cfg.url, cfg.autopilot_address))
         self._sink.transport = self.transport
         self._framed = bool(getattr(self.transport, "datagrams", False))
         self.mav = mav.MAVLink(self._sink, srcSystem=cfg.sysid, srcComponent=cfg.compid)
         self.mav.robust_parsing = True
+        self.signed = key is not None
+        if key is not None:
+            sg = self.mav.signing
+            sg.secret_key = key
+            sg.link_id = cfg.signing_link_id
+            sg.timestamp = timestamp_now()     # then the max of what PX4 signs with
+            sg.sign_outgoing = True
+            sg.allow_unsigned_callback = None  # nothing unsigned is accepted
         self.state = VehicleState()
         self.drops: Counter[str] = Counter()
+        self.invalid_by_type: Counter[str] = Counter()
+        self._foreign_seen = 0
+        self._hb_ok = False
         self.rx_count = 0
         self.tx_setpoints = 0
         self._t0: float | None = None
@@ -158,7 +212,16 @@ class MavLink:
         """Read and handle everything received, then do what is due at ``now``."""
         if self._t0 is None:
             self._t0 = now
-        for chunk in self.transport.read():
+        t = self.transport
+        chunks = t.read()
+        sources = getattr(t, "sources", None)
+        pin = getattr(t, "pin", None) if not getattr(t, "pinned", True) else None
+        for k, chunk in enumerate(chunks):
+            src = sources[k] if sources is not None and k < len(sources) else None
+            if src is not None and pin is None and not t.accepts(src):  # type: ignore[attr-defined]
+                self.drops["foreign_source"] += 1  # pinned earlier in this very batch
+                continue
+            self._hb_ok = False
             try:
                 msgs = self.mav.parse_buffer(chunk) or []
             except Exception:  # noqa: BLE001 - garbage is dropped and counted
@@ -171,6 +234,14 @@ class MavLink:
                 # garbage frame and must not swallow the next datagram's bytes
                 self.drops["garbage"] += 1
                 self._reset_parser()
+            if pin is not None and self._hb_ok and src is not None:
+                pin(src)
+                pin = None
+                self.events.append(f"autopilot endpoint {src[0]}:{src[1]}: datagrams from anywhere else are dropped")
+        foreign = getattr(t, "foreign", 0)
+        if foreign != self._foreign_seen:
+            self.drops["foreign_source"] += foreign - self._foreign_seen
+            self._foreign_seen = foreign
         st = self.state
         was_alive = st.alive
         st.alive = st.detected and (now - st.t_rx) <= self.cfg.timeout_s
@@ -192,7 +263,7 @@ class MavLink:
     def _handle(self, m: Any, now: float) -> None:
         t = m.get_type()
         if t == "BAD_DATA":
-            self.drops["garbage"] += 1
+            self.drops["bad_signature" if "signature" in str(getattr(m, "reason", "")) else "garbage"] += 1
             return
         if m.get_srcSystem() != self.cfg.sysid:
             self.drops["wrong_sysid"] += 1
@@ -213,6 +284,7 @@ class MavLink:
                     self.drops["not_autopilot"] += 1
                     return
                 self._on_heartbeat(m, now)
+                self._hb_ok = True
             elif not st.detected:
                 self.drops["before_heartbeat"] += 1
                 return
@@ -220,8 +292,9 @@ class MavLink:
                 handler(m, now)
             else:
                 self.drops["unhandled"] += 1
-        except (ValueError, ArithmeticError, TypeError, KeyError) as exc:
+        except (ValueError, ArithmeticError, TypeError, KeyError, OverflowError) as exc:
             self.drops["invalid"] += 1
+            self.invalid_by_type[t] += 1
             log.debug("dropped %s: %s", t, exc)
             return
         if st.detected:
@@ -246,27 +319,32 @@ class MavLink:
 
     def _on_attitude_quaternion(self, m: Any, now: float) -> None:
         q = (m.q1, m.q2, m.q3, m.q4)
-        n = math.sqrt(sum(c * c for c in q))
-        if not all(math.isfinite(c) for c in q) or abs(n - 1.0) > 1e-2:
+        n = math.sqrt(sum(c * c for c in q)) if all(math.isfinite(c) for c in q) else math.nan
+        if not abs(n - 1.0) <= 1e-2:
             raise ValueError(f"bad quaternion {q}")
+        rates = (m.rollspeed, m.pitchspeed, m.yawspeed)
+        _finite_within("body rates", rates, _MAX_RATE_RPS)
         st = self.state
         st.q_enu_flu = frames.q_ned_frd_to_enu_flu(tuple(c / n for c in q))
-        st.omega_flu = frames.frd_to_flu((m.rollspeed, m.pitchspeed, m.yawspeed))
+        st.omega_flu = frames.frd_to_flu(rates)
         st.t_attitude = now
 
     def _on_highres_imu(self, m: Any, now: float) -> None:
-        vals = (m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro)
-        if not all(math.isfinite(v) for v in vals):
-            raise ValueError("non-finite IMU sample")
+        acc, gyro = (m.xacc, m.yacc, m.zacc), (m.xgyro, m.ygyro, m.zgyro)
+        _finite_within("accelerations", acc, _MAX_ACCEL_MPS2)
+        _finite_within("gyro", gyro, _MAX_RATE_RPS)
         st = self.state
-        st.accel_flu = frames.frd_to_flu(vals[:3])
-        st.gyro_flu = frames.frd_to_flu(vals[3:])
+        st.accel_flu = frames.frd_to_flu(acc)
+        st.gyro_flu = frames.frd_to_flu(gyro)
         st.t_imu = now
 
     def _on_odometry(self, m: Any, now: float) -> None:
         v = (m.vx, m.vy, m.vz)
-        if not all(math.isfinite(c) for c in v):
-            raise ValueError("non-finite velocity")
+        _norm_within("velocity", v, _MAX_SPEED_MPS)
+        p = (m.x, m.y, m.z)
+        has_p = all(math.isfinite(c) for c in p)  # PX4 sends NaN without a position estimate
+        if has_p:
+            _finite_within("position", p, _MAX_POSITION_M)
         st = self.state
         if m.child_frame_id in (mav.MAV_FRAME_BODY_FRD, mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED):
             st.v_body_flu = frames.frd_to_flu(v)
@@ -274,14 +352,14 @@ class MavLink:
         else:  # world-frame velocity (MAV_FRAME_LOCAL_NED)
             st.v_enu = frames.ned_to_enu(v)
             st.v_body_flu = rotate_inv_f(st.q_enu_flu, st.v_enu)
-        if all(math.isfinite(c) for c in (m.x, m.y, m.z)):
-            st.p_enu = frames.ned_to_enu((m.x, m.y, m.z))
+        if has_p:
+            st.p_enu = frames.ned_to_enu(p)
         st.t_velocity = now
 
     def _on_local_position_ned(self, m: Any, now: float) -> None:
         v = (m.vx, m.vy, m.vz)
-        if not all(math.isfinite(c) for c in (*v, m.x, m.y, m.z)):
-            raise ValueError("non-finite position/velocity")
+        _norm_within("velocity", v, _MAX_SPEED_MPS)
+        _finite_within("position", (m.x, m.y, m.z), _MAX_POSITION_M)
         st = self.state
         st.p_enu = frames.ned_to_enu((m.x, m.y, m.z))
         if now - st.t_velocity > 0.1 or not self.cfg.streams_hz.get("ODOMETRY"):
@@ -289,30 +367,54 @@ class MavLink:
             st.v_body_flu = rotate_inv_f(st.q_enu_flu, st.v_enu)
             st.t_velocity = now
 
+    @staticmethod
+    def _remaining(value: int) -> float | None:
+        """MAVLink battery_remaining: 0..100 %, -1 unknown (None); anything else is invalid."""
+        if value == -1:
+            return None
+        if not 0 <= value <= 100:
+            raise ValueError(f"battery_remaining {value} %")
+        return value / 100.0
+
     def _on_battery_status(self, m: Any, now: float) -> None:
         cells = [c for c in m.voltages if c != 65535]
         cells += [c for c in getattr(m, "voltages_ext", ()) if c not in (0, 65535)]
+        volts = sum(cells) / 1000.0 if cells else None
+        if volts is not None and not 0.0 < volts <= _MAX_PACK_V:
+            raise ValueError(f"battery voltage {volts:g} V")
+        remaining = self._remaining(int(m.battery_remaining))
         st = self.state
-        if cells:
-            st.battery_v = sum(cells) / 1000.0
-        if m.battery_remaining >= 0:
-            st.battery_remaining = m.battery_remaining / 100.0
+        if volts is not None:
+            st.battery_v = volts
+        if remaining is not None:
+            st.battery_remaining = remaining
         if m.current_battery >= 0:
             st.battery_current_a = m.current_battery / 100.0
         st.t_battery = now
 
     def _on_sys_status(self, m: Any, now: float) -> None:
         st = self.state
-        if m.voltage_battery not in (0, 65535) and now - st.t_battery > 1.0:
-            st.battery_v = m.voltage_battery / 1000.0
-            if m.battery_remaining >= 0:
-                st.battery_remaining = m.battery_remaining / 100.0
+        if m.voltage_battery in (0, 65535):  # unknown
+            return
+        volts = m.voltage_battery / 1000.0
+        if not volts <= _MAX_PACK_V:
+            raise ValueError(f"battery voltage {volts:g} V")
+        remaining = self._remaining(int(m.battery_remaining))
+        if now - st.t_battery > 1.0:
+            st.battery_v = volts
+            if remaining is not None:
+                st.battery_remaining = remaining
             st.t_battery = now
 
     def _on_extended_sys_state(self, m: Any, now: float) -> None:
-        self.state.landed_state = int(m.landed_state)
+        landed = int(m.landed_state)
+        if landed not in _LANDED_STATES:
+            raise ValueError(f"landed_state {landed} is no MAV_LANDED_STATE")
+        self.state.landed_state = landed
 
     def _on_command_ack(self, m: Any, now: float) -> None:
+        if int(m.result) not in _RESULTS:
+            raise ValueError(f"COMMAND_ACK result {m.result} is no MAV_RESULT")
         p = self._pending.get(int(m.command))
         if p is None or p.done:
             self.drops["unexpected_ack"] += 1
@@ -327,10 +429,17 @@ class MavLink:
     def _on_param_value(self, m: Any, now: float) -> None:
         name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode(errors="replace")
         name = name.rstrip("\x00")
+        if name not in self.cfg.params:
+            self.drops["unrequested_param"] += 1  # never stored: the set of names stays ours
+            return
         value = float(m.param_value)
-        if m.param_type in (mav.MAV_PARAM_TYPE_INT32, mav.MAV_PARAM_TYPE_UINT32, mav.MAV_PARAM_TYPE_INT8,
-                            mav.MAV_PARAM_TYPE_UINT8, mav.MAV_PARAM_TYPE_INT16, mav.MAV_PARAM_TYPE_UINT16):
+        if m.param_type in _INT_PARAMS:
             value = float(param_int_from_float(value))
+        elif m.param_type != mav.MAV_PARAM_TYPE_REAL32:
+            raise ValueError(f"{name}: parameter type {m.param_type}")
+        lo, hi = PARAM_RANGES.get(name, (-math.inf, math.inf))
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise ValueError(f"{name} = {value!r} (expected finite in [{lo:g}, {hi:g}])")
         self.state.params[name] = value
         self._params_todo.pop(name, None)
         if name == "MC_BAT_SCALE_EN" and value == 1 and not self._warned_bat_scale:
@@ -341,8 +450,11 @@ class MavLink:
             self.events.append(msg)
 
     def _on_statustext(self, m: Any, now: float) -> None:
+        if not 0 <= int(m.severity) <= 7:
+            raise ValueError(f"STATUSTEXT severity {m.severity}")
         text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
-        self.state.status_texts = (self.state.status_texts + [text.rstrip("\x00")])[-20:]
+        text = "".join(c if c.isprintable() else "?" for c in text.rstrip("\x00"))[:50]
+        self.state.status_texts = (self.state.status_texts + [text])[-20:]
 
     def _on_attitude(self, m: Any, now: float) -> None:  # tolerated, not needed
         pass

@@ -12,7 +12,7 @@ import os
 import socket
 from typing import Protocol
 
-from onboard.link.url import SerialUrl, UdpUrl, parse_url
+from onboard.link.url import SerialUrl, UdpUrl, parse_host_port, parse_url
 
 __all__ = ["Transport", "UdpTransport", "SerialTransport", "open_transport", "TransportError"]
 
@@ -30,22 +30,39 @@ class Transport(Protocol):
 
 
 class UdpTransport:
-    """UDP: bound (answer the last sender) or outgoing (fixed remote)."""
+    """UDP, talking to one autopilot endpoint only.
+
+    - ``udpout://host:port``: the remote is fixed; datagrams from anywhere else
+      are dropped.
+    - ``udp://[host]:port`` (bound): the remote is ``peer`` if given (the
+      configured autopilot address), else unknown until :meth:`pin` (the link
+      pins the source of the first valid autopilot HEARTBEAT). Once pinned,
+      datagrams from any other source are dropped and counted (``foreign``),
+      and replies go to the pinned endpoint only. (Before issue 17 a bound
+      link answered whoever spoke last: a stranger's datagram flood diverted
+      30-43 % of the setpoints.)
+    """
 
     #: each read() chunk is one datagram holding whole MAVLink frames
     datagrams = True
 
-    def __init__(self, url: UdpUrl) -> None:
+    def __init__(self, url: UdpUrl, peer: tuple[str, int] | None = None) -> None:
         self.url = url
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.remote: tuple[str, int] | None = None
+        #: datagrams dropped because they came from another endpoint than the autopilot's
+        self.foreign = 0
+        #: the source address of each chunk of the last read()
+        self.sources: list[tuple[str, int]] = []
         try:
             if url.outgoing:
                 self.sock.bind(("0.0.0.0" if url.host not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
-                self.remote: tuple[str, int] | None = (url.host, url.port)
+                self.remote = _resolve(url.host, url.port)
             else:
                 self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
                 self.sock.bind((url.host, url.port))
-                self.remote = None
+                if peer is not None:
+                    self.remote = _resolve(*peer)
         except OSError as exc:
             self.sock.close()
             raise TransportError(f"udp {url.host}:{url.port}: {exc.strerror or exc}") from None
@@ -60,8 +77,23 @@ class UdpTransport:
     def can_send(self) -> bool:
         return self.remote is not None
 
+    @property
+    def pinned(self) -> bool:
+        """Whether only one endpoint is read from (configured, udpout, or pinned)."""
+        return self.remote is not None
+
+    def pin(self, addr: tuple[str, int]) -> None:
+        """Talk to ``addr`` only from now on."""
+        if self.remote is None:
+            self.remote = (addr[0], int(addr[1]))
+
+    def accepts(self, addr: tuple[str, int]) -> bool:
+        return self.remote is None or addr == self.remote
+
     def read(self, max_chunks: int = 64) -> list[bytes]:
         out: list[bytes] = []
+        src: list[tuple[str, int]] = []
+        remote = self.remote
         for _ in range(max_chunks):
             try:
                 data, addr = self.sock.recvfrom(65535)
@@ -69,9 +101,12 @@ class UdpTransport:
                 break
             except OSError:  # e.g. ICMP port unreachable surfaced on Linux
                 break
-            if not self.url.outgoing:
-                self.remote = addr  # answer whoever speaks (PX4 SITL behaviour)
+            if remote is not None and addr != remote:
+                self.foreign += 1
+                continue
             out.append(data)
+            src.append(addr)
+        self.sources = src
         return out
 
     def write(self, data: bytes) -> bool:
@@ -86,6 +121,14 @@ class UdpTransport:
 
     def close(self) -> None:
         self.sock.close()
+
+
+def _resolve(host: str, port: int) -> tuple[str, int]:
+    """An IPv4 address the socket layer reports sources as (``localhost`` -> 127.0.0.1)."""
+    try:
+        return socket.gethostbyname(host), int(port)
+    except OSError as exc:
+        raise OSError(f"cannot resolve {host!r}: {exc.strerror or exc}") from None
 
 
 class SerialTransport:
@@ -150,9 +193,9 @@ class SerialTransport:
             pass
 
 
-def open_transport(url: str) -> UdpTransport | SerialTransport:
-    """Open the transport a MAVLink URL names."""
+def open_transport(url: str, peer: str | None = None) -> UdpTransport | SerialTransport:
+    """Open the transport a MAVLink URL names (``peer``: a bound UDP link's autopilot ``host:port``)."""
     parsed = parse_url(url)
     if isinstance(parsed, UdpUrl):
-        return UdpTransport(parsed)
+        return UdpTransport(parsed, parse_host_port(peer) if peer else None)
     return SerialTransport(parsed)

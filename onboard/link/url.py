@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-__all__ = ["UrlError", "UdpUrl", "SerialUrl", "parse_url", "BAUDS"]
+__all__ = ["UrlError", "UdpUrl", "SerialUrl", "parse_url", "parse_host_port", "BAUDS"]
 
 BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 921600, 1000000, 1500000, 2000000, 3000000)
 
@@ -59,3 +59,14 @@ def parse_url(url: str) -> UdpUrl | SerialUrl:
     raise UrlError(
         f"MAVLink URL {url!r}: expected udp://[host]:port, udpout://host:port or serial:///dev/X[:baud]"
     )
+
+
+_HOST_PORT = re.compile(r"^(?P<host>[A-Za-z0-9.-]+):(?P<port>\d+)$")
+
+
+def parse_host_port(text: str) -> tuple[str, int]:
+    """``"192.168.1.5:14580"`` -> ``("192.168.1.5", 14580)``; raise :class:`UrlError`."""
+    m = _HOST_PORT.match(text.strip())
+    if m is None or not 1 <= int(m.group("port")) <= 65535:
+        raise UrlError(f"address {text!r}: expected host:port (port 1..65535)")
+    return m.group("host"), int(m.group("port"))

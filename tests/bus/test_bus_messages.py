@@ -26,6 +26,8 @@ from onboard.messages import (
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 vec3 = st.tuples(finite, finite, finite)
+speed = st.floats(min_value=-11.0, max_value=11.0, allow_nan=False)   # |v| <= 20 m/s
+leg = st.floats(min_value=0.0, max_value=math.pi)
 
 
 @st.composite
@@ -41,8 +43,8 @@ def unit_quats(draw):
 def infos(draw):
     return AgentInfo(
         agent=draw(st.integers(0, 15)),
-        theta_rad=draw(finite),
-        v_fp_mps=draw(vec3),
+        theta_rad=draw(leg),
+        v_fp_mps=draw(st.tuples(speed, speed, speed)),
         q_fp=draw(unit_quats()),
         thrust_n=draw(st.floats(0, 100)),
         stamp_s=draw(finite),

@@ -11,6 +11,11 @@ setpoint: ideal tracking), HIGHRES_IMU, ODOMETRY (LOCAL_NED / BODY_FRD),
 BATTERY_STATUS, SYS_STATUS, EXTENDED_SYS_STATE, and leaves OFFBOARD for
 AUTO.LAND when setpoints stop for ``offboard_loss_s``.
 
+MAVLink 2 signing as PX4 does it (``signing_key``): everything it sends is
+signed, anything unsigned or badly signed it receives is ignored (counted
+in ``rx.rejected``); with no key yet, a SETUP_SIGNING message provisions one
+(PX4 >= 1.18 on any link, older PX4 on USB only).
+
 It runs in its own thread on the wall clock; ``pause()`` freezes it (link
 loss), ``send_raw()`` injects arbitrary bytes.
 """
@@ -40,6 +45,8 @@ class _Sink:
         self.peer = peer
 
     def write(self, buf: bytes) -> None:
+        if self.peer.record_raw:
+            self.peer.sent_raw.append(bytes(buf))
         try:
             self.peer.sock.sendto(bytes(buf), self.peer.remote)
         except OSError:
@@ -52,6 +59,9 @@ class Received:
     setpoints: list[tuple[float, int, tuple, float, int]] = field(default_factory=list)  # (t, mask, q, thrust, target)
     commands: list[tuple[int, tuple]] = field(default_factory=list)
     param_reads: list[str] = field(default_factory=list)
+    rejected: int = 0                      # frames refused (unsigned / bad signature while signing)
+    signed_ok: int = 0                     # frames whose signature was verified
+    datagrams: list[bytes] = field(default_factory=list)  # raw datagrams received (record_raw)
 
 
 class Px4Peer:
@@ -68,6 +78,8 @@ class Px4Peer:
         offboard_loss_s: float = 0.5,
         refuse_arm: bool = False,
         answer_commands: bool = True,
+        signing_key: bytes | None = None,
+        record_raw: bool = False,
     ) -> None:
         self.sysid = sysid
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -77,6 +89,10 @@ class Px4Peer:
         self.remote = ("127.0.0.1", remote_port)
         self.mav = mav.MAVLink(_Sink(self), srcSystem=sysid, srcComponent=1)
         self.mav.robust_parsing = True
+        self.record_raw = record_raw
+        self.sent_raw: list[bytes] = []    # what this peer sent (record_raw), for replays
+        if signing_key is not None:
+            self.set_signing_key(signing_key)
         self.params: dict[str, int | float] = {"MC_BAT_SCALE_EN": 0, "MPC_THR_HOVER": 0.5}
         self.params.update(params or {})
         self.battery_v = battery_v
@@ -131,6 +147,16 @@ class Px4Peer:
         else:
             self._paused.clear()
 
+    def set_signing_key(self, key: bytes, link_id: int = 0) -> None:
+        sg = self.mav.signing
+        sg.secret_key, sg.link_id, sg.sign_outgoing = bytes(key), link_id, True
+        sg.timestamp = int((time.time() - 1420070400) * 100_000)
+        sg.allow_unsigned_callback = None
+
+    @property
+    def signing_key(self) -> bytes | None:
+        return self.mav.signing.secret_key
+
     def send_raw(self, data: bytes) -> None:
         self.sock.sendto(data, self.remote)
 
@@ -161,6 +187,8 @@ class Px4Peer:
             now = time.monotonic()
             with self._lock:
                 if data:
+                    if self.record_raw:
+                        self.rx.datagrams.append(data)
                     for m in self.mav.parse_buffer(data) or []:
                         self._handle(m, now)
                 self._periodic(now)
@@ -209,6 +237,14 @@ class Px4Peer:
     def _handle(self, m, now: float) -> None:
         t = m.get_type()
         if t == "BAD_DATA":
+            if "signature" in str(getattr(m, "reason", "")):
+                self.rx.rejected += 1
+            return
+        if self.mav.signing.secret_key is not None:
+            self.rx.signed_ok += 1
+        if t == "SETUP_SIGNING":
+            if self.mav.signing.secret_key is None and not self.armed:  # provisioning (PX4 >= 1.18)
+                self.set_signing_key(bytes(m.secret_key))
             return
         if getattr(m, "target_system", 0) not in (0, self.sysid):
             return

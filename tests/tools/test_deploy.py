@@ -13,6 +13,7 @@ import os
 import random
 import shutil
 import signal
+import stat
 import sys
 from pathlib import Path
 
@@ -252,3 +253,123 @@ def test_system_unit_lifts_the_realtime_limits_user_unit_does_not():
     user = render_unit("FPR agent", "fpr-agent", "/home/pi/fpr/current", True)
     assert "LimitMEMLOCK=infinity\nLimitRTPRIO=99\n" in system and "WantedBy=multi-user.target" in system
     assert "Limit" not in user and "WantedBy=default.target" in user
+
+
+TLS_AGENT = '''\
+"""Stand-in for fpr-agent on the field bus: the deployed agent config's bus
+section (TLS with the installed credentials + the role table), the agent's token."""
+import argparse, signal, sys, time
+import yaml
+from onboard.bus import keys
+from onboard.bus.session import Bus
+from onboard.bus.config import BusConfig
+from onboard.configfile import convert
+ap = argparse.ArgumentParser()
+ap.add_argument("--config", required=True)
+a = ap.parse_args()
+data = yaml.safe_load(open(a.config))
+bus = Bus(convert(data["bus"], BusConfig, a.config)).open()
+bus.token(keys.agent_alive(bus.cfg.robot, data["agent"]))
+print("alive on", data["bus"]["listen"], flush=True)
+signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+while True:
+    time.sleep(1)
+'''
+
+
+@pytest.fixture(scope="module")
+def robot_pki(tmp_path_factory):
+    from tools.certs.pki import init_pki
+    from tools.certs.mavkey import write_mavlink_key
+
+    d = tmp_path_factory.mktemp("pki") / "pki"
+    init_pki(d, ["gcs", "uav1", "uav2", "uav3", "sim"])
+    write_mavlink_key(d / "uav2.mavkey")
+    return d
+
+
+def tls_agent_cfg(d: Path, creds: Path, port: int, index: int = 1, **extra) -> str:
+    bus = {"robot": "test", "listen": [f"tls/127.0.0.1:{port}"],
+           "tls": {"root_ca": f"{creds}/ca.pem", "cert": f"{creds}/node.pem", "key": f"{creds}/node.key"},
+           "access_control": "config/zenoh/field-tls.json5"}
+    return agent_cfg(d, f"pi{index}", agent=index, bus=bus,
+                     link={"url": "udp://127.0.0.1:14541", "signing_key": f"{creds}/mavlink.key"}, **extra)
+
+
+def test_deploy_installs_the_credentials_and_the_agent_comes_up_on_the_field_bus(
+        tmp_path, sshd, wheel, site, robot_pki, capsys):
+    """The Pi gets ca.pem, its own node.pem / node.key and its MAVLink key (0600,
+    folder 0700, never the CA key); its agent opens the TLS + ACL bus with them
+    and fpr-deploy's liveliness check reaches it with the ground station's certificate."""
+    (site / "tls_agent.py").write_text(TLS_AGENT)
+    port = free_port()
+    creds = site / "pi1-etc-fpr-tls"
+    rd = site / "deploy-tls-pi1"
+    hosts = [{"name": "pi1", "host": "127.0.0.1", "index": 1, "remote_dir": str(rd),
+              "agent_config": tls_agent_cfg(tmp_path, creds, port)}]
+    cfg = write_cfg(tmp_path / "deploy.yaml", sshd, site, hosts, 0,
+                    credentials={"pki": str(robot_pki), "dir": str(creds), "mavlink_keys": True},
+                    liveliness={"kind": "zenoh", "endpoint": f"tls/127.0.0.1:{port}", "timeout_s": 20})
+    data = yaml.safe_load(cfg.read_text())
+    data["service"]["exec_start"] = f"{sys.executable} {site / 'tls_agent.py'} --config {{config}}"
+    cfg.write_text(yaml.safe_dump(data))
+    assert main(["--config", str(cfg), "--wheel", str(wheel), "--release", "t1"]) == 0
+    out = capsys.readouterr().out
+    assert "deployment of t1: OK on every host" in out and "liveliness token fpr/test/agent/1/alive" in out
+    assert stat.S_IMODE(os.stat(creds).st_mode) == 0o700
+    want = {"ca.pem": ("ca.pem", 0o644), "node.pem": ("uav2.pem", 0o644), "node.key": ("uav2.key", 0o600),
+            "mavlink.key": ("uav2.mavkey", 0o600)}
+    assert sorted(p.name for p in creds.iterdir()) == sorted(want)      # no temporary file, no CA key
+    for name, (src, m) in want.items():
+        assert (creds / name).read_bytes() == (robot_pki / src).read_bytes()
+        assert stat.S_IMODE(os.stat(creds / name).st_mode) == m, name
+    assert not list(site.rglob("ca.key"))
+
+
+@pytest.mark.parametrize("case, needle", [
+    ("foreign-cert", "credentials: "),
+    ("wrong-path", "field 'bus.tls.key' = "),
+    ("no-mavkey", "credentials: "),
+])
+def test_bad_credentials_stop_before_any_pi_is_touched(tmp_path, robot_pki, capsys, case, needle):
+    from tools.certs.pki import init_pki
+
+    pki = tmp_path / "pki"
+    shutil.copytree(robot_pki, pki)
+    creds = Path("/etc/fpr/tls")
+    extra: dict = {}
+    more = ""
+    if case == "foreign-cert":
+        init_pki(tmp_path / "rogue", ["uav2"])
+        (pki / "uav2.pem").write_bytes((tmp_path / "rogue" / "uav2.pem").read_bytes())
+        more = "uav2.pem: not signed by the CA"
+    if case == "no-mavkey":
+        (pki / "uav2.mavkey").unlink()
+        more = "uav2.mavkey: cannot read"
+    agent = tls_agent_cfg(tmp_path, creds, 7451)
+    if case == "wrong-path":
+        text = Path(agent).read_text().replace("/etc/fpr/tls/node.key", "/home/pi/node.key")
+        Path(agent).write_text(text)
+    cfg = tmp_path / "d.yaml"
+    cfg.write_text(yaml.safe_dump({"robot": "test", "remote_dir": str(tmp_path / "never"),
+                                   "credentials": {"pki": str(pki), "mavlink_keys": True, **extra},
+                                   "hosts": [{"name": "pi1", "host": "192.0.2.1", "index": 1, "agent_config": agent}]}))
+    assert main(["--config", str(cfg), "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and more in err and "\n" not in err, err
+    assert not (tmp_path / "never").exists()
+
+
+def test_dry_run_shows_the_credential_steps(tmp_path, robot_pki, capsys):
+    agent = tls_agent_cfg(tmp_path, Path("/etc/fpr/tls"), 7451)
+    cfg = tmp_path / "d.yaml"
+    cfg.write_text(yaml.safe_dump({"robot": "test", "remote_dir": str(tmp_path / "never"),
+                                   "credentials": {"pki": str(robot_pki), "mavlink_keys": True},
+                                   "liveliness": {"endpoint": "tls/{host}:7451"},
+                                   "hosts": [{"name": "pi1", "host": "192.0.2.1", "index": 1, "agent_config": agent}]}))
+    assert main(["--config", str(cfg), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    for needle in ("install credentials: /etc/fpr/tls (mode 0700)", "uav2.key -> /etc/fpr/tls/node.key (mode 0600)",
+                   "ca.pem -> /etc/fpr/tls/ca.pem (mode 0644)", "uav2.mavkey -> /etc/fpr/tls/mavlink.key (mode 0600)"):
+        assert needle in out, needle
+    assert "ca.key" not in out

@@ -4,6 +4,9 @@
     fpr-certs init --out pki/ --agents 4 --no-sim --san gcs=192.168.1.10
     fpr-certs issue --pki pki/ --name uav5           # one more node, same CA
     fpr-certs check --pki pki/                       # every node: signed by the CA, key matches, valid
+    fpr-certs acl --agents 4                         # the zenoh access_control block for 4 agents
+    fpr-certs mavlink-key --pki pki/                 # a MAVLink signing key per agent (uav<k>.mavkey)
+    fpr-certs provision-px4 --key pki/uav1.mavkey --url serial:///dev/ttyACM0:57600   # PX4 over USB
 
 Writes ``ca.pem`` / ``ca.key`` and ``<name>.pem`` / ``<name>.key`` (keys 0600,
 folder 0700). Keep ``ca.key`` off the robot: ``fpr-deploy`` copies only
@@ -67,6 +70,19 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--pki", required=True, type=Path)
     c.add_argument("--name", action="append", help="only these nodes (default: every *.pem but the CA)")
     c.add_argument("--min-days", type=float, default=30.0, help="fail if a certificate expires sooner")
+    a = sub.add_parser("acl", help="print the zenoh access_control block (the role table) as JSON")
+    ga = a.add_mutually_exclusive_group()
+    ga.add_argument("--robot-config", default="config/robot.yaml")
+    ga.add_argument("--agents", type=_positive_int)
+    k = sub.add_parser("mavlink-key", help="a new MAVLink 2 signing key per agent (<name>.mavkey, 0600)")
+    k.add_argument("--pki", required=True, type=Path)
+    k.add_argument("--name", action="append", help="for these nodes (default: every uav<k>.pem in --pki)")
+    k.add_argument("--force", action="store_true")
+    p = sub.add_parser("provision-px4", help="send a signing key to a PX4 (SETUP_SIGNING) and confirm it signs")
+    p.add_argument("--key", required=True, type=Path)
+    p.add_argument("--url", required=True, help="MAVLink URL of the PX4 (USB: serial:///dev/ttyACM0:57600)")
+    p.add_argument("--sysid", type=_positive_int, default=1)
+    p.add_argument("--timeout", type=float, default=10.0)
     return ap
 
 
@@ -96,6 +112,31 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "issue":
             f = issue_node(args.pki, args.name, days=args.days, addresses=args.san, force=args.force)
             print(f"fpr-certs: {f.cn} {f.cert} {f.key}")
+            return 0
+        if args.cmd == "acl":
+            import json
+
+            from .acl import access_control
+
+            print(json.dumps(access_control(_n_agents(args)), indent=2))
+            return 0
+        if args.cmd == "mavlink-key":
+            from .mavkey import write_mavlink_key
+
+            names = args.name or sorted(p.stem for p in args.pki.glob("uav*.pem"))
+            if not names:
+                raise PkiError(f"{args.pki}: no uav<k>.pem (give --name)")
+            for cn in names:
+                print(f"  {cn:8s} {write_mavlink_key(args.pki / f'{cn}.mavkey', args.force)}")
+            return 0
+        if args.cmd == "provision-px4":
+            from .mavkey import ProvisionError, provision_px4
+
+            try:
+                print(f"fpr-certs: {provision_px4(args.url, args.key, args.sysid, args.timeout)}")
+            except (ProvisionError, OSError) as exc:
+                print(f"fpr-certs: {exc}", file=sys.stderr)
+                return 1
             return 0
         names = args.name or sorted(p.stem for p in args.pki.glob("*.pem") if p.name != CA_CERT)
         if not names:

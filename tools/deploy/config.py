@@ -10,9 +10,9 @@ from typing import Literal
 
 import msgspec
 
-from onboard.configfile import FieldError, load
+from onboard.configfile import FieldError, check_nonneg, check_positive, load
 
-__all__ = ["SSHOptions", "ServiceOptions", "LivelinessOptions", "HostSpec", "DeployConfig",
+__all__ = ["SSHOptions", "ServiceOptions", "LivelinessOptions", "HostSpec", "DeployConfig", "CredentialOptions",
            "load_deploy_config", "SERVICE_PRESETS"]
 
 # Command templates per service manager; placeholders: {unit} (unit name),
@@ -45,8 +45,8 @@ class SSHOptions(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     def __post_init__(self) -> None:
         if not 0 < self.port < 65536:
             raise FieldError("port", self.port, "must be 1..65535")
-        if self.connect_timeout_s <= 0:
-            raise FieldError("connect_timeout_s", self.connect_timeout_s, "must be > 0")
+        check_positive("connect_timeout_s", self.connect_timeout_s)
+        check_positive("command_timeout_s", self.command_timeout_s)
 
 
 class ServiceOptions(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -90,12 +90,35 @@ class LivelinessOptions(msgspec.Struct, forbid_unknown_fields=True, frozen=True)
     command: str = ""                          # kind 'command': remote command, exit 0 = alive
     timeout_s: float = 20.0
     poll_s: float = 0.5
+    #: on a tls/ endpoint: the identity (a certificate of credentials.pki) the check
+    #: connects with; the field ACL lets the ground station's query liveliness
+    cert_name: str = "gcs"
 
     def __post_init__(self) -> None:
-        if self.timeout_s <= 0:
-            raise FieldError("timeout_s", self.timeout_s, "must be > 0")
+        check_positive("timeout_s", self.timeout_s)
+        check_positive("poll_s", self.poll_s)
         if self.kind == "command" and not self.command:
             raise FieldError("command", self.command, "kind 'command' needs a command")
+
+
+class CredentialOptions(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """The bus credentials each Pi gets (docs/security.md): the robot's CA
+    certificate, the Pi's own certificate and key, made by ``fpr-certs``."""
+
+    pki: str                            # local folder of fpr-certs init (relative to the deploy file)
+    dir: str = "/etc/fpr/tls"           # on each Pi: ca.pem, node.pem, node.key (0600), folder 0700
+    #: also install <pki>/<name>.mavkey (fpr-certs mavlink-key) as <dir>/mavlink.key (0600)
+    mavlink_keys: bool = False
+    #: refuse certificates that expire sooner than this [days]
+    min_days: float = 30.0
+
+    def __post_init__(self) -> None:
+        if not self.dir.startswith("/"):
+            raise FieldError("dir", self.dir, "must be an absolute path (the agent configs name these files)")
+        check_nonneg("min_days", self.min_days)
+
+    def remote(self, name: str) -> str:
+        return f"{self.dir.rstrip('/')}/{name}"
 
 
 class HostSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -106,10 +129,15 @@ class HostSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     port: int | None = None            # overrides ssh.port
     user: str | None = None            # overrides ssh.user
     remote_dir: str | None = None      # overrides remote_dir
+    cert_name: str | None = None       # its certificate's name in credentials.pki (default uav<index+1>)
 
     def __post_init__(self) -> None:
         if self.index < 0:
             raise FieldError("index", self.index, "must be >= 0")
+
+    @property
+    def cn(self) -> str:
+        return self.cert_name or f"uav{self.index + 1}"
 
 
 class DeployConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -123,6 +151,7 @@ class DeployConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     ssh: SSHOptions = SSHOptions()
     service: ServiceOptions = ServiceOptions()
     liveliness: LivelinessOptions = LivelinessOptions()
+    credentials: CredentialOptions | None = None
 
     def __post_init__(self) -> None:
         if not self.hosts:
@@ -141,4 +170,7 @@ def load_deploy_config(path: str | Path) -> DeployConfig:
     base = Path(path).resolve().parent
     hosts = [msgspec.structs.replace(h, agent_config=str((base / Path(h.agent_config).expanduser())))
              for h in cfg.hosts]
-    return msgspec.structs.replace(cfg, hosts=hosts)
+    creds = cfg.credentials
+    if creds is not None:
+        creds = msgspec.structs.replace(creds, pki=str(base / Path(creds.pki).expanduser()))
+    return msgspec.structs.replace(cfg, hosts=hosts, credentials=creds)

@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass
 from typing import Awaitable, Callable, Protocol
 
-from .config import HostSpec, LivelinessOptions
+from .config import CredentialOptions, HostSpec, LivelinessOptions
 
 __all__ = ["LivelinessChecker", "ZenohLiveliness", "CommandLiveliness", "NoLiveliness",
            "make_checker", "alive_key"]
@@ -43,6 +43,8 @@ class ZenohLiveliness:
     key: str | None = None
     timeout_s: float = 20.0
     poll_s: float = 0.5
+    #: (CA, certificate, key) local files for a tls/ endpoint (the field bus: mutual TLS + ACL)
+    tls: tuple[str, str, str] | None = None
 
     def _endpoint(self, host: HostSpec) -> str:
         return self.endpoint.format(host=host.host, name=host.name, index=host.index)
@@ -59,6 +61,13 @@ class ZenohLiveliness:
         conf.insert_json5("mode", '"client"')
         conf.insert_json5("connect/endpoints", json.dumps([self._endpoint(host)]))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        if self._endpoint(host).startswith(("tls/", "quic/")):
+            if self.tls is None:
+                return False, f"{self._endpoint(host)}: a TLS endpoint needs credentials.pki (the check's certificate)"
+            ca, cert, private_key = self.tls
+            conf.insert_json5("transport/link/tls", json.dumps({
+                "root_ca_certificate": ca, "connect_certificate": cert, "connect_private_key": private_key,
+                "enable_mtls": True, "verify_name_on_connect": False}))
         deadline = time.monotonic() + self.timeout_s
         session = None
         last = "no zenoh session"
@@ -113,9 +122,12 @@ class NoLiveliness:
         return True, "not checked"
 
 
-def make_checker(robot: str, opts: LivelinessOptions) -> LivelinessChecker:
+def make_checker(robot: str, opts: LivelinessOptions, creds: CredentialOptions | None = None) -> LivelinessChecker:
     if opts.kind == "zenoh":
-        return ZenohLiveliness(robot, opts.endpoint, opts.key, opts.timeout_s, opts.poll_s)
+        tls = None
+        if creds is not None:
+            tls = (f"{creds.pki}/ca.pem", f"{creds.pki}/{opts.cert_name}.pem", f"{creds.pki}/{opts.cert_name}.key")
+        return ZenohLiveliness(robot, opts.endpoint, opts.key, opts.timeout_s, opts.poll_s, tls)
     if opts.kind == "command":
         return CommandLiveliness(opts.command, opts.timeout_s, opts.poll_s)
     return NoLiveliness()

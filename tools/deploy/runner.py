@@ -10,7 +10,7 @@ from typing import Awaitable, Callable
 
 import yaml
 
-from .config import DeployConfig, HostSpec
+from .config import CredentialOptions, DeployConfig, HostSpec
 from .liveliness import LivelinessChecker, make_checker
 from .remote import ConnectError, DryRunRemote, Remote, connect_ssh
 from .unit import render_unit
@@ -124,6 +124,9 @@ class AgentBundle:
 
     text: str
     files: list[tuple[Path, str]] = field(default_factory=list)   # (local path, path in the release)
+    #: bus / MAVLink credentials: (local path, absolute remote path, mode)
+    creds: list[tuple[Path, str, int]] = field(default_factory=list)
+    agent: object | None = None          # the validated AgentConfig, if the runtime is importable
 
 
 def _agent_bundle(h: HostSpec, p: Path, text: str, data: dict, root: Path) -> AgentBundle:
@@ -152,7 +155,42 @@ def _agent_bundle(h: HostSpec, p: Path, text: str, data: dict, root: Path) -> Ag
         if ".." in Path(ref).parts:
             raise PreflightError(f"{h.name}: agent config {p}: field '{name}' = {ref!r}: must not contain '..'")
         files.append((local, ref))
-    return AgentBundle(text, files)
+    return AgentBundle(text, files, agent=acfg)
+
+
+def _credentials(c: CredentialOptions, h: HostSpec, bundle: AgentBundle) -> list[tuple[Path, str, int]]:
+    """The Pi's credential files, checked here first (signed by the CA, key matches,
+    not expiring, names the agent config uses)."""
+    from tools.certs.pki import CA_CERT, PkiError, check_node
+
+    pki = Path(c.pki)
+    cn = h.cn
+    try:
+        check_node(pki / CA_CERT, pki / f"{cn}.pem", pki / f"{cn}.key", cn=cn, min_days_left=c.min_days)
+    except PkiError as exc:
+        raise PreflightError(f"{h.name}: credentials: {exc}") from None
+    out = [(pki / CA_CERT, c.remote("ca.pem"), 0o644), (pki / f"{cn}.pem", c.remote("node.pem"), 0o644),
+           (pki / f"{cn}.key", c.remote("node.key"), 0o600)]
+    if c.mavlink_keys:
+        from onboard.link.signing import SigningKeyError, load_key
+
+        try:
+            load_key(pki / f"{cn}.mavkey")
+        except SigningKeyError as exc:
+            raise PreflightError(f"{h.name}: credentials: {exc} (fpr-certs mavlink-key --pki {pki} --name {cn})") from None
+        out.append((pki / f"{cn}.mavkey", c.remote("mavlink.key"), 0o600))
+    acfg = bundle.agent
+    bus_tls = getattr(getattr(acfg, "bus", None), "tls", None)
+    if bus_tls is not None:
+        for fld, want in (("root_ca", c.remote("ca.pem")), ("cert", c.remote("node.pem")), ("key", c.remote("node.key"))):
+            if getattr(bus_tls, fld) != want:
+                raise PreflightError(f"{h.name}: agent config {h.agent_config}: field 'bus.tls.{fld}' = "
+                                     f"{getattr(bus_tls, fld)!r}: fpr-deploy installs it as {want!r}")
+    link_key = getattr(getattr(acfg, "link", None), "signing_key", None)
+    if c.mavlink_keys and link_key is not None and link_key != c.remote("mavlink.key"):
+        raise PreflightError(f"{h.name}: agent config {h.agent_config}: field 'link.signing_key' = {link_key!r}: "
+                             f"fpr-deploy installs it as {c.remote('mavlink.key')!r}")
+    return out
 
 
 def preflight(cfg: DeployConfig, wheel: Path | None, root: Path | None = None) -> dict[str, AgentBundle]:
@@ -175,6 +213,8 @@ def preflight(cfg: DeployConfig, wheel: Path | None, root: Path | None = None) -
         if not isinstance(data, dict):
             raise PreflightError(f"{h.name}: agent config {p}: top level is not a mapping")
         texts[h.name] = _agent_bundle(h, p, text, data, root)
+        if cfg.credentials is not None:
+            texts[h.name].creds = _credentials(cfg.credentials, h, texts[h.name])
     if wheel is not None and not Path(wheel).is_file():
         raise PreflightError(f"wheel {wheel}: no such file")
     svc = cfg.service
@@ -251,6 +291,9 @@ class _HostRun:
                 dest = f"{p.rel}/{rel}"
                 await self._sh(step, f"mkdir -p {_q(dest.rsplit('/', 1)[0])}", f"{local} -> {dest}")
                 await self.r.put(local, dest)
+            if self.bundle.creds:
+                step = "install credentials"
+                await self._install_credentials(step)
             self.res.staged = True
         except StepFailed as exc:
             self._fail(exc.step, exc.reason)
@@ -258,6 +301,19 @@ class _HostRun:
             self._fail(step, _one_line(exc))
         if not self.res.staged:
             await self.r.run(f"rm -rf {_q(p.rel)}")   # a broken release is of no use
+
+    async def _install_credentials(self, step: str) -> None:
+        """Into a 0700 folder first, each file under a temporary name, its mode set,
+        then renamed: a private key is never readable by others, not even briefly."""
+        dirs = sorted({remote.rsplit("/", 1)[0] for _, remote, _ in self.bundle.creds})
+        for d in dirs:
+            await self._sh(step, f"(umask 077 && mkdir -p {_q(d)}) && chmod 700 {_q(d)}", f"{d} (mode 0700)")
+        for local, remote, mode in self.bundle.creds:
+            tmp = f"{remote.rsplit('/', 1)[0]}/.{remote.rsplit('/', 1)[1]}.new"
+            self._say(step, f"{local.name} -> {remote} (mode {mode:04o})")
+            await self.r.put(local, tmp)
+            await self._sh(step, f"chmod {mode:o} {_q(tmp)} && mv -f {_q(tmp)} {_q(remote)}",
+                           f"chmod {mode:04o}, rename into place")
 
     def _fail(self, step: str, reason: str) -> None:
         self.res.failed_step, self.res.error = step, reason
@@ -353,7 +409,7 @@ async def deploy(cfg: DeployConfig, wheel: Path, release: str, *, dry_run: bool 
                  agent_texts: dict[str, AgentBundle] | None = None) -> DeployReport:
     """Stage on every host concurrently; activate only if all staged (or ``partial``)."""
     texts = agent_texts if agent_texts is not None else preflight(cfg, None if dry_run else wheel)
-    checker = checker or make_checker(cfg.robot, cfg.liveliness)
+    checker = checker or make_checker(cfg.robot, cfg.liveliness, cfg.credentials)
     runs: list[_HostRun] = []
     results: dict[str, HostResult] = {}
 

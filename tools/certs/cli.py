@@ -44,7 +44,7 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="fpr-certs", description=__doc__.split("\n\n")[0].strip("`: \n"),
+    ap = argparse.ArgumentParser(prog="fpr-certs", description="create the robot's CA and node certificates, check them",
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog="See docs/security.md for the deployment.")
     sub = ap.add_subparsers(dest="cmd", required=True)

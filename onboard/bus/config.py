@@ -88,8 +88,10 @@ def security_problems(conf: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
     out: list[tuple[str, Any, str]] = []
     why = (f"endpoint {remote[0]!r} is beyond loopback" if remote
            else "multicast scouting connects to whoever answers")
-    for field, eps in (("listen/endpoints", listen), ("connect/endpoints", connect)):
-        plain = [ep for ep in eps if _protocol(ep) not in SECURE_PROTOCOLS]
+    sides = [("listen/endpoints", listen), ("connect/endpoints", connect)]
+    sides.sort(key=lambda side: not (remote and remote[0] in side[1]))  # the field reaching out first
+    for field, eps in sides:
+        plain = sorted((ep for ep in eps if _protocol(ep) not in SECURE_PROTOCOLS), key=endpoint_is_local)
         if plain:
             out.append((field, plain[0], f"{why}: every endpoint must be tls/ (or quic/)"))
     link = (conf.get("transport") or {}).get("link") or {}

@@ -5,6 +5,7 @@ Subcommands::
     fpr-sitl lockstep --duration 12 --theta 45     # hover scenario, deterministic, fast
     fpr-sitl realtime --duration 600               # autopilots on UDP 14580+i → 14540+i for fpr-agent
     fpr-sitl scenario config/scenarios/hover-45.yaml
+    fpr-sitl campaign config/campaigns/hover-robustness.yaml   # many runs on Dask (sitl/campaign.py)
 
 ``--autopilot builtin`` (default, in process), ``px4-sitl`` (PX4 SITL
 instances on TCP 4560+i) or ``px4-hil:/dev/ttyACM0,...`` (Pixhawks with
@@ -80,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     from sitl.demo import add_parser as add_demo_parser  # fpr-sitl demo (sitl/demo.py)
 
     add_demo_parser(sub)
+    from sitl.campaign_cli import add_parser as add_campaign_parser  # fpr-sitl campaign (sitl/campaign.py)
+
+    add_campaign_parser(sub)
     return ap
 
 
@@ -305,11 +309,18 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return cmd_demo(args)
 
 
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from sitl.campaign_cli import cmd_campaign
+
+    return cmd_campaign(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
-        return {"lockstep": cmd_lockstep, "realtime": cmd_realtime, "scenario": cmd_scenario, "demo": _cmd_demo}[args.cmd](args)
+        return {"lockstep": cmd_lockstep, "realtime": cmd_realtime, "scenario": cmd_scenario, "demo": _cmd_demo,
+                "campaign": _cmd_campaign}[args.cmd](args)
     except (ConfigError, OSError, ValueError) as exc:
         print(f"fpr-sitl: {exc}", file=sys.stderr)
         return 2

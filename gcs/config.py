@@ -13,7 +13,7 @@ import msgspec
 import yaml
 
 from onboard.bus.session import BusConfig
-from onboard.configfile import ConfigError, FieldError, check_finite, load, read_config_text
+from onboard.configfile import ConfigError, FieldError, check_finite, check_nonneg, load, read_config_text
 from onboard.configpaths import resolve
 
 from .health import HealthBounds
@@ -36,7 +36,7 @@ class EnvelopeSettings(_S):
     margin: str = "zeta"  # zeta | zeta_f | zeta_tau
 
     def __post_init__(self) -> None:
-        check_finite("threshold", self.threshold)
+        check_nonneg("threshold", self.threshold)  # below 0 N the robot has already lost control
         if self.margin not in ("zeta", "zeta_f", "zeta_tau"):
             raise FieldError("margin", self.margin, "must be zeta, zeta_f or zeta_tau")
 

@@ -6,7 +6,7 @@ from typing import Literal
 
 import msgspec
 
-from onboard.configfile import FieldError, check_finite
+from onboard.configfile import FieldError, check_finite, check_positive
 
 __all__ = [
     "RATE_AXES", "VALUE_AXES", "EVENTS",
@@ -97,8 +97,17 @@ class TeleopConfig(_S):
             raise FieldError("rate_hz", self.rate_hz, "must be in [1, 500] Hz")
         if self.n_legs < 3:
             raise FieldError("n_legs", self.n_legs, "must be >= 3")
-        if not self.input_timeout_s > 0:
-            raise FieldError("input_timeout_s", self.input_timeout_s, "must be > 0")
+        check_positive("input_timeout_s", self.input_timeout_s)
+        # what the agents accept (onboard.messages.Teleop): roll/pitch within ±90°,
+        # leg angles inside (0°, 90°) where J is regular, a contact force >= 0
+        for name, lo, hi in (("roll", -90.0, 90.0), ("pitch", -90.0, 90.0), ("theta", 0.0, 90.0)):
+            ax = getattr(self, name)
+            if not lo < ax.min:
+                raise FieldError(f"{name}.min", ax.min, f"must be > {lo:g} deg")
+            if not ax.max < hi:
+                raise FieldError(f"{name}.max", ax.max, f"must be < {hi:g} deg")
+        if self.force.min < 0:
+            raise FieldError("force.min", self.force.min, "must be >= 0 N (a contact force pushes)")
 
 
 class AxisBinding(_S):
@@ -106,6 +115,10 @@ class AxisBinding(_S):
     invert: bool = False
     #: triggers rest at -1: map [-1, 1] to [0, 1]
     trigger: bool = False
+
+    def __post_init__(self) -> None:
+        if self.index < 0:
+            raise FieldError("index", self.index, "must be an axis index >= 0")
 
 
 class ButtonBinding(_S):
@@ -154,6 +167,9 @@ class GamepadMapping(_S):
     repeat_s: float = 0.25                           # nudge auto-repeat while held
 
     def __post_init__(self) -> None:
+        if self.joystick_index < 0:
+            raise FieldError("joystick_index", self.joystick_index, "must be >= 0")
+        check_positive("repeat_s", self.repeat_s)
         for k in self.axes:
             if k not in RATE_AXES:
                 raise FieldError(f"axes.{k}", k, f"unknown axis (known: {', '.join(RATE_AXES)})")
@@ -183,6 +199,7 @@ class KeyboardMapping(_S):
     hold_s: float = 0.3
 
     def __post_init__(self) -> None:
+        check_positive("hold_s", self.hold_s)
         for k, v in self.axes.items():
             if k not in RATE_AXES:
                 raise FieldError(f"axes.{k}", k, f"unknown axis (known: {', '.join(RATE_AXES)})")

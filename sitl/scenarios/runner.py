@@ -30,7 +30,7 @@ import numpy as np
 
 from gcs.teleop.config import TeleopConfig
 from gcs.teleop.script import ScriptStep
-from onboard.configfile import FieldError, check_finite, load
+from onboard.configfile import FieldError, check_finite, load, check_nonneg, check_positive
 from onboard.control import load_gains
 from onboard.control.config import ControlGains, Law
 from onboard.messages import Teleop
@@ -99,7 +99,7 @@ class Trajectory(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
 
     def __post_init__(self) -> None:
         for f in self.__struct_fields__:
-            check_finite(f, getattr(self, f))
+            check_nonneg(f, getattr(self, f))  # times after take-off, amplitudes
         if not self.period_s > 0:
             raise FieldError("period_s", self.period_s, "must be > 0")
 
@@ -109,7 +109,7 @@ class Window(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     end_s: float
 
     def __post_init__(self) -> None:
-        check_finite("start_s", self.start_s)
+        check_nonneg("start_s", self.start_s)  # after take-off
         check_finite("end_s", self.end_s)
         if self.end_s <= self.start_s:
             raise FieldError("end_s", self.end_s, "must be after start_s")
@@ -127,6 +127,13 @@ class TargetOperator(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     waypoints: list[tuple[float, float, float]] = msgspec.field(default_factory=list)
     dwell_s: float = 15.0
 
+    def __post_init__(self) -> None:
+        check_finite("target_m", self.target_m)
+        check_finite("waypoints", self.waypoints)
+        check_nonneg("start_s", self.start_s)
+        for f in ("gain", "max_speed", "dwell_s"):
+            check_positive(f, getattr(self, f))
+
     def target(self, t: float) -> tuple[float, float, float] | None:
         if t < self.start_s:
             return None
@@ -142,6 +149,10 @@ class Contact(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     force_n: float = 5.0
     start_s: float = 6.0
 
+    def __post_init__(self) -> None:
+        check_nonneg("force_n", self.force_n)  # a contact force pushes (Teleop refuses < 0)
+        check_nonneg("start_s", self.start_s)
+
 
 class TeleopScript(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     """The ground station's shaping in the loop: ``script`` (steps of ``gcs.teleop.script``,
@@ -153,6 +164,10 @@ class TeleopScript(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     script: list[ScriptStep]
     teleop: TeleopConfig = msgspec.field(default_factory=TeleopConfig)
     envelope_threshold_n: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.envelope_threshold_n is not None:
+            check_nonneg("envelope_threshold_n", self.envelope_threshold_n)
 
 
 class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -193,6 +208,16 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
 
     def __post_init__(self) -> None:
         check_finite("duration_s", self.duration_s)
+        for f in ("pose_noise_m", "pose_noise_deg", "climb_m", "seed"):
+            check_nonneg(f, getattr(self, f))
+        for f in ("control_rate_hz", "climb_time_s"):
+            check_positive(f, getattr(self, f))
+        if self.battery_capacity_mah is not None:
+            check_positive("battery_capacity_mah", self.battery_capacity_mah)
+        if self.yaw_constant_deg is not None:
+            check_finite("yaw_constant_deg", self.yaw_constant_deg)
+        if any(i < 0 for i in self.occluded_agents):
+            raise FieldError("occluded_agents", self.occluded_agents, "must be agent indices >= 0")
         if not self.duration_s > self.criteria.after_s:
             raise FieldError("duration_s", self.duration_s, f"must exceed criteria.after_s = {self.criteria.after_s}")
         if not 5.0 <= self.theta_deg <= 85.0:

@@ -21,9 +21,8 @@ battery:                     # true f_max = a_f V + b_f (C.2), Table C.1; one pe
   initial_charge: 1.0
 autopilot:
   rate_hz: 250               # attitude + rate loops (3.39-3.40)
-  offboard_loss_timeout_s: 1.0   # COM_OF_LOSS_T
-  land_descent_thrust: 0.9
-  land_duration_s: 10.0
+  offboard_loss_timeout_s: 2.0   # COM_OF_LOSS_T: > the agents' peer_lost_s (1.5 s), docs/failsafes.md
+  land_speed_mps: 0.5        # MPC_LAND_SPEED: AUTO.LAND descent; the agents' failsafe descent follows it
   max_tilt_deg: 60.0
   gains:                     # per body axis x, y, z (FLU); PX4 names: MC_*_P = 1/tau, MC_*RATE_P/I/D
     tau: [0.15, 0.15, 0.35]          # (3.39) [s]

@@ -155,6 +155,9 @@ class AgentInfo(BusMessage):
     platform_rp_rad: tuple[float, float] = (0.0, 0.0)
     #: False while the marker/EKF estimate is stale: peers treat ζ_i as absent.
     valid: bool = True
+    #: this agent is landing (commanded, or a failsafe): the robot lands as one, so a
+    #: peer that sees it lands too (onboard.runtime.core, docs/failsafes.md)
+    landing: bool = False
     #: landing: this agent felt the ground (its descent stopped); the agents ramp
     #: their thrust down together once every fresh peer says so (onboard.runtime.landing)
     touchdown: bool = False
@@ -228,6 +231,7 @@ class AgentTelemetry(BusMessage):
     loop_overruns: int = 0
     bus_rx_dropped: int = 0              # zenoh payloads dropped (malformed, stale, dup)
     alerts: list[str] = []
+    land_reason: str = ""                # why the agent is landing ("" if it is not)
 
     def _check(self) -> None:
         if self.agent < 0:

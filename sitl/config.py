@@ -152,16 +152,17 @@ class AutopilotConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
 
     rate_hz: float = 250.0  #: attitude/rate loop rate (sec. 3.3.3)
     gains: AttitudeGains = msgspec.field(default_factory=AttitudeGains)
-    offboard_loss_timeout_s: float = 1.0  #: COM_OF_LOSS_T
-    land_descent_thrust: float = 0.9  #: failsafe land: fraction of the last hover thrust
-    land_duration_s: float = 10.0  #: failsafe land: time before disarming
+    #: COM_OF_LOSS_T: longer than the agents' failsafe.peer_lost_s (1.5 s), so that the
+    #: agents of the other quadrotors lead a robot's failsafe descent (docs/failsafes.md)
+    offboard_loss_timeout_s: float = 2.0
+    #: MPC_LAND_SPEED: AUTO.LAND descent [m/s]; the agents' failsafe descent reads it
+    land_speed_mps: float = 0.5
     max_tilt_deg: float = 60.0  #: arming/attitude sanity limit
 
     def __post_init__(self) -> None:
         _pos("rate_hz", self.rate_hz)
         _pos("offboard_loss_timeout_s", self.offboard_loss_timeout_s)
-        _pos("land_descent_thrust", self.land_descent_thrust)
-        _pos("land_duration_s", self.land_duration_s)
+        _pos("land_speed_mps", self.land_speed_mps)
         _pos("max_tilt_deg", self.max_tilt_deg)
 
 

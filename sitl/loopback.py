@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from onboard.bus import keys
+from onboard.link.config import LinkConfig
 from onboard.link.px4 import decode_custom_mode
 from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck, Teleop
 from onboard.model.rotations import rotate_inv_f
@@ -37,6 +38,7 @@ from sitl.autopilot.autopilot import Autopilot, MainMode, MavResult, SubMode
 __all__ = ["Answer", "LoopbackAutopilot", "BusHub", "LoopbackBusPort", "LinkFilter"]
 
 _STREAM_GAP_S = 0.5  # as onboard.link.mavlink_link: a longer gap means the stream stopped
+_PARAMS = LinkConfig().params  # the autopilot parameters the agent reads
 
 
 @dataclass(frozen=True)
@@ -115,7 +117,8 @@ class LoopbackAutopilot:
             st.battery_v = self._battery_v
             st.battery_remaining = float(bat.remaining)
             st.t_battery = now
-        st.params["MC_BAT_SCALE_EN"] = float(ap.params.value("MC_BAT_SCALE_EN"))
+        for name in _PARAMS:  # what the agent's link reads (onboard.link.config.LinkConfig.params)
+            st.params[name] = float(ap.params.value(name))
         st.status_texts = [t for _, t in list(ap.status_texts)[-20:]]
         if now - self._t_last_sp > _STREAM_GAP_S:
             self._stream_start = None

@@ -44,7 +44,9 @@ class LinkConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     command_retries: int = 5
     offboard_prestream_s: float = 0.5    # setpoints streamed before OFFBOARD is requested
     streams_hz: dict[str, float] = msgspec.field(default_factory=_default_streams)
-    params: list[str] = msgspec.field(default_factory=lambda: ["MC_BAT_SCALE_EN"])
+    #: parameters read from the autopilot: battery scaling (App. C), and what the
+    #: robot-level failsafes follow (its land speed, its offboard-loss timeout)
+    params: list[str] = msgspec.field(default_factory=lambda: ["MC_BAT_SCALE_EN", "MPC_LAND_SPEED", "COM_OF_LOSS_T"])
     #: MAVLink 2 signing (docs/security.md): a file holding the key shared with this
     #: vehicle's PX4 (onboard.link.signing.load_key); every frame we send is signed and
     #: every frame we read must be (unsigned, badly signed or replayed: dropped, counted).

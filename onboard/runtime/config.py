@@ -52,6 +52,13 @@ class FailsafeConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     descent_after_s: float = 3.0      # marker stale this long -> controlled descent
     descent_rate_mps: float = 0.3     # platform descent speed while landing
     offboard_wait_s: float = 2.0      # how long an OFFBOARD request waits for the setpoint stream
+    #: robot-level failsafes (docs/failsafes.md): a peer silent this long in flight is lost ->
+    #: the robot lands as one; keep it below the autopilots' COM_OF_LOSS_T (2 s), so
+    #: that the other agents lead the descent the lost quadrotor's PX4 then joins
+    peer_lost_s: float = 1.5
+    gcs_lost_s: float = 5.0           # no teleop this long in flight -> the robot lands (PX4's data-link loss)
+    #: the controller failing this long -> the robot lands (meanwhile no setpoint, ζ invalid)
+    controller_fail_s: float = 1.5
 
     def __post_init__(self) -> None:
         _positive(self, *self.__struct_fields__)

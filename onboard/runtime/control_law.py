@@ -95,9 +95,11 @@ class HoverHoldControl:
     """PLACEHOLDER controller: the static hover thrust of this agent, level attitude.
 
     f = (Jᵀ)⁺ g(q) at the reference configuration (4.24 with the χ^d angles),
-    from :meth:`FPRModel.gravity`; the own thrust vector gives f^d_{t,i} and a
+    from :meth:`FPRModel.gravity`; the own thrust vector (in F_Fp, turned into
+    the autopilot's frame by the yaw re-basing of 4.38) gives f^d_{t,i} and a
     tilt, yaw is kept at the autopilot's current yaw. It ignores velocity
-    references (no feedback): good enough to exercise the runtime, not to fly.
+    references (no feedback): a stand-in to exercise the runtime, not a way to
+    fly (nor a fallback: docs/failsafes.md measured it worse than none).
     """
 
     label = "placeholder controller (static hover thrust from FPRModel.gravity, no feedback)"
@@ -130,10 +132,14 @@ class HoverHoldControl:
         chi = ref.chi_d
         pitch, roll = chi[4], chi[5]
         theta = chi[6 : 6 + n] if len(chi) >= 6 + n else [own.zeta.theta_rad] * n
-        f = self._hover_forces(roll, pitch, theta)[3 * self.index : 3 * self.index + 3]
+        f_fp = self._hover_forces(roll, pitch, theta)[3 * self.index : 3 * self.index + 3]  # in F_Fp
+        yaw = yaw_f(vehicle.q_enu_flu)
+        # F_Fp -> the autopilot's local frame: the yaw difference of the own attitude in both (4.38)
+        d = yaw - yaw_f(own.zeta.q_fp)
+        c, s_ = math.cos(d), math.sin(d)
+        f = np.array([c * f_fp[0] - s_ * f_fp[1], s_ * f_fp[0] + c * f_fp[1], f_fp[2]])
         thrust = float(np.linalg.norm(f))
         z = f / thrust if thrust > 1e-9 else np.array([0.0, 0.0, 1.0])
-        yaw = yaw_f(vehicle.q_enu_flu)
         # attitude whose body z is the thrust direction, with the autopilot's current yaw
         xc = np.array([math.cos(yaw), math.sin(yaw), 0.0])
         y_b = np.cross(z, xc)

@@ -15,10 +15,18 @@ What it does each step, in order:
 3. estimate (the plugged :class:`~onboard.runtime.ports.StateEstimator`: ζ_i, 4.36),
    peers' ζ_j judged fresh on arrival time, teleop χ^d (4.25);
 4. the failsafes of :class:`~onboard.runtime.failsafe.Supervisor` (C → NC,
-   teleop hold, marker hold and controlled descent) and the landing: a
-   descent, then a PX4-detectable touchdown (:mod:`onboard.runtime.landing`);
+   teleop hold, marker hold) and the robot-level ones (docs/failsafes.md): in
+   flight, a peer landing, a peer lost (ζ silent ``peer_lost_s``), the ground
+   station lost (``gcs_lost_s``), the marker lost, the own controller failing,
+   the own autopilot taking over or its link lost — each makes this agent land
+   and say so in ζ_i, so the robot lands as one; the landing: a descent, then
+   a PX4-detectable touchdown (:mod:`onboard.runtime.landing`);
 5. control (the plugged :class:`~onboard.runtime.ports.ControlLaw`) → the
-   setpoint for the autopilot;
+   setpoint for the autopilot; if it fails, no setpoint (the autopilot holds
+   the last one, then lands at COM_OF_LOSS_T), ζ_i marked invalid (the peers
+   stop counting on it: NC), an alert, and the robot lands after
+   ``controller_fail_s`` — never silently (docs/failsafes.md: measured safer
+   than a static hover-thrust fallback);
 6. ζ_i to the peers and, at ``telemetry_hz``, the telemetry.
 
 Time is the ``now`` argument (monotonic or simulator seconds); nothing here
@@ -58,16 +66,25 @@ __all__ = ["AgentCore", "STATES"]
 log = logging.getLogger("fpr.agent")
 
 STATES = ("link_down", "ready", "armed", "offboard", "landing", "disarmed")
+#: MAV_LANDED_STATE in the air, taking off, landing
+_AIRBORNE = (LANDED_IN_AIR, 3, 4)
+_AUTO, _AUTO_LAND = 4, 6  # PX4 custom main mode AUTO, sub mode LAND
 
 
 @dataclass
 class _Action:
-    """A ground-station command being carried out (acked when the autopilot answers)."""
+    """A ground-station command being carried out (acked when the autopilot answers),
+    or one of the agent's own (``cmd`` None: nobody to answer)."""
 
-    cmd: Command
+    cmd: Command | None
+    action: str
     token: int | None                    # the request waiting for its answer; None: not sent yet
     t_start: float
     target_state: str
+
+    @property
+    def cid(self) -> int | None:
+        return None if self.cmd is None else self.cmd.id
 
 
 class AgentCore:
@@ -103,6 +120,10 @@ class AgentCore:
         self.comm_mode = "NC"
         self.holding = False
         self.teleop_fresh = False
+        #: why this agent, and so the robot, is landing ("" when it is not)
+        self.land_reason = ""
+        self.failsafe = False             #: the landing is a failsafe (descent at the autopilot's land speed)
+        self.autopilot_lands = False      #: this quadrotor is landed by its autopilot, not by us
         # internal
         self._actions: list[_Action] = []
         self._acked: OrderedDict[int, CommandAck] = OrderedDict()
@@ -111,6 +132,9 @@ class AgentCore:
         self._t_telem = -math.inf
         self._t_state = 0.0
         self._last_thrust = 0.0
+        self._flight_t0: float | None = None
+        self._ctrl_fail_since: float | None = None
+        self._t_autopilot_land = -math.inf
         self._out = CoreOutputs()
 
     # -- state ---------------------------------------------------------------
@@ -119,13 +143,29 @@ class AgentCore:
             log.info("agent %d: %s -> %s (%s)", self.i, self.state, new, why)
             if new == "offboard":
                 self.control.reset()  # no integrator wound up on the ground
+                self._flight_t0 = now
             if new == "landing":
                 self.touchdown.start(now)
+            if new in ("ready", "disarmed"):
+                self.land_reason, self.failsafe, self.autopilot_lands = "", False, False
+                self._flight_t0 = None
+                self.alerts = {a for a in self.alerts if not a.startswith("landing: ")}
             self.state = new
             self._t_state = now
 
     def _event(self, text: str, level: int = logging.WARNING) -> None:
         log.log(level, "agent %d: %s", self.i, text)
+
+    def _land(self, now: float, reason: str, *, failsafe: bool, autopilot: bool = False) -> None:
+        """Land this agent (and, through ζ_i, the robot): ``autopilot``: its autopilot lands it."""
+        if not self.land_reason:
+            self.land_reason, self.failsafe = reason, failsafe
+            if failsafe:
+                self.alerts.add(f"landing: {reason}")
+                self._event(f"robot failsafe: {reason}: landing")
+        self.autopilot_lands = self.autopilot_lands or autopilot
+        if self.state not in ("landing", "link_down"):
+            self._set_state(now, "landing", reason)
 
     def _request(self, action: AutopilotAction) -> int:
         self._tokens += 1
@@ -147,6 +187,12 @@ class AgentCore:
 
         own = self._estimate(now, inp)
         peers = self._fresh_peers(now, inp.peers)
+        if self.state == "offboard":
+            why = self._robot_failsafe(now, inp)
+            if why:
+                self._land(now, why, failsafe=True)
+        if self.state == "landing":
+            self._autopilot_landing(now, vs)
         if self.state in ("ready", "armed", "disarmed"):
             self.touchdown.on_ground(vs)
         elif self.state == "landing":
@@ -173,15 +219,25 @@ class AgentCore:
     # -- autopilot -----------------------------------------------------------
     def _track_link(self, now: float, vs: VehicleState) -> None:
         if not vs.alive:
+            if self.state in ("offboard", "landing"):  # its offboard-loss failsafe will land it
+                self._land(now, "PX4 link lost", failsafe=True, autopilot=True)
             if self.state != "link_down":
                 self._set_state(now, "link_down", "autopilot link lost: stopped commanding")
             self.alerts.add("PX4 link down")
             return
         self.alerts.discard("PX4 link down")
         if self.state == "link_down":
-            self._set_state(now, "armed" if vs.armed else "ready", "autopilot link up")
+            airborne = vs.armed and vs.landed_state in _AIRBORNE
+            if self.land_reason and airborne:
+                self._set_state(now, "landing", f"autopilot link up, {vs.mode}: still landing ({self.land_reason})")
+            elif airborne and vs.offboard:  # a restarted agent in flight: take over again at once
+                self._set_state(now, "offboard", "autopilot link up in OFFBOARD flight: resuming")
+            else:
+                self._set_state(now, "armed" if vs.armed else "ready", "autopilot link up")
         if vs.params.get("MC_BAT_SCALE_EN") == 1:
             self.alerts.add("MC_BAT_SCALE_EN=1: double battery compensation")
+        if vs.params.get("COM_OF_LOSS_T", math.inf) <= self.cfg.failsafe.peer_lost_s:
+            self.alerts.add("COM_OF_LOSS_T <= peer_lost_s: a lost agent's PX4 would land alone first")
 
     def _track_autopilot(self, now: float, vs: VehicleState) -> None:
         """Follow what the autopilot does on its own (failsafes, auto-disarm)."""
@@ -192,12 +248,44 @@ class AgentCore:
             self._set_state(now, "disarmed", "PX4 disarmed")
         elif self.state == "offboard" and not vs.offboard:
             self._event(f"PX4 left OFFBOARD (now {vs.mode})")
-            self._set_state(now, "armed", f"PX4 mode {vs.mode}")
+            if vs.landed_state in _AIRBORNE:  # its own failsafe (or a pilot) took over in flight
+                self._land(now, f"autopilot took over ({vs.mode})", failsafe=True, autopilot=True)
+            else:
+                self._set_state(now, "armed", f"PX4 mode {vs.mode}")
         elif self.state in ("ready", "disarmed") and vs.armed:
             self._set_state(now, "armed", "PX4 armed")
         if self.state == "landing" and self.touchdown.disarm_due(now, vs):
-            self._actions.append(_Action(Command(id=-1, action="disarm"), self._request("disarm"), now, "disarmed"))
+            self._actions.append(_Action(None, "disarm", self._request("disarm"), now, "disarmed"))
             self._event("touchdown: disarming", logging.INFO)
+
+    def _robot_failsafe(self, now: float, inp: CoreInputs) -> str:
+        """In flight: why the robot must land now ("" if it need not)."""
+        fs = self.cfg.failsafe
+        t0 = self._flight_t0 if self._flight_t0 is not None else now
+        for j in range(self.n):
+            rec = inp.peers[j] if j < len(inp.peers) else None
+            if j == self.i:
+                continue
+            if rec is not None and rec.msg.agent == j and now - rec.t_rx <= fs.peer_timeout_s and rec.msg.landing:
+                return f"agent {j} is landing"
+            heard = rec.t_rx if rec is not None else -math.inf
+            if now - max(heard, t0) > fs.peer_lost_s:
+                return f"agent {j} lost (no zeta for {now - max(heard, t0):.1f} s)"
+        tele = inp.teleop
+        heard = tele.t_rx if tele is not None else -math.inf
+        if now - max(heard, t0) > fs.gcs_lost_s:
+            return f"ground station lost (no teleop for {now - max(heard, t0):.1f} s)"
+        return ""
+
+    def _autopilot_landing(self, now: float, vs: VehicleState) -> None:
+        """Landing while the autopilot is not in OFFBOARD: make sure it lands this quadrotor."""
+        if not (vs.alive and vs.armed) or vs.offboard:
+            return
+        self.autopilot_lands = True
+        if (vs.main_mode, vs.sub_mode) != (_AUTO, _AUTO_LAND) and now - self._t_autopilot_land >= 2.0:
+            self._t_autopilot_land = now
+            self._request("land")
+            self._event(f"robot landing ({self.land_reason}): asking the autopilot ({vs.mode}) to land")
 
     def _estimate(self, now: float, inp: CoreInputs) -> Estimate | None:
         try:
@@ -235,11 +323,11 @@ class AgentCore:
         else:
             self.alerts.add("marker stale")
         if action == "descend" and self.state == "offboard":
-            self._set_state(now, "landing", f"marker stale > {self.cfg.failsafe.descent_after_s:g} s: controlled descent")
+            self._land(now, f"marker lost > {self.cfg.failsafe.descent_after_s:g} s", failsafe=True)
         if self.state == "landing":
             if action == "ok":
                 self.sup.hold_reference(ref)
-            return self.sup.descent_reference(ref, self.touchdown.descent_rate(vs))
+            return self.sup.descent_reference(ref, self.touchdown.descent_rate(vs, self.failsafe))
         if action in ("hold", "descend"):
             return self.sup.hold_reference(ref)
         return ref
@@ -250,16 +338,19 @@ class AgentCore:
         if not vs.alive or own is None or self.state == "link_down":
             return None
         try:
-            sp = self.control.step(now, own, peers, ref, vs)
-            if not (math.isfinite(sp.thrust_norm) and math.isfinite(sp.thrust_n)):
-                raise ValueError(f"non-finite thrust {sp.thrust_n!r} N / u_f {sp.thrust_norm!r}")
-        except Exception as exc:  # noqa: BLE001 - count, alert, send nothing this tick
+            sp = _checked(self.control.step(now, own, peers if self.comm_mode == "C" else [None] * self.n, ref, vs))
+            self._ctrl_fail_since = None
+            self.alerts.discard("controller error")
+        except Exception as exc:  # noqa: BLE001 - count, alert, no setpoint, ζ invalid
             self.controller_errors += 1
             self.alerts.add("controller error")
             if self.controller_errors == 1 or self.controller_errors % 100 == 0:
                 log.exception("agent %d: controller failed (%d): %s", self.i, self.controller_errors, exc)
+            if self._ctrl_fail_since is None:
+                self._ctrl_fail_since = now
+            if self.state == "offboard" and now - self._ctrl_fail_since >= self.cfg.failsafe.controller_fail_s:
+                self._land(now, "controller failing", failsafe=True)
             return None
-        self.alerts.discard("controller error")
         if self.state == "landing":
             sp = self.touchdown.shape(now, sp, vs)
         self.setpoints_sent += 1
@@ -274,11 +365,10 @@ class AgentCore:
             id=cmd.id, agent=self.i, action=cmd.action, result=result,  # type: ignore[arg-type]
             state=self.state, reason=reason, stamp_s=now, seq=self._seq_ack,  # type: ignore[arg-type]
         )
-        if cmd.id >= 0:
-            self._acked[cmd.id] = ack
-            if len(self._acked) > 256:
-                self._acked.popitem(last=False)
-            self._out.acks.append(ack)
+        self._acked[cmd.id] = ack
+        if len(self._acked) > 256:
+            self._acked.popitem(last=False)
+        self._out.acks.append(ack)
         level = logging.INFO if result == "accepted" else logging.WARNING
         log.log(level, "agent %d: command %d %s %s%s", self.i, cmd.id, cmd.action, result, f" ({reason})" if reason else "")
 
@@ -289,38 +379,38 @@ class AgentCore:
             self._seq_ack += 1
             self._out.acks.append(msgspec.structs.replace(self._acked[cmd.id], seq=self._seq_ack, stamp_s=now))
             return
-        if any(a.cmd.id == cmd.id for a in self._actions):
+        if any(a.cid == cmd.id for a in self._actions):
             return
         st, a = self.state, cmd.action
         if st == "link_down":
             return self._ack(now, cmd, "rejected", "PX4 link down")
         if a == "kill":
             for x in self._actions:
-                if x.cmd.id >= 0:
+                if x.cmd is not None:
                     self._ack(now, x.cmd, "failed", "superseded by kill")
-            self._actions = [_Action(cmd, self._request("force_disarm"), now, "disarmed")]
+            self._actions = [_Action(cmd, a, self._request("force_disarm"), now, "disarmed")]
             return None
-        if any(x.cmd.id >= 0 for x in self._actions):
-            return self._ack(now, cmd, "rejected", f"busy with {self._actions[0].cmd.action}")
+        if any(x.cmd is not None for x in self._actions):
+            return self._ack(now, cmd, "rejected", f"busy with {self._actions[0].action}")
         if a == "arm":
             if st not in ("ready", "disarmed"):
                 return self._ack(now, cmd, "rejected", f"cannot arm in state {st}")
-            self._actions.append(_Action(cmd, self._request("arm"), now, "armed"))
+            self._actions.append(_Action(cmd, a, self._request("arm"), now, "armed"))
         elif a == "offboard":
             if st != "armed":
                 return self._ack(now, cmd, "rejected", f"offboard needs state armed, not {st}")
-            self._actions.append(_Action(cmd, None, now, "offboard"))  # sent once the stream runs
+            self._actions.append(_Action(cmd, a, None, now, "offboard"))  # sent once the stream runs
         elif a == "land":
             if st == "offboard":
-                self._set_state(now, "landing", "land command")
+                self._land(now, "land command", failsafe=False)
                 return self._ack(now, cmd, "accepted")
             if st == "landing":
                 return self._ack(now, cmd, "accepted", "already landing")
             if st == "armed" and vs.landed_state != LANDED_IN_AIR:  # on the ground: just disarm
-                self._actions.append(_Action(cmd, self._request("disarm"), now, "disarmed"))
+                self._actions.append(_Action(cmd, a, self._request("disarm"), now, "disarmed"))
                 return None
             if st == "armed":  # flying but not in OFFBOARD (the autopilot took over): it lands itself
-                self._actions.append(_Action(cmd, self._request("land"), now, "landing"))
+                self._actions.append(_Action(cmd, a, self._request("land"), now, "landing"))
                 return None
             return self._ack(now, cmd, "rejected", f"cannot land in state {st}")
         elif a == "disarm":
@@ -328,7 +418,7 @@ class AgentCore:
                 return self._ack(now, cmd, "accepted", "already disarmed")
             if vs.landed_state == LANDED_IN_AIR:
                 return self._ack(now, cmd, "rejected", "in the air: use land (or kill)")
-            self._actions.append(_Action(cmd, self._request("disarm"), now, "disarmed"))
+            self._actions.append(_Action(cmd, a, self._request("disarm"), now, "disarmed"))
         return None
 
     def _service_actions(self, now: float, inp: CoreInputs) -> None:
@@ -339,7 +429,7 @@ class AgentCore:
                 if inp.stream_running:
                     act.token = self._request("offboard")
                 elif now - act.t_start > self.cfg.failsafe.offboard_wait_s:
-                    self._ack(now, act.cmd, "failed", "setpoint stream did not start")
+                    self._answer(now, act, "failed", "setpoint stream did not start")
                     continue
                 keep.append(act)
                 continue
@@ -348,11 +438,18 @@ class AgentCore:
                 keep.append(act)
                 continue
             if res.accepted:
-                self._set_state(now, act.target_state, f"{act.cmd.action} acknowledged by PX4")
-                self._ack(now, act.cmd, "accepted")
+                self._set_state(now, act.target_state, f"{act.action} acknowledged by PX4")
+                self._answer(now, act, "accepted")
             else:
-                self._ack(now, act.cmd, "failed", f"PX4: {res.detail}")
+                self._answer(now, act, "failed", f"PX4: {res.detail}")
         self._actions = keep
+
+    def _answer(self, now: float, act: _Action, result: str, reason: str = "") -> None:
+        if act.cmd is not None:
+            self._ack(now, act.cmd, result, reason)
+        else:
+            level = logging.INFO if result == "accepted" else logging.WARNING
+            log.log(level, "agent %d: own %s %s%s", self.i, act.action, result, f" ({reason})" if reason else "")
 
     # -- output --------------------------------------------------------------
     def _info(self, now: float, own: Estimate | None) -> AgentInfo | None:
@@ -362,8 +459,10 @@ class AgentCore:
         self._seq_info += 1
         try:
             return msgspec.structs.replace(
-                own.zeta, agent=self.i, thrust_n=max(0.0, self._last_thrust), valid=own.zeta.valid and not self.holding,
-                touchdown=self.state == "landing" and self.touchdown.contact, stamp_s=now, seq=self._seq_info,
+                own.zeta, agent=self.i, thrust_n=max(0.0, self._last_thrust),
+                valid=own.zeta.valid and not self.holding and self._ctrl_fail_since is None,
+                landing=bool(self.land_reason), touchdown=self.state == "landing" and self.touchdown.contact,
+                stamp_s=now, seq=self._seq_info,
             )
         except (ValueError, TypeError, msgspec.ValidationError) as exc:  # an estimate that is not a valid ζ
             self.estimator_errors += 1
@@ -397,8 +496,16 @@ class AgentCore:
             v_enu_mps=_vec3(vs.v_enu), p_enu_m=_vec3(vs.p_enu),
             loop_rate_hz=inp.loop.rate_hz, loop_period_mean_s=inp.loop.period_mean_s,
             loop_jitter_p99_s=inp.loop.jitter_p99_s, loop_overruns=inp.loop.overruns,
-            bus_rx_dropped=inp.bus_rx_dropped, alerts=alerts, stamp_s=now, seq=self._seq_telem,
+            bus_rx_dropped=inp.bus_rx_dropped, alerts=alerts, land_reason=self.land_reason,
+            stamp_s=now, seq=self._seq_telem,
         )
+
+
+def _checked(sp: Setpoint) -> Setpoint:
+    """A setpoint the autopilot can take: finite thrust (a NaN would be sent as 0)."""
+    if not (math.isfinite(sp.thrust_norm) and math.isfinite(sp.thrust_n)):
+        raise ValueError(f"non-finite thrust {sp.thrust_n!r} N / u_f {sp.thrust_norm!r}")
+    return sp
 
 
 def _finite(x: float, default: float = 0.0) -> float:

@@ -8,7 +8,8 @@ an argument:
 
 1. **descent** at the failsafe section's ``descent_rate_mps``, slowed to ``slow_rate_mps`` in the last
    ``slow_below_m`` above the ground (the height at arming, from the
-   autopilot's local position) for a soft touchdown;
+   autopilot's local position) for a soft touchdown; a failsafe landing
+   descends at the autopilot's ``MPC_LAND_SPEED`` instead, as its AUTO.LAND;
 2. **contact**, from the agent's own estimate: the vertical speed stays below
    ``contact_speed_mps`` for ``contact_time_s`` while a descent is commanded
    (at least ``min_descent_s`` into the landing, and not higher than
@@ -88,8 +89,16 @@ class Touchdown:
             return None
         return float(vs.p_enu[2]) - self.z_ground
 
-    def descent_rate(self, vs: VehicleState) -> float:
-        """The commanded descent speed now [m/s] (kept after contact: the ground stops it)."""
+    def descent_rate(self, vs: VehicleState, failsafe: bool = False) -> float:
+        """The commanded descent speed now [m/s] (kept after contact: the ground stops it).
+
+        A failsafe landing descends at the autopilot's own land speed
+        (``MPC_LAND_SPEED``, read from it) all the way, as its AUTO.LAND does, so
+        that a quadrotor its autopilot lands and the others descend together.
+        """
+        if failsafe:
+            v = vs.params.get("MPC_LAND_SPEED", math.nan)
+            return float(v) if math.isfinite(v) and 0.05 <= v <= 3.0 else self.descent_rate_mps
         h = self.height(vs)
         c = self.cfg
         fast = self.descent_rate_mps

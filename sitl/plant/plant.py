@@ -209,6 +209,11 @@ class Plant:
         self._u[i] = u
         self._armed[i] = bool(ctl.armed)
 
+    @property
+    def armed(self) -> tuple[bool, ...]:
+        """Which quadrotors' autopilots last said armed (their HIL_ACTUATOR_CONTROLS mode)."""
+        return tuple(bool(a) for a in self._armed)
+
     def rotor_thrusts(self, i: int) -> Array:
         """Present (lagged) rotor thrusts of quadrotor ``i`` [N]."""
         return self.data.act[4 * i : 4 * i + 4].copy()

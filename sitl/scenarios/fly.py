@@ -41,15 +41,16 @@ from onboard.runtime.config import AgentConfig
 from onboard.runtime.control_law import DecentralizedControl
 from onboard.runtime.core import AgentCore
 from onboard.runtime.driver import AgentDriver
-from onboard.runtime.ports import AutopilotPort
-from onboard.runtime.sensing import MarkerPose, ZetaEstimator
+from onboard.runtime.ports import AutopilotPort, ControlLaw
+from onboard.runtime.sensing import MarkerPose, RelativePoseSource, ZetaEstimator
 from sitl.autopilot.autopilot import Autopilot
 from sitl.config import CameraSimConfig
+from sitl.faults import CutLink, FailingLaw, FaultClock
 from sitl.lockstep import Simulation
 from sitl.loopback import BusHub, LoopbackAutopilot
 from sitl.sensing import TruthPose
 
-__all__ = ["FlightRecord", "Operator", "lockstep_agents", "fly"]
+__all__ = ["FlightRecord", "Operator", "Fleet", "lockstep_agents", "fly"]
 
 Sensing = Literal["truth", "vision"]
 
@@ -63,6 +64,7 @@ class FlightRecord:
     targets: list[np.ndarray] = field(default_factory=list)  #: [roll_d, pitch_d, θ_d...] (deg), as commanded
     modes: list[str] = field(default_factory=list)  #: agent 0's scheme (C / NC)
     states: list[tuple[str, ...]] = field(default_factory=list)  #: every agent's state
+    armed: list[tuple[bool, ...]] = field(default_factory=list)  #: every quadrotor armed (its autopilot, truth)
     armed_ok: bool = False  #: every agent armed and in OFFBOARD (acknowledged)
     t_takeoff_s: float = math.nan  #: simulator time of the take-off
     tau_e_hat: list[np.ndarray] = field(default_factory=list)  #: agent 0's external wrench estimate τ̂_e
@@ -203,7 +205,9 @@ def lockstep_agents(
     camera_sim: CameraSimConfig | None = None,
     agent_overrides: dict | None = None,
     autopilot_ports: list[AutopilotPort] | None = None,
-) -> list[AgentDriver]:
+    control_laws: list[ControlLaw] | None = None,
+    faults: FaultClock | None = None,
+) -> Fleet:
     """The shipped agent ×n on in-process ports (their driver ticked by :func:`fly`).
 
     ``occluded(i, t_sim)``: the marker is hidden from agent i (no camera frame
@@ -212,10 +216,15 @@ def lockstep_agents(
     ``autopilot_ports``: how each agent reaches its autopilot (default: in
     process, :class:`~sitl.loopback.LoopbackAutopilot`; or the agent's own
     MAVLink link, :class:`onboard.link.mavlink_link.MavLink`, to the built-in
-    autopilots' endpoints or to real PX4).
+    autopilots' endpoints or to real PX4). ``control_laws``: instead of the
+    decentralized controller. ``faults``: the agents' links to their autopilots
+    cut, their controllers raising, their markers hidden (:mod:`sitl.faults`).
+    The :class:`Fleet` can also start agent i afresh (a restarted process).
     """
     rng = np.random.default_rng(seed)
-    drivers: list[AgentDriver] = []
+    if faults is not None and any(f.kind == "marker" for f in faults.faults):
+        base = occluded
+        occluded = lambda i, t: (base is not None and base(i, t)) or faults.on("marker", i, t)  # noqa: E731
     cams = None
     ec = EstimationConfig()
     if sensing == "vision":
@@ -224,24 +233,47 @@ def lockstep_agents(
         sinks = [QueueCamera(maxlen=4, latest_only=True, name=f"sim-camera-{i}") for i in range(params.n)]
         cam_cfg = msgspec.structs.replace(camera_sim or CameraSimConfig(), enabled=True)
         cams = attach_cameras(sim, [ec.camera] * params.n, ec.marker, cam_cfg, sinks, occluded)
-    for i, ap in enumerate(autopilots):
+    def make(i: int) -> AgentDriver:
+        ap = autopilots[i]
         raw = {"agent": i, "rate_hz": rate_hz, "theta0_deg": theta_deg, "gains_config": None,
                **(agent_overrides or {})}
         cfg = convert(raw, AgentConfig, f"lockstep agent {i}")
+        pose: RelativePoseSource
         if sensing == "vision":
             pose = MarkerPose(params, i, ec)
         else:
-            hidden = None if occluded is None else (lambda t, i=i: occluded(i, t))
+            hidden = None if occluded is None else (lambda t: occluded(i, t))  # type: ignore[misc]
             pose = TruthPose(sim.plant, i, rng, pose_noise_m, pose_noise_deg, hidden,
                              cfg.ekf.stale_after_s, rate_hz)
         battery = gains.setpoints.battery[i] if i < len(gains.setpoints.battery) else BatteryThrust(
             cfg.battery.a_f, cfg.battery.b_f)
-        core = AgentCore(cfg, params.n, ZetaEstimator(params, i, pose), DecentralizedControl(params, gains, i, battery))
+        control: ControlLaw = (control_laws[i] if control_laws is not None
+                               else DecentralizedControl(params, gains, i, battery))
+        port: AutopilotPort = (autopilot_ports[i] if autopilot_ports is not None
+                               else LoopbackAutopilot(ap, frozen_battery=frozen_battery))
+        if faults is not None:
+            fc = faults
+            if any(f.kind == "controller" and f.agent == i for f in fc.faults):
+                control = FailingLaw(control, lambda t: fc.on("controller", i, t))
+            if any(f.kind == "autopilot_link" and f.agent == i for f in fc.faults):
+                port = CutLink(port, lambda t: fc.since("autopilot_link", i, t), cfg.link.timeout_s)
+        core = AgentCore(cfg, params.n, ZetaEstimator(params, i, pose), control)
         camera = None if cams is None else cams[i].sink
-        port = (autopilot_ports[i] if autopilot_ports is not None
-                else LoopbackAutopilot(ap, frozen_battery=frozen_battery))
-        drivers.append(AgentDriver(core, port, hub.port(i), camera))
-    return drivers
+        return AgentDriver(core, port, hub.port(i), camera)
+
+    return Fleet([make(i) for i in range(len(autopilots))], make)
+
+
+class Fleet(list):
+    """The agents of a lockstep flight; :meth:`restart` starts agent i afresh (a new
+    process: new core, estimator and controller state), as ``systemd`` would."""
+
+    def __init__(self, drivers: list[AgentDriver], make: Callable[[int], AgentDriver]) -> None:
+        super().__init__(drivers)
+        self.make = make
+
+    def restart(self, i: int) -> None:
+        self[i] = self.make(i)
 
 
 def _targets(msg: Teleop | None, theta0: float, n: int) -> np.ndarray:
@@ -258,18 +290,33 @@ def fly(
     duration_s: float,
     *,
     board: bool = False,
+    faults: FaultClock | None = None,
 ) -> FlightRecord:
-    """Run the flight until ``duration_s`` after take-off (or the operator fails) and record it."""
+    """Run the flight until ``duration_s`` after take-off (or the operator fails) and record it.
+
+    ``faults``: an agent whose process is down (``agent`` faults) is not ticked.
+    """
     plant = sim.plant
     rate = agents[0].core.cfg.rate_hz
     theta0 = math.radians(agents[0].core.cfg.theta0_deg)
     n = len(agents)
     rec = FlightRecord()
+    restarting: set[int] = set()
 
     def tick(s: Simulation) -> None:
         now = s.time_s
-        for d in agents:
-            d.tick(now)
+        for i, d in enumerate(agents):
+            down = faults is not None and faults.on("agent", i, now)
+            if faults is not None and isinstance(agents, Fleet):
+                if down:
+                    restarting.add(i)
+                elif i in restarting:
+                    restarting.discard(i)
+                    if faults.restarts(i):
+                        agents.restart(i)  # the process comes back as a new one
+                        d = agents[i]
+            if not down:
+                d.tick(now)
         if operator.t_takeoff is None:
             return
         st = plant.state()
@@ -281,6 +328,7 @@ def fly(
         rec.targets.append(_targets(operator.teleop, theta0, n))
         rec.modes.append(agents[0].core.comm_mode)
         rec.states.append(tuple(d.core.state for d in agents))
+        rec.armed.append(plant.armed)
         rec.tau_e_hat.append(np.zeros(6 + n) if c0 is None else c0.tau_e_hat)
         rec.contact_est_n.append(float(np.mean([o.contact_force_est for o in outs if o is not None] or [0.0])))
         rec.saturated.append(sum(int(o.saturated) for o in outs if o is not None))

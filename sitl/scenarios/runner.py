@@ -38,6 +38,7 @@ from onboard.model import FPRModel
 from onboard.model.rotations import quat_to_rot, rot_z
 from sitl.autopilot.autopilot import Autopilot
 from sitl.config import BoardConfig, PayloadConfig, SitlConfig, WindConfig
+from sitl.faults import Fault, FaultClock
 from sitl.lockstep import Simulation
 from sitl.loopback import BusHub
 from sitl.plant.plant import Plant
@@ -78,11 +79,13 @@ class Criteria(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     touchdown_speed_max_mps: float | None = None
     #: platform tilt from level over the whole flight, at most [deg]
     tilt_max_deg: float | None = None
+    #: every agent disarmed at the end (a landing, or a failsafe that lands the robot)
+    all_disarmed: bool = False
 
     def __post_init__(self) -> None:
         for f in self.__struct_fields__:
             v = getattr(self, f)
-            if v is not None:
+            if v is not None and not isinstance(v, bool):
                 check_finite(f, v)
                 if v < 0:
                     raise FieldError(f, v, "must be >= 0")
@@ -204,6 +207,9 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     ground_station: TeleopScript | None = None  #: scripted operator through gcs.teleop (C / NC)
     #: the operator commands ``land`` at this time after take-off (C / NC); None: never
     land_at_s: float | None = None
+    #: faults of one part (an agent's process, its autopilot link, controller or
+    #: marker, the links between agents, the ground station), sitl.faults.Fault
+    faults: list[Fault] = msgspec.field(default_factory=list)
     criteria: Criteria = msgspec.field(default_factory=Criteria)
 
     def __post_init__(self) -> None:
@@ -394,8 +400,14 @@ def fly_scenario(
     def window(w: Window | None, t_sim: float) -> bool:
         return w is not None and bool(anchor) and w.start_s <= t_sim - anchor[0] < w.end_s
 
-    if sc.comm_cut is not None:
-        hub.link = lambda kind, src, dst, now: not (kind == "info" and window(sc.comm_cut, now))
+    faults = FaultClock(sc.faults)
+
+    def link_up(kind: str, src: int, dst: int, now: float) -> bool:
+        if kind == "info" and src >= 0 and dst >= 0 and (window(sc.comm_cut, now) or faults.on("peers", None, now)):
+            return False
+        return not ((src < 0 or dst < 0) and faults.on("gcs", None, now))  # the ground station is gone
+
+    hub.link = link_up
     camera_sim = None
     if sc.sensing == "vision":
         camera_sim = msgspec.structs.replace(cfg.cameras, enabled=True)
@@ -404,13 +416,17 @@ def fly_scenario(
         sensing="vision" if sc.sensing == "vision" else "truth",
         pose_noise_m=sc.pose_noise_m, pose_noise_deg=sc.pose_noise_deg, seed=sc.seed,
         occluded=lambda i, t: window(sc.occlusion, t) and (not sc.occluded_agents or i in sc.occluded_agents),
-        frozen_battery=not sc.battery_regulation, camera_sim=camera_sim,
+        frozen_battery=not sc.battery_regulation, camera_sim=camera_sim, faults=faults,
     )
     rate = sc.ground_station.teleop.rate_hz if sc.ground_station else sc.control_rate_hz
 
     reference = scenario_reference(sc, model, gains, rate)
-    operator = Operator(hub, reference, rate_hz=rate, land_at_s=sc.land_at_s, on_takeoff=anchor.append)
-    res = fly(sim, agents, operator, sc.duration_s, board=cfg.world.board is not None)
+    def on_takeoff(t: float) -> None:
+        anchor.append(t)
+        faults.t0 = t
+
+    operator = Operator(hub, reference, rate_hz=rate, land_at_s=sc.land_at_s, on_takeoff=on_takeoff)
+    res = fly(sim, agents, operator, sc.duration_s, board=cfg.world.board is not None, faults=faults)
     res.operator_failure = operator.why
     res.envelope_limited_steps = reference.limited_steps  # type: ignore[attr-defined]
     return res, cfg, sim, rec

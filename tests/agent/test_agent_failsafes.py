@@ -57,7 +57,8 @@ def test_nc_requested_by_operator_and_invalid_peer():
 
         rig.ticks(1.0, each=each)
         assert a.core.comm_mode == "NC"
-        assert rig.ctrl.peers[-1][1] is not None and rig.ctrl.peers[-1][2] is None
+        assert a.core.peers[1] is not None and a.core.peers[2] is None  # fresh, and the invalid one dropped
+        assert rig.ctrl.peers[-1] == [None] * 3  # NC: no peer information reaches the controller (4.3.2)
     finally:
         rig.close()
 
@@ -120,8 +121,14 @@ def test_marker_loss_holds_then_descends():
         info_rec = rig.gcs.inbox(keys.agent_info(rig.robot, 0), AgentInfo)
         assert rig.tick_until(lambda: (r := info_rec.latest(keys.agent_info(rig.robot, 0))) is not None and not r.msg.valid, each=each)
         assert rig.tick_until(lambda: a.state == "landing", each=each)
-        # on the ground height (the peer never moves): the slow touchdown speed, min(0.25, 0.15)
-        assert rig.ctrl.refs[-1].chi_d[2] == pytest.approx(-0.15) and rig.ctrl.refs[-1].chi_d[0] == 0.0
+        # a failsafe landing: at the autopilot's MPC_LAND_SPEED, here (the peer does not
+        # report it) failsafe.descent_rate_mps, with no slow touchdown phase
+        assert rig.ctrl.refs[-1].chi_d[2] == pytest.approx(-0.25) and rig.ctrl.refs[-1].chi_d[0] == 0.0
+        assert a.core.land_reason.startswith("marker lost") and a.core.failsafe
+        assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and t.land_reason.startswith("marker lost"),
+                              each=each)
+        assert rig.tick_until(lambda: (r := info_rec.latest(keys.agent_info(rig.robot, 0))) is not None and r.msg.landing,
+                              each=each)  # the peers are told: the robot lands as one
     finally:
         rig.close()
 

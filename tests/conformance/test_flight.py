@@ -87,11 +87,12 @@ def test_offboard_loss_action_at_com_of_loss_t(vehicle, action, mode) -> None:
     # HEARTBEAT comes at 1 Hz (PX4 refuses another interval for it): ask for one at 10 Hz
     vehicle.poll_heartbeat(10.0)
     r = vehicle.wait(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1
-                     and (m.custom_mode >> 16) & 0xFF != OFFBOARD, 4.0, m0)
-    assert r is not None, f"{vehicle.kind}: still OFFBOARD 4 s after the last setpoint"
+                     and (m.custom_mode >> 16) & 0xFF != OFFBOARD, 5.0, m0)
+    assert r is not None, f"{vehicle.kind}: still OFFBOARD 5 s after the last setpoint"
     t_switch, hb = r
     assert ((hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF) == mode
-    assert abs(t_switch - t_last - 1.0) <= 0.3, f"{vehicle.kind}: action after {t_switch - t_last:.2f} s"
+    t_loss = vehicle.get_param("COM_OF_LOSS_T")  # the FPR's (sitl.hil.params / the built-in's table)
+    assert abs(t_switch - t_last - t_loss) <= 0.3, f"{vehicle.kind}: action after {t_switch - t_last:.2f} s"
 
 
 def test_type_mask_semantics(vehicle) -> None:

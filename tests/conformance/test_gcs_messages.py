@@ -7,7 +7,11 @@ import struct
 
 from pymavlink.dialects.v20 import common as mav
 
+import pytest
+
+from sitl.config import load_sitl_config
 from tests.conformance.conftest import wait_armable
+from tests.sitl.conftest import SITL_YAML
 
 HOME_LAT, HOME_LON, HOME_ALT = 47.397742, 8.545594, 488.0
 
@@ -81,10 +85,11 @@ def test_mavftp_is_answered_at_once(vehicle) -> None:
 
 
 def test_parameters(vehicle) -> None:
-    assert vehicle.get_param("COM_OF_LOSS_T") == 1.0
+    ap = load_sitl_config(SITL_YAML).autopilot  # both targets get the FPR's parameters (sitl.hil.params)
+    assert vehicle.get_param("COM_OF_LOSS_T") == pytest.approx(ap.offboard_loss_timeout_s)
     assert vehicle.get_param("COM_OBL_RC_ACT") == 4
     assert vehicle.get_param("COM_RC_IN_MODE") == 1
-    assert abs(vehicle.get_param("MPC_LAND_SPEED") - 0.7) < 1e-6
+    assert abs(vehicle.get_param("MPC_LAND_SPEED") - ap.land_speed_mps) < 1e-6
     m0 = vehicle.mark()
     vehicle.send(vehicle.mav.param_request_read_encode(vehicle.sysid, 1, b"NOPE_PARAM", -1))
     r = vehicle.wait(lambda m: m.get_type() in ("PARAM_ERROR", "PARAM_VALUE"), 1.0, m0)

@@ -121,7 +121,7 @@ def test_disarm_in_air_is_denied_unless_forced() -> None:
 
 
 def test_offboard_loss_failsafe_lands_then_disarms() -> None:
-    """COM_OF_LOSS_T after the last setpoint: LAND, thrust ramps down, disarmed at the end."""
+    """COM_OF_LOSS_T after the last setpoint: LAND at MPC_LAND_SPEED, disarmed once landed."""
     rig = make_rig()
     fly_hover(rig.sim, rig.autopilots, rig.model, duration_s=5.0)  # then the stream stops
     aps = rig.autopilots
@@ -131,10 +131,14 @@ def test_offboard_loss_failsafe_lands_then_disarms() -> None:
     rig.sim.run(0.2)
     assert all(a.main_mode == MainMode.AUTO and a.sub_mode == SubMode.LAND and a.failsafe for a in aps)
     assert any("offboard" in t for _, t in aps[0].status_texts)
-    rig.sim.run(rig.cfg.autopilot.land_duration_s + 0.1)
+    # the platform at ~1.4 m: the descent at MPC_LAND_SPEED (three position controllers
+    # on one coupled robot: measured 11-12 s at 0.5 m/s), the land detector
+    # (LNDMC_TRIG_TIME) and COM_DISARM_LAND, with margin
+    budget = 1.4 / rig.cfg.autopilot.land_speed_mps + 12.0
+    rig.sim.run(budget, until=lambda _: not any(a.armed for a in aps))
     assert not any(a.armed for a in aps)
     assert rig.plant.state().q[2] < 1.0  # came down
-    assert rig.sim.time_s - t_stop < rig.cfg.autopilot.offboard_loss_timeout_s + rig.cfg.autopilot.land_duration_s + 0.5
+    assert rig.sim.time_s - t_stop < rig.cfg.autopilot.offboard_loss_timeout_s + budget
 
 
 def test_a_dead_autopilot_stops_its_rotors_and_the_world_goes_on() -> None:

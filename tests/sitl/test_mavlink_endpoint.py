@@ -102,7 +102,7 @@ def test_params_bytewise_ints_and_set(rig_client) -> None:
     c.send(c.mav.param_request_read_encode(1, 1, b"COM_OF_LOSS_T", -1))
     c.pump(0.02)
     pv = {m.param_id: m for m in c.of("PARAM_VALUE")}
-    assert pv["COM_OF_LOSS_T"].param_value == pytest.approx(1.0)
+    assert pv["COM_OF_LOSS_T"].param_value == pytest.approx(rig.cfg.autopilot.offboard_loss_timeout_s)
     p = pv["MC_BAT_SCALE_EN"]
     assert p.param_type == mav.MAV_PARAM_TYPE_INT32
     assert struct.unpack("<i", struct.pack("<f", p.param_value))[0] == 0

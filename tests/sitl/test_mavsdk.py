@@ -53,7 +53,7 @@ def test_mavsdk_talks_to_the_autopilot_like_to_px4() -> None:
         assert _wait(lambda: tel.attitude_quaternion().timestamp_us > 0, 10.0)
         q = tel.attitude_quaternion()
         assert abs(q.w**2 + q.x**2 + q.y**2 + q.z**2 - 1) < 1e-4 and q.timestamp_us > 0
-        assert par.get_param_float("COM_OF_LOSS_T") == pytest.approx(1.0)
+        assert par.get_param_float("COM_OF_LOSS_T") == pytest.approx(rig.cfg.autopilot.offboard_loss_timeout_s)
         assert par.get_param_int("MC_BAT_SCALE_EN") == 0
         assert _wait(lambda: tel.flight_mode() == FlightMode.HOLD, 10.0), tel.flight_mode()
 

@@ -10,7 +10,11 @@ from sitl.config import load_sitl_config
 from sitl.scenarios.runner import load_scenario, run_scenario
 from tests.sitl.conftest import ROBOT_YAML, ROOT, SITL_YAML
 
-FILES = [p for p in sorted((ROOT / "config" / "scenarios").glob("*.yaml")) if p.stem != "hover-45"]  # that one: test_cli
+from tests.sitl.test_failsafes import NOT_LEVEL
+
+# hover-45: test_cli; NOT_LEVEL: the faults the robot cannot fly level through (test_failsafes)
+FILES = [p for p in sorted((ROOT / "config" / "scenarios").glob("*.yaml")) if p.stem != "hover-45"
+         and p.stem not in NOT_LEVEL]
 
 
 @pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])

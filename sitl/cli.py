@@ -96,9 +96,9 @@ def _load(args: argparse.Namespace) -> tuple[FPRModel, SitlConfig]:
         if spec.kind == "px4-sitl" else None
     if getattr(args, "px4", None) and spec.kind != "px4-sitl":
         raise ConfigError(f"--px4 {args.px4}: only with --autopilot px4-sitl")
-    if not spec.builtin and args.cmd != "realtime" and not (args.cmd == "lockstep" and args.px4_build_spec):
+    if not spec.builtin and args.cmd != "realtime" and not (args.cmd in ("lockstep", "scenario") and args.px4_build_spec):
         why = ("give a PX4 build (--px4 DIR|TAR.GZ or FPR_PX4) so it can start PX4 itself"
-               if args.cmd == "lockstep" and spec.kind == "px4-sitl" else
+               if args.cmd in ("lockstep", "scenario") and spec.kind == "px4-sitl" else
                "it commands the built-in autopilot directly; an external PX4 runs with `fpr-sitl realtime`")
         raise ConfigError(f"--autopilot {args.autopilot}: `{args.cmd}` runs only 'builtin' here ({why})")
     params = load_robot(args.robot)
@@ -293,7 +293,19 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
     model, cfg = _load(args)
     sc = load_scenario(args.file)
-    result = run_scenario(sc, model, cfg, mcap_path=args.mcap)
+    build = None
+    if args.autopilot_spec.kind == "px4-sitl":  # real PX4 in lockstep, flown by the shipped agents
+        from sitl.hil.px4_sitl import Px4Build
+
+        build = Px4Build.resolve(args.px4_build_spec)
+    try:
+        result = run_scenario(sc, model, cfg, mcap_path=args.mcap, px4=build,
+                              hil=_hil_config(args) if build is not None else None)
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        if build is not None:
+            build.close()
     if args.json:
         print(json.dumps(msgspec.to_builtins(result)))
     else:

@@ -18,10 +18,16 @@ __all__ = ["World", "attach_world"]
 
 
 class World:
-    """Applies the configured disturbances to ``sim.plant`` every autopilot step."""
+    """Applies the configured disturbances to ``sim.plant`` every autopilot step.
 
-    def __init__(self, sim: Simulation, cfg: WorldConfig) -> None:
+    Payload times count from ``origin_s`` of the simulator clock (0 by default;
+    a scenario sets it at take-off, so that "attached 4 s into the flight" holds
+    whatever the autopilots' start-up took).
+    """
+
+    def __init__(self, sim: Simulation, cfg: WorldConfig, origin_s: float = 0.0) -> None:
         self.sim, self.cfg = sim, cfg
+        self.origin_s = origin_s
         self.rng = np.random.default_rng(cfg.wind.seed)
         self.gust = np.zeros(3)
         self.payload_attached: list[bool] = [False] * len(cfg.payloads)
@@ -31,7 +37,7 @@ class World:
         self.wind_m_s = np.asarray(cfg.wind.mean_m_s, float)
 
     def update(self, sim: Simulation) -> None:
-        pl, t = sim.plant, sim.time_s
+        pl, t = sim.plant, sim.time_s - self.origin_s
         w = self.cfg.wind
         if w.enabled:
             dt = sim.steps_per_autopilot * pl.dt
@@ -63,7 +69,7 @@ class World:
         return float(sum(p.mass_kg for p, on in zip(self.cfg.payloads, self.payload_attached) if on))
 
 
-def attach_world(sim: Simulation, cfg: WorldConfig) -> World:
-    w = World(sim, cfg)
+def attach_world(sim: Simulation, cfg: WorldConfig, origin_s: float = 0.0) -> World:
+    w = World(sim, cfg, origin_s)
     sim.every(sim.steps_per_autopilot * sim.plant.dt, w.update)
     return w

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import msgspec
 
@@ -30,7 +30,7 @@ import numpy as np
 
 from gcs.teleop.config import TeleopConfig
 from gcs.teleop.script import ScriptStep
-from onboard.configfile import FieldError, check_finite, load, check_nonneg, check_positive
+from onboard.configfile import ConfigError, FieldError, check_finite, load, check_nonneg, check_positive
 from onboard.control import load_gains
 from onboard.control.config import ControlGains, Law
 from onboard.messages import Teleop
@@ -45,6 +45,10 @@ from sitl.plant.plant import Plant
 from sitl.scenarios.fly import FlightRecord, Operator, Reference, fly, lockstep_agents
 from sitl.scenarios.hover import fly_hover
 from sitl.world import attach_world
+
+if TYPE_CHECKING:
+    from sitl.hil.config import HilConfig
+    from sitl.hil.px4_sitl import Px4Build
 
 __all__ = ["Criteria", "Scenario", "CriterionResult", "ScenarioResult", "load_scenario", "run_scenario", "fly_scenario"]
 
@@ -368,31 +372,74 @@ def _sitl_config(sc: Scenario, cfg: SitlConfig) -> SitlConfig:
 
 def fly_scenario(
     sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str | Path | None = None,
+    *, px4: Px4Build | None = None, hil: HilConfig | None = None, px4_ready_timeout_s: float = 60.0,
 ) -> tuple[FlightRecord, SitlConfig, Simulation, object]:
     """Fly ``sc`` with the shipped agents (C / NC) and return the record (and the run's
-    simulator config, simulation and recorder, for :func:`run_scenario`)."""
+    simulator config, simulation and recorder, for :func:`run_scenario`).
+
+    ``px4``: fly real PX4 SITL instead of the built-in autopilots, in lockstep
+    (one PX4 per quadrotor, :class:`sitl.hil.fleet.Px4Fleet`); each agent then
+    reaches its PX4 through its own MAVLink link, as on the robot.
+    """
     cfg = _sitl_config(sc, cfg)
     if sc.yaw_constant_deg is not None:
         import dataclasses
 
         model = FPRModel(dataclasses.replace(model.params, beta=math.radians(sc.yaw_constant_deg)))
+    if px4 is not None and sc.controller == "truth":
+        raise ConfigError(f"scenario {sc.name}: the truth controller commands the built-in autopilots directly; "
+                          "fly a C or NC scenario on PX4")
+    if px4 is not None and not sc.battery_regulation:
+        raise ConfigError(f"scenario {sc.name}: battery_regulation false needs the built-in autopilots "
+                          "(the agents' voltage is frozen in their in-process port)")
     plant = Plant(model.params, cfg)
     plant.reset_flat(sc.theta_deg)
-    aps = [Autopilot(i, model.params, cfg) for i in range(model.n)]
-    sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
-    attach_world(sim, cfg.world)
-    rec = None
-    if mcap_path is not None:
-        from sitl.recording import McapRecorder
+    fleet = None
+    if px4 is None:
+        aps: list = [Autopilot(i, model.params, cfg) for i in range(model.n)]
+    else:
+        from sitl.hil.config import HilConfig as _Hil
+        from sitl.hil.fleet import Px4Fleet
 
-        rec = McapRecorder(mcap_path, model.params.name, model.n)
-        rec.attach(sim, aps)
-    if sc.controller == "truth":
-        res = fly_hover(
-            sim, aps, model, duration_s=sc.duration_s, theta_deg=sc.theta_deg, climb_m=sc.climb_m,
-            climb_time_s=sc.climb_time_s,
-        )
-        return res, cfg, sim, rec  # type: ignore[return-value]
+        fleet = Px4Fleet.start(px4, model.params, cfg, hil or _Hil())
+        aps = list(fleet.clients)
+    links: list = []
+    try:
+        sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
+        if fleet is not None:
+            fleet.wait_ready(sim, px4_ready_timeout_s)
+        rec = None
+        if mcap_path is not None:
+            from sitl.recording import McapRecorder
+
+            rec = McapRecorder(mcap_path, model.params.name, model.n)
+            rec.attach(sim, aps if fleet is None else [])
+        if sc.controller == "truth":
+            attach_world(sim, cfg.world)
+            res = fly_hover(
+                sim, aps, model, duration_s=sc.duration_s, theta_deg=sc.theta_deg, climb_m=sc.climb_m,
+                climb_time_s=sc.climb_time_s,
+            )
+            return res, cfg, sim, rec  # type: ignore[return-value]
+        world = attach_world(sim, cfg.world, origin_s=math.inf)  # payloads count from take-off
+        if fleet is not None:
+            from onboard.link.mavlink_link import LinkConfig, MavLink
+
+            ml = cfg.mavlink
+            links = [MavLink(LinkConfig(url=f"udp://127.0.0.1:{ml.remote_port_base + i}", sysid=ml.sysid_base + i))
+                     for i in range(model.n)]
+        res = _fly_agents(sc, model, cfg, sim, aps, world, links or None)
+        return res, cfg, sim, rec
+    finally:
+        for lk in links:
+            lk.close()
+        if fleet is not None:
+            fleet.close()  # PX4 first, then the simulator's sockets
+
+
+def _fly_agents(sc: Scenario, model: FPRModel, cfg: SitlConfig, sim: Simulation, aps: list, world,
+                links: list | None) -> FlightRecord:
+    """The shipped agents ×n and a scripted ground station fly ``sc`` (faults, cuts, teleop)."""
     gains = load_gains(sc.gains)
     hub = BusHub(model.n, lambda: sim.time_s, model.params.name)
     anchor: list[float] = []  # simulator time of the take-off: fault windows are relative to it
@@ -416,25 +463,31 @@ def fly_scenario(
         sensing="vision" if sc.sensing == "vision" else "truth",
         pose_noise_m=sc.pose_noise_m, pose_noise_deg=sc.pose_noise_deg, seed=sc.seed,
         occluded=lambda i, t: window(sc.occlusion, t) and (not sc.occluded_agents or i in sc.occluded_agents),
-        frozen_battery=not sc.battery_regulation, camera_sim=camera_sim, faults=faults,
+        frozen_battery=not sc.battery_regulation, camera_sim=camera_sim, faults=faults, autopilot_ports=links,
     )
     rate = sc.ground_station.teleop.rate_hz if sc.ground_station else sc.control_rate_hz
-
     reference = scenario_reference(sc, model, gains, rate)
+
     def on_takeoff(t: float) -> None:
         anchor.append(t)
         faults.t0 = t
+        world.origin_s = t
 
-    operator = Operator(hub, reference, rate_hz=rate, land_at_s=sc.land_at_s, on_takeoff=on_takeoff)
+    operator = Operator(hub, reference, rate_hz=rate, land_at_s=sc.land_at_s, on_takeoff=on_takeoff,
+                        ready_timeout_s=10.0 if links is None else 30.0)
     res = fly(sim, agents, operator, sc.duration_s, board=cfg.world.board is not None, faults=faults)
     res.operator_failure = operator.why
     res.envelope_limited_steps = reference.limited_steps  # type: ignore[attr-defined]
-    return res, cfg, sim, rec
+    return res
 
 
-def run_scenario(sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str | Path | None = None) -> ScenarioResult:
-    """Fly ``sc`` and judge it by its criteria; with ``mcap_path`` the run is recorded (:mod:`sitl.recording`)."""
-    res, cfg, sim, rec = fly_scenario(sc, model, cfg, mcap_path)
+def run_scenario(
+    sc: Scenario, model: FPRModel, cfg: SitlConfig, mcap_path: str | Path | None = None,
+    *, px4: Px4Build | None = None, hil: HilConfig | None = None,
+) -> ScenarioResult:
+    """Fly ``sc`` and judge it by its criteria; with ``mcap_path`` the run is recorded
+    (:mod:`sitl.recording`); with ``px4`` on real PX4 SITL (:func:`fly_scenario`)."""
+    res, cfg, sim, rec = fly_scenario(sc, model, cfg, mcap_path, px4=px4, hil=hil)
     result = assess(sc, res, model, cfg)
     if rec is not None:
         rec.close(sim.time_s, result)  # type: ignore[attr-defined]
@@ -523,29 +576,47 @@ def assess(sc: Scenario, res: FlightRecord, model: FPRModel, cfg: SitlConfig) ->
         if cr.tilt_max_deg is not None:
             out.append(_crit("tilt max [deg] at most", rmse["tilt_max_deg"], cr.tilt_max_deg,
                              rmse["tilt_max_deg"] <= cr.tilt_max_deg))
-        if sc.land_at_s is not None:
-            out += _landing_criteria(sc, res, rmse)
+        out += _landing_criteria(sc, res, rmse)
     passed = res.armed_ok and all(c.passed for c in out)
-    return ScenarioResult(sc.name, passed, res.armed_ok, out, rmse)
+    return ScenarioResult(sc.name, passed, res.armed_ok, out, {k: float(v) for k, v in rmse.items()})
 
 
 def _landing_criteria(sc: Scenario, res: FlightRecord, rmse: dict[str, float]) -> list[CriterionResult]:
-    """Every agent disarmed at the end; the touchdown speed (platform, truth)."""
+    """Never a split (every quadrotor disarmed, or every one armed, at the end: the
+    autopilots' word, a dead agent's state being stale); with ``land_at_s`` or
+    ``all_disarmed``: every quadrotor disarmed; with a landing (commanded, or a
+    failsafe that lands the robot): the touchdown speed (platform, truth) and
+    when the faults were answered."""
     out = []
     final = res.states[-1] if res.states else ()
-    disarmed = float(bool(final) and all(s == "disarmed" for s in final))
-    out.append(_crit(f"every agent disarmed after landing ({', '.join(final)})", disarmed, 1.0, disarmed == 1.0))
+    armed = res.armed[-1] if res.armed else ()
+    split = bool(armed) and len(set(armed)) > 1
+    out.append(_crit(f"no split: every quadrotor disarmed or every one armed at the end (armed: {list(armed)})",
+                     float(not split), 1.0, not split))
+    if sc.land_at_s is not None or sc.criteria.all_disarmed:
+        ok = float(bool(armed) and not any(armed))
+        out.append(_crit(f"every quadrotor disarmed after landing (agents: {', '.join(final)})", ok, 1.0, ok == 1.0))
     t = np.asarray(res.times_s)
+    landing = [ti for ti, st in zip(t, res.states) if any(s in ("landing", "link_down") for s in st)]
+    t_land = sc.land_at_s if sc.land_at_s is not None else (landing[0] if landing else None)
+    if t_land is None:
+        return out
+    rmse["landing_start_s"] = float(t_land)
+    if sc.faults:
+        t_fault = min(f.start_s for f in sc.faults)
+        rmse["landing_after_fault_s"] = float(t_land - t_fault)
+        healthy = [i for i in range(len(final)) if not any(f.agent == i and f.kind != "peers" for f in sc.faults)]
+        others = [ti for ti, st in zip(t, res.states) if healthy and all(st[i] == "landing" for i in healthy)]
+        rmse["others_landing_after_fault_s"] = float(others[0] - t_fault) if others else math.nan
+    disarmed_at = next((float(ti) for ti, a in zip(t, res.armed) if not any(a)), math.nan)
+    rmse["landing_to_disarm_s"] = disarmed_at - float(t_land)
     vz = np.asarray(res.vz_mps)
     z = np.asarray(res.rows)[:, 2]
-    after = t >= sc.land_at_s  # type: ignore[operator]
+    after = t >= t_land
     if after.any():
-        z_end = float(z[-1])
-        near = after & (z < z_end + 0.05)  # the last 5 cm of the descent and the touchdown
+        near = after & (z < float(z[-1]) + 0.05)  # the last 5 cm of the descent and the touchdown
         v_td = float(-vz[near].min()) if near.any() else math.nan
         rmse["touchdown_speed_mps"] = v_td
-        rmse["landing_to_disarm_s"] = next(
-            (float(ti - sc.land_at_s) for ti, st in zip(t, res.states) if all(s == "disarmed" for s in st)), math.nan)  # type: ignore[operator]
         if sc.criteria.touchdown_speed_max_mps is not None:
             out.append(_crit("touchdown speed [m/s] at most", v_td, sc.criteria.touchdown_speed_max_mps,
                              v_td <= sc.criteria.touchdown_speed_max_mps))

@@ -1,0 +1,33 @@
+"""The shipped agents fly real PX4 SITL ×3 in lockstep (``fpr-sitl --autopilot px4-sitl
+scenario``): each agent core on its own MAVLink link to its PX4, as on the robot.
+
+* land-C: the landing ends in a touchdown PX4's land detector sees, and every
+  agent disarms (issue 15: with real PX4 the agents never disarmed);
+* fault-kill-restart-agent-C: agent 1 killed in flight and restarted 0.8 s later;
+  its PX4, which held the last setpoint (COM_OF_LOSS_T 2 s), is taken over again;
+* fault-peers-cut-C: no ζ between the agents: NC, then the robot lands as one.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.px4.test_px4_cli import _configs, _fpr_sitl
+
+
+@pytest.mark.parametrize("name", ["land-C", "fault-kill-restart-agent-C", "fault-peers-cut-C"])
+def test_scenario_on_three_real_px4(name, px4_build, ports, tmp_path, no_px4_left) -> None:
+    common, _ = _configs(tmp_path, ports)
+    r = _fpr_sitl([*common, "--autopilot", "px4-sitl", "--px4", str(px4_build.root),
+                   "scenario", f"config/scenarios/{name}.yaml", "--json"], timeout=300.0)
+    assert r.returncode in (0, 1), r.stderr[-2000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["armed"], r.stderr[-2000:]
+    assert out["passed"], [(c["name"], c["value"], c["limit"]) for c in out["criteria"] if not c["passed"]]
+    m = out["rmse"]
+    if name == "land-C":
+        assert m["touchdown_speed_mps"] < 0.3 and m["landing_to_disarm_s"] < 10.0
+    if name == "fault-peers-cut-C":
+        assert m["others_landing_after_fault_s"] == pytest.approx(1.5, abs=0.15)

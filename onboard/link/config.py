@@ -58,6 +58,11 @@ class LinkConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     #: read from and sent to; None: the source of the first valid autopilot HEARTBEAT
     #: (then only that one). Datagrams from any other source are dropped and counted.
     autopilot_address: str | None = None
+    #: without autopilot_address: the first source of a valid autopilot HEARTBEAT is
+    #: provisional this long [s] (the link is not alive yet; PX4 beats at 1 Hz);
+    #: another source claiming the autopilot meanwhile and the link talks to neither
+    #: (alert) until one alone claims it this long
+    autopilot_pin_s: float = 1.2
 
     def __post_init__(self) -> None:
         try:
@@ -74,6 +79,8 @@ class LinkConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
                 raise FieldError(name, v, "must be > 0")
         if not (math.isfinite(self.offboard_prestream_s) and self.offboard_prestream_s >= 0):
             raise FieldError("offboard_prestream_s", self.offboard_prestream_s, "must be >= 0")
+        if not (math.isfinite(self.autopilot_pin_s) and self.autopilot_pin_s >= 0):
+            raise FieldError("autopilot_pin_s", self.autopilot_pin_s, "must be >= 0 s")
         if not 0 <= self.signing_link_id <= 255:
             raise FieldError("signing_link_id", self.signing_link_id, "must be in 0..255")
         if self.signing_key is not None and not self.signing_key.strip():

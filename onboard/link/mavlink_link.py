@@ -43,6 +43,7 @@ this module sees NED. It is the agent's
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -181,6 +182,20 @@ class MavLink:
         self.invalid_by_type: Counter[str] = Counter()
         self._foreign_seen = 0
         self._hb_ok = False
+        # the autopilot's UDP endpoint (bound link without autopilot_address): "open" until the
+        # first valid autopilot HEARTBEAT, "provisional" for autopilot_pin_s (another source
+        # claiming the autopilot then: "ambiguous", nobody is talked to), then "locked"
+        t = self.transport
+        self._pin_mode: str | None = "open" if hasattr(t, "lock") and not getattr(t, "locked", True) else None
+        self._pin_src: tuple[str, int] = ("", 0)
+        self._pin_t = -math.inf
+        self._amb_t0 = -math.inf
+        self._amb_alert = -math.inf
+        self._amb_seen: dict[tuple[str, int], float] = {}
+        self._scout = mav.MAVLink(None, srcSystem=cfg.sysid, srcComponent=cfg.compid)
+        self._scout.robust_parsing = True
+        if key is not None:
+            self._scout.signing.secret_key, self._scout.signing.timestamp = key, timestamp_now()
         self.rx_count = 0
         self.tx_setpoints = 0
         self._t0: float | None = None
@@ -203,6 +218,18 @@ class MavLink:
     def close(self) -> None:
         self.transport.close()
 
+    @property
+    def autopilot_endpoint(self) -> tuple[str, int] | None:
+        """The UDP endpoint read from and sent to once it is locked (None: not yet,
+        or not UDP: a serial link has one peer by construction)."""
+        t = self.transport
+        return t.remote if getattr(t, "locked", False) else None  # type: ignore[attr-defined]
+
+    @property
+    def autopilot_ambiguous(self) -> bool:
+        """Several UDP sources claim to be the autopilot: the link talks to none."""
+        return self._pin_mode == "ambiguous"
+
     def take_events(self) -> list[str]:
         ev, self.events = self.events, []
         return ev
@@ -215,36 +242,37 @@ class MavLink:
         t = self.transport
         chunks = t.read()
         sources = getattr(t, "sources", None)
-        pin = getattr(t, "pin", None) if not getattr(t, "pinned", True) else None
         for k, chunk in enumerate(chunks):
             src = sources[k] if sources is not None and k < len(sources) else None
-            if src is not None and pin is None and not t.accepts(src):  # type: ignore[attr-defined]
-                self.drops["foreign_source"] += 1  # pinned earlier in this very batch
-                continue
-            self._hb_ok = False
-            try:
-                msgs = self.mav.parse_buffer(chunk) or []
-            except Exception:  # noqa: BLE001 - garbage is dropped and counted
-                self.drops["garbage"] += 1
-                continue
-            for m in msgs:
-                self._handle(m, now)
-            if self._framed and self.mav.buf_len() > 0:
-                # a UDP datagram holds whole frames: a leftover is a truncated or
-                # garbage frame and must not swallow the next datagram's bytes
-                self.drops["garbage"] += 1
-                self._reset_parser()
-            if pin is not None and self._hb_ok and src is not None:
-                pin(src)
-                pin = None
-                self.events.append(f"autopilot endpoint {src[0]}:{src[1]}: datagrams from anywhere else are dropped")
+            mode = self._pin_mode
+            if mode is None or mode == "locked" or src is None:
+                self._take(chunk, now)
+            elif mode == "open":
+                self._hb_ok = False
+                self._take(chunk, now)
+                if self._hb_ok:  # the first valid autopilot HEARTBEAT: its source, provisionally
+                    t.pin(src)  # type: ignore[attr-defined]
+                    self._pin_mode, self._pin_src, self._pin_t = "provisional", src, now
+            elif mode == "provisional":
+                if src == self._pin_src:
+                    self._take(chunk, now)
+                elif self._scout_heartbeat(chunk):
+                    self._conflict(now, src)
+                else:
+                    self.drops["foreign_source"] += 1
+            else:  # ambiguous: nobody is talked to until one source alone claims the autopilot
+                self.drops["foreign_source"] += 1
+                if self._scout_heartbeat(chunk):
+                    self._amb_seen[src] = now
+        self._pin_timers(now)
         foreign = getattr(t, "foreign", 0)
         if foreign != self._foreign_seen:
             self.drops["foreign_source"] += foreign - self._foreign_seen
             self._foreign_seen = foreign
         st = self.state
         was_alive = st.alive
-        st.alive = st.detected and (now - st.t_rx) <= self.cfg.timeout_s
+        # alive only once the autopilot's endpoint is certain (locked, configured, udpout, serial)
+        st.alive = st.detected and (now - st.t_rx) <= self.cfg.timeout_s and self._pin_mode in (None, "locked")
         if was_alive and not st.alive:
             self._on_lost(now)
         if now - self._t_hb >= 1.0 / self.cfg.heartbeat_hz and self.transport.can_send:
@@ -258,6 +286,82 @@ class MavLink:
         if now - self._t_last_sp > _STREAM_GAP_S:
             self._stream_start = None  # the setpoint stream stopped
         return st
+
+    def _take(self, chunk: bytes, now: float) -> None:
+        """Parse and handle one chunk of the autopilot's."""
+        try:
+            msgs = self.mav.parse_buffer(chunk) or []
+        except Exception:  # noqa: BLE001 - garbage is dropped and counted
+            self.drops["garbage"] += 1
+            return
+        for m in msgs:
+            self._handle(m, now)
+        if self._framed and self.mav.buf_len() > 0:
+            # a UDP datagram holds whole frames: a leftover is a truncated or
+            # garbage frame and must not swallow the next datagram's bytes
+            self.drops["garbage"] += 1
+            self._reset_parser()
+
+    # -- which UDP source is the autopilot (bound link, no autopilot_address) --
+    def _is_autopilot_heartbeat(self, m: Any) -> bool:
+        return (m.get_type() == "HEARTBEAT" and m.get_srcSystem() == self.cfg.sysid
+                and m.get_srcComponent() == self.cfg.autopilot_compid
+                and m.type not in _NOT_AUTOPILOT and m.autopilot != mav.MAV_AUTOPILOT_INVALID)
+
+    def _scout_heartbeat(self, chunk: bytes) -> bool:
+        """Whether a datagram of another source holds a valid autopilot HEARTBEAT
+        (its own parser: the link's parser and signing streams stay untouched)."""
+        sc = self._scout
+        try:
+            msgs = sc.parse_buffer(chunk) or []
+        except Exception:  # noqa: BLE001
+            msgs = []
+        sc.buf, sc.buf_index, sc.expected_length = bytearray(), 0, mav.HEADER_LEN_V1 + 2
+        return any(self._is_autopilot_heartbeat(m) for m in msgs)
+
+    def _conflict(self, now: float, other: tuple[str, int]) -> None:
+        """Two sources claim to be the autopilot: talk to neither."""
+        a = self._pin_src
+        msg = (f"two UDP sources claim to be autopilot sysid {self.cfg.sysid}: {a[0]}:{a[1]} and "
+               f"{other[0]}:{other[1]}; talking to neither (set link.autopilot_address)")
+        log.warning(msg)
+        self.events.append(msg)
+        self.transport.pin(None)  # type: ignore[attr-defined]
+        fresh = VehicleState()
+        for f in dataclasses.fields(VehicleState):
+            setattr(self.state, f.name, getattr(fresh, f.name))
+        for p in self._pending.values():
+            if not p.done:
+                p.failed = "autopilot ambiguous"
+        self._intervals_todo.clear()
+        self._params_todo.clear()
+        self._stream_start = None
+        self._pin_mode, self._pin_src, self._amb_t0 = "ambiguous", None, now
+        self._amb_seen = {a: self._pin_t, other: now}
+
+    def _pin_timers(self, now: float) -> None:
+        window = self.cfg.autopilot_pin_s
+        if self._pin_mode == "provisional" and now - self._pin_t >= window:
+            self.transport.lock()  # type: ignore[attr-defined]
+            self._pin_mode = "locked"
+            src = self._pin_src
+            self.events.append(f"autopilot endpoint {src[0]}:{src[1]}: datagrams from anywhere else are dropped")
+            self._on_detected(now)  # streams and parameters are asked for now that it is certain
+        elif self._pin_mode == "ambiguous" and now - self._amb_t0 >= window:
+            seen = [src for src, t in self._amb_seen.items() if now - t < 2 * window]
+            if len(seen) == 1:
+                src = seen[0]
+                self.transport.pin(src)  # type: ignore[attr-defined]
+                self.transport.lock()  # type: ignore[attr-defined]
+                self._pin_mode, self._pin_src = "locked", src
+                self.events.append(f"autopilot endpoint {src[0]}:{src[1]} (alone for {window:g} s): "
+                                   "datagrams from anywhere else are dropped")
+            else:
+                if len(seen) > 1 and now - self._amb_alert >= 10.0:
+                    self._amb_alert = now
+                    self.events.append(f"still {len(seen)} UDP sources claiming to be autopilot sysid "
+                                       f"{self.cfg.sysid}; talking to none (set link.autopilot_address)")
+                self._amb_t0, self._amb_seen = now, {}
 
     # -- incoming ------------------------------------------------------------
     def _handle(self, m: Any, now: float) -> None:
@@ -303,11 +407,13 @@ class MavLink:
 
     def _on_heartbeat(self, m: Any, now: float) -> None:
         st = self.state
+        certain = self._pin_mode in (None, "locked")  # else: provisional, alive once locked
         if not st.detected:
             st.detected = True
             self.events.append(f"autopilot detected (sysid {self.cfg.sysid}, autopilot {m.autopilot})")
-            self._on_detected(now)
-        elif not st.alive:
+            if certain:
+                self._on_detected(now)
+        elif not st.alive and certain:
             self.events.append("autopilot link back")
             self._on_detected(now)
         st.autopilot, st.vehicle_type = int(m.autopilot), int(m.type)
@@ -315,7 +421,7 @@ class MavLink:
         if m.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             st.main_mode, st.sub_mode, st.mode = decode_custom_mode(m.custom_mode)
         st.t_heartbeat = now
-        st.alive = True
+        st.alive = certain
 
     def _on_attitude_quaternion(self, m: Any, now: float) -> None:
         q = (m.q1, m.q2, m.q3, m.q4)

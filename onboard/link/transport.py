@@ -35,12 +35,12 @@ class UdpTransport:
     - ``udpout://host:port``: the remote is fixed; datagrams from anywhere else
       are dropped.
     - ``udp://[host]:port`` (bound): the remote is ``peer`` if given (the
-      configured autopilot address), else unknown until :meth:`pin` (the link
-      pins the source of the first valid autopilot HEARTBEAT). Once pinned,
-      datagrams from any other source are dropped and counted (``foreign``),
-      and replies go to the pinned endpoint only. (Before issue 17 a bound
-      link answered whoever spoke last: a stranger's datagram flood diverted
-      30-43 % of the setpoints.)
+      configured autopilot address), else unknown until the link :meth:`pin`-s
+      the autopilot's source and then :meth:`lock`-s it (onboard.link.mavlink_link).
+      Once locked, datagrams from any other source are dropped unread and
+      counted (``foreign``), and replies go to the locked endpoint only.
+      (Before issue 17 a bound link answered whoever spoke last: a stranger's
+      datagram flood diverted 30-43 % of the setpoints.)
     """
 
     #: each read() chunk is one datagram holding whole MAVLink frames
@@ -50,19 +50,21 @@ class UdpTransport:
         self.url = url
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.remote: tuple[str, int] | None = None
-        #: datagrams dropped because they came from another endpoint than the autopilot's
+        #: only the remote's datagrams are read (udpout, configured, or locked)
+        self.locked = False
+        #: datagrams dropped unread because they came from another endpoint than the autopilot's
         self.foreign = 0
         #: the source address of each chunk of the last read()
         self.sources: list[tuple[str, int]] = []
         try:
             if url.outgoing:
                 self.sock.bind(("0.0.0.0" if url.host not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
-                self.remote = _resolve(url.host, url.port)
+                self.remote, self.locked = _resolve(url.host, url.port), True
             else:
                 self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
                 self.sock.bind((url.host, url.port))
                 if peer is not None:
-                    self.remote = _resolve(*peer)
+                    self.remote, self.locked = _resolve(*peer), True
         except OSError as exc:
             self.sock.close()
             raise TransportError(f"udp {url.host}:{url.port}: {exc.strerror or exc}") from None
@@ -77,23 +79,20 @@ class UdpTransport:
     def can_send(self) -> bool:
         return self.remote is not None
 
-    @property
-    def pinned(self) -> bool:
-        """Whether only one endpoint is read from (configured, udpout, or pinned)."""
-        return self.remote is not None
+    def pin(self, addr: tuple[str, int] | None) -> None:
+        """Send to ``addr`` (None: to nobody) while still reading every source."""
+        if not self.locked:
+            self.remote = None if addr is None else (addr[0], int(addr[1]))
 
-    def pin(self, addr: tuple[str, int]) -> None:
-        """Talk to ``addr`` only from now on."""
-        if self.remote is None:
-            self.remote = (addr[0], int(addr[1]))
-
-    def accepts(self, addr: tuple[str, int]) -> bool:
-        return self.remote is None or addr == self.remote
+    def lock(self) -> None:
+        """From now on, read only the pinned endpoint."""
+        if self.remote is not None:
+            self.locked = True
 
     def read(self, max_chunks: int = 64) -> list[bytes]:
         out: list[bytes] = []
         src: list[tuple[str, int]] = []
-        remote = self.remote
+        remote = self.remote if self.locked else None
         for _ in range(max_chunks):
             try:
                 data, addr = self.sock.recvfrom(65535)

@@ -126,7 +126,7 @@ def test_a_strangers_flood_neither_diverts_setpoints_nor_flips_the_attitude():
     peer = Px4Peer(remote_port=port, sysid=1).start()
     atk = Attacker(port)
     try:
-        assert run_until(link, lambda: link.state.alive and link.state.t_attitude > -math.inf)
+        assert run_until(link, lambda: link.autopilot_endpoint == ("127.0.0.1", peer.local_port))
         atk.flood()
         t_end = time.monotonic() + 2.0
         worst = 0.0
@@ -148,6 +148,37 @@ def test_a_strangers_flood_neither_diverts_setpoints_nor_flips_the_attitude():
     finally:
         atk.close()
         peer.stop()
+        link.close()
+
+
+def test_a_stranger_claiming_the_autopilot_before_the_lock_gets_nothing_and_px4_is_locked_once_alone():
+    """No autopilot_address: the first source is provisional for autopilot_pin_s;
+    a second source claiming the autopilot meanwhile and the link talks to
+    neither (whoever spoke first) until one of them is alone for a window."""
+    link, port = make(autopilot_pin_s=1.0)
+    atk = Attacker(port).flood(200.0)                                 # the stranger speaks first
+    peer = None
+    try:
+        run_until(link, lambda: False, timeout=0.3)
+        peer = Px4Peer(remote_port=port, sysid=1).start()
+        assert run_until(link, lambda: link.autopilot_ambiguous, timeout=3)
+        assert any("two UDP sources claim to be autopilot sysid 1" in e for e in link.take_events())
+        run_until(link, lambda: False, timeout=2.0)
+        assert link.autopilot_ambiguous and not link.state.detected and not link.state.armed
+        before = atk.received
+        run_until(link, lambda: False, timeout=1.0)
+        atk.drain()
+        assert atk.received == before                                 # nothing more to the stranger
+        n_sp = len(peer.rx.setpoints)
+        assert not link.send_attitude_target(time.monotonic(), LEVEL, 0.5) and len(peer.rx.setpoints) == n_sp
+        atk.close()                                                   # the stranger stops: PX4 alone
+        assert run_until(link, lambda: link.autopilot_endpoint == ("127.0.0.1", peer.local_port), timeout=5)
+        assert run_until(link, lambda: link.state.alive and link.state.mode == "POSCTL")
+        assert run_until(link, lambda: len(peer.rx.setpoints) > 10, setpoint=(LEVEL, 0.5))
+    finally:
+        atk.close()
+        if peer is not None:
+            peer.stop()
         link.close()
 
 

@@ -20,7 +20,7 @@ from gcs.bus import GcsLink
 from onboard.bus import keys
 from onboard.bus.codec import Codec
 from onboard.bus.session import Bus
-from onboard.messages import AgentInfo, Command, Teleop
+from onboard.messages import AgentInfo, Command, CommandAck, Teleop
 
 from .conftest import free_tcp_port, node_cfg, raw_session, robot_name, wait_for
 
@@ -42,9 +42,11 @@ def field(pki):
         "info": agent.inbox(keys.all_agents(robot, "info"), AgentInfo, polled=True, buffer=4 * N, queue=4 * N),
     }
     gcs = GcsLink(gcs_bus.session, robot)
+    acks: list[CommandAck] = []
+    gcs.on_ack = acks.append
     assert wait_for(lambda: len(agent.peers()) == 2), "the GCS and uav2 must connect over TLS"
     time.sleep(0.5)  # declarations propagate
-    yield {"robot": robot, "port": pa, "agent": agent, "gcs": gcs, "peer": peer, "inbox": inbox}
+    yield {"robot": robot, "port": pa, "agent": agent, "gcs": gcs, "peer": peer, "inbox": inbox, "acks": acks}
     gcs.close()
     for b in (peer, gcs_bus, agent):
         b.close()
@@ -91,15 +93,22 @@ def test_a_drones_certificate_cannot_command_nor_teleop_nor_forge_a_peer(field, 
             drone.put(keys.teleop(robot), Codec(Teleop).encode(Teleop(roll_rad=1.4, seq=2**62 + s)))
             # a forged ζ of agent 2 (uav3's key) and the drone's own ζ (agent 1)
             drone.put(keys.agent_info(robot, 2), Codec(AgentInfo).encode(
-                AgentInfo(agent=2, theta_rad=0.5, v_fp_mps=(1e3, 0, 0), seq=s + 1)))
+                AgentInfo(agent=2, theta_rad=0.5, v_fp_mps=(15.0, 0, 0), seq=s + 1)))
             drone.put(keys.agent_info(robot, 1), Codec(AgentInfo).encode(
                 AgentInfo(agent=1, theta_rad=0.5, v_fp_mps=(0.0, 0, 0), seq=s + 1)))
+        # acks pre-answering the GCS's next command ids, as agent 0 (not its own key) and as itself
+        for i in range(N):
+            for a in (0, 1):
+                drone.put(keys.agent_ack(robot, a), Codec(CommandAck).encode(
+                    CommandAck(id=500 + i, agent=a, action="kill", result="accepted", state="disarmed", seq=i + 1)))
         legit_commands(field, range(1, N + 1))
         got: list = []
         assert wait_for(lambda: got.extend(drained(box["command"])) or len([c for c in got if c.id < 1000]) == N)
         time.sleep(0.3)
         got.extend(drained(box["command"]))
         infos = drained(box["info"])
+        assert [a for a in field["acks"] if a.agent == 0] == []                  # 0 of N forged acks (agent 0's key)
+        assert len([a for a in field["acks"] if a.agent == 1]) == N              # its own: N of N
         assert [c.id for c in got if c.id >= 1000] == []                       # 0 of N commands
         assert drained(box["teleop"]) == [] and box["teleop"].received == 0     # 0 of N teleop
         assert [m for m in infos if m.agent == 2] == []                          # 0 of N forged ζ

@@ -1,7 +1,11 @@
 # Agent 2 of the FPR (thesis quadrotor 2, leg index 1) — onboard.runtime.config.AgentConfig.
 # Embedded default: everything on one machine (SITL). On a Raspberry Pi, set
 # link.url to the PX4 port (udp://:14540 on Ethernet, serial:///dev/ttyAMA0:921600
-# on TELEM2) and bus.zenoh_config to config/zenoh/field-tls.json5.
+# on TELEM2) and the bus to TLS + the role table (docs/security.md): bus.listen/connect
+# tls/..., bus.tls: {} (fpr-deploy installs /etc/fpr/tls/{ca.pem,node.pem,node.key}),
+# bus.access_control: config/zenoh/field-tls.json5; and for the link
+# link.autopilot_address: <PX4's ip>:14580, link.signing_key: /etc/fpr/tls/mavlink.key.
+# A bus beyond loopback without them is refused at start (unless bus.insecure: true).
 agent: 1                       # 0-based leg index; keys fpr/<robot>/agent/1/...
 robot_config: config/robot.yaml
 gains_config: config/gains.yaml   # onboard.control gains (thesis Table 4.1)

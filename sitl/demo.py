@@ -123,8 +123,22 @@ def _inputs(args: argparse.Namespace) -> DemoInputs:
     from onboard.model import load_robot
     from sitl.config import load_sitl_config
 
-    if args.autopilot != "builtin":
-        raise DemoError("arguments", f"--autopilot {args.autopilot}: the demo runs the built-in autopilots only")
+    if args.autopilot not in ("builtin", "px4-sitl"):
+        raise DemoError("arguments", f"--autopilot {args.autopilot}: the demo runs the built-in autopilots or "
+                        "PX4 SITL it starts itself (px4-sitl, with --px4 BUILD or FPR_PX4)")
+    if args.autopilot == "px4-sitl":
+        import os
+
+        from sitl.hil.px4_sitl import Px4Build, Px4Error, default_build_spec
+
+        spec = getattr(args, "px4", None) or os.environ.get("FPR_PX4", "").strip() or default_build_spec()
+        if spec is None:
+            raise DemoError("arguments", "--autopilot px4-sitl: no PX4 build (give --px4 DIR|TAR.GZ or set FPR_PX4)")
+        try:
+            Px4Build.resolve(spec).close()  # a bad build is a one-line error here, before anything starts
+        except Px4Error as exc:
+            raise DemoError("arguments", str(exc)) from None
+        args.px4_spec = str(Path(spec).resolve())
     try:
         robot = resolve(args.demo_robot or args.robot).absolute()
         n = load_robot(robot).n
@@ -220,6 +234,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         sim += [x for p in agent_cfgs for x in ("--agent-config", str(p))]
         if args.joint_offset:
             sim.append("--joint-offset")
+        if args.autopilot == "px4-sitl":
+            sim += ["--px4", args.px4_spec, "--px4-tcp-port-base", str(ports.px4_tcp)]
         children.start("sim", sim)
         for i, p in enumerate(agent_cfgs):
             # --duration bounds an orphan's life should the demo itself be killed (SIGKILL)

@@ -18,6 +18,7 @@ class Ports:
     monitor_bus: int
     agent_mavlink: int                # agent i listens on this + i (PX4's offboard port)
     autopilot_mavlink: int            # autopilot i binds this + i
+    px4_tcp: int = 4560               # PX4 SITL i connects to the simulator on this + i (px4-sitl)
 
     @property
     def n(self) -> int:
@@ -31,14 +32,16 @@ class Ports:
     @classmethod
     def from_base(cls, base: int, n: int) -> Ports:
         """zenoh ``base`` (GCS), ``base+1..`` (agents), ``base+90`` (sim), ``base+91`` (monitor);
-        MAVLink ``base+100..`` (agents), ``base+200..`` (autopilots)."""
-        return cls(base, tuple(base + 1 + i for i in range(n)), base + 90, base + 91, base + 100, base + 200)
+        MAVLink ``base+100..`` (agents), ``base+200..`` (autopilots); PX4's simulator TCP ``base+300..``."""
+        return cls(base, tuple(base + 1 + i for i in range(n)), base + 90, base + 91, base + 100, base + 200,
+                   base + 300)
 
     def all(self) -> list[tuple[str, int]]:
         """Every (protocol, port) the run binds."""
         out = [("tcp", self.gcs), ("tcp", self.sim_bus), ("tcp", self.monitor_bus)]
         out += [("tcp", p) for p in self.agent_bus]
         out += [("udp", self.agent_mavlink + i) for i in range(self.n)]
+        out += [("tcp", self.px4_tcp + i) for i in range(self.n)]
         return out + [("udp", self.autopilot_mavlink + i) for i in range(self.n)]
 
 

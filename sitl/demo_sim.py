@@ -52,7 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m sitl.demo_sim", description=__doc__.splitlines()[0])
     ap.add_argument("--robot", default="config/robot.yaml")
     ap.add_argument("--sitl", default="config/sitl.yaml")
-    ap.add_argument("--autopilot", default="builtin")
+    ap.add_argument("--autopilot", default="builtin", choices=["builtin", "px4-sitl"])
+    ap.add_argument("--px4", metavar="DIR|TAR.GZ", help="px4-sitl: the PX4 build to start (default $FPR_PX4)")
+    ap.add_argument("--px4-tcp-port-base", type=int, help="px4-sitl: PX4 i connects to TCP this + i (default 4560)")
+    ap.add_argument("--px4-ready-timeout", type=float, default=60.0)
     ap.add_argument("--joint-offset", action="store_true")
     ap.add_argument("--duration", type=float, default=3600.0)
     ap.add_argument("--speed", type=float, default=1.0)
@@ -85,9 +88,6 @@ def run(args: argparse.Namespace) -> int:
     from sitl.plant.plant import Plant
     from sitl.recording import publish_truth
 
-    if args.autopilot != "builtin":
-        raise ConfigError(f"--autopilot {args.autopilot}: the demo runs the built-in autopilots only "
-                          "(an external PX4: `fpr-sitl realtime --autopilot ...` and start the agents yourself)")
     model = FPRModel(load_robot(args.robot))
     cfg = load_sitl_config(args.sitl)
     if args.joint_offset:
@@ -100,13 +100,37 @@ def run(args: argparse.Namespace) -> int:
         sysid_base=ml.sysid_base,
     ))
     plant = Plant(model.params, cfg)
-    aps = [Autopilot(i, model.params, cfg) for i in range(model.n)]
-    sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
     plant.reset_flat(args.theta)
-    eps = [MavlinkEndpoint(a) for a in aps]
-    sim.every(1.0 / cfg.autopilot.rate_hz, lambda s: [e.poll(s.plant.time_usec) for e in eps])
-    for e in eps:
-        log.info("autopilot %d: sysid %d, UDP 127.0.0.1:%d -> %s:%d", e.ap.index, e.ap.sysid, e.local_port, *e.remote)
+    fleet = None
+    eps: list = []
+    if args.autopilot == "px4-sitl":  # one real PX4 SITL per quadrotor, started and stopped here
+        from sitl.hil.config import HilConfig
+        from sitl.hil.fleet import Px4Fleet
+        from sitl.hil.px4_sitl import Px4Build, default_build_spec
+
+        build = Px4Build.resolve(args.px4 or default_build_spec())
+        hil = HilConfig() if args.px4_tcp_port_base is None else HilConfig(tcp_port_base=args.px4_tcp_port_base)
+        try:
+            fleet = Px4Fleet.start(build, model.params, cfg, hil)
+        except BaseException:
+            build.close()
+            raise
+        fleet.build = build
+        sim = Simulation(plant, fleet.clients, cfg.autopilot.rate_hz)
+        try:
+            ready = fleet.wait_ready(sim, args.px4_ready_timeout)
+        except BaseException:
+            _close_fleet(fleet)
+            raise
+        log.info("PX4 x%d ready (%s s simulated); offboard ports UDP %d.. -> agents %d..", model.n,
+                 ", ".join(f"{t:.1f}" for t in ready), cfg.mavlink.local_port_base, cfg.mavlink.remote_port_base)
+    else:
+        aps = [Autopilot(i, model.params, cfg) for i in range(model.n)]
+        sim = Simulation(plant, aps, cfg.autopilot.rate_hz)
+        eps = [MavlinkEndpoint(a) for a in aps]
+        sim.every(1.0 / cfg.autopilot.rate_hz, lambda s: [e.poll(s.plant.time_usec) for e in eps])
+        for e in eps:
+            log.info("autopilot %d: sysid %d, UDP 127.0.0.1:%d -> %s:%d", e.ap.index, e.ap.sysid, e.local_port, *e.remote)
     bus = Bus(BusConfig(robot=args.robot_name, connect=list(args.bus_connect),
                         listen=list(args.bus_listen) or ["tcp/127.0.0.1:0"])).open()
     key = publish_truth(sim, bus, args.robot_name, args.truth_hz)
@@ -144,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         rtf = run_realtime(sim, args.duration, lambda: stopping["flag"], speed=args.speed)
     finally:
+        _close_fleet(fleet)  # PX4 first, then the simulator's sockets
         for e in eps:
             e.close()
         for p in pubs:
@@ -156,6 +181,14 @@ def run(args: argparse.Namespace) -> int:
                  pub.errors)
     print(f"fpr-sitl demo-sim: ran {sim.time_s:.1f} s of simulated time at {rtf:.2f}x real time", flush=True)
     return 0
+
+
+def _close_fleet(fleet) -> None:  # noqa: ANN001 - Px4Fleet | None
+    if fleet is not None:
+        try:
+            fleet.close()
+        finally:
+            fleet.build.close()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,11 +12,22 @@ Which algorithm backs which method:
 * ``bias`` (= Cν + g), ``coriolis_vector`` (= Cν) — recursive Newton–Euler.
 * ``coriolis`` (the matrix C) — Echeandia's algorithm (2.5.3).
 * ``gravity`` — static model (2.5.4).
+
+``evaluate`` has two backends with the same results (to ~1e-14, pinned in
+``tests/model/test_pinocchio_backend.py``): ``numpy`` (the reference above)
+and ``pinocchio`` (:mod:`onboard.model.pinocchio_backend`, compiled CRBA /
+RNEA / gravity / frame Jacobians, ~10x faster), chosen by ``backend`` or
+``$FPR_MODEL_BACKEND``; ``auto`` (the default) takes Pinocchio when the
+``pin`` package is installed (extra ``model-fast``). Every other method is
+the numpy reference. An ``FPRModel`` with the Pinocchio backend keeps
+Pinocchio's work data: use one model per thread.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -39,13 +50,50 @@ class ModelTerms:
     g: Array  #: (6+n,) gravity wrench (2.86)
 
 
+#: environment variable choosing the backend of :meth:`FPRModel.evaluate`
+BACKEND_ENV = "FPR_MODEL_BACKEND"
+BACKENDS = ("auto", "numpy", "pinocchio")
+
+
+def select_backend(backend: str | None = None) -> str:
+    """``numpy`` or ``pinocchio`` for a requested backend (None: ``$FPR_MODEL_BACKEND``, else auto)."""
+    from onboard.model import pinocchio_backend
+
+    name = (backend or os.environ.get(BACKEND_ENV, "") or "auto").strip().lower()
+    if name not in BACKENDS:
+        raise ValueError(f"model backend {name!r}: choose one of {', '.join(BACKENDS)}")
+    if name == "auto":
+        return "pinocchio" if pinocchio_backend.available() else "numpy"
+    if name == "pinocchio" and not pinocchio_backend.available():
+        raise ValueError("model backend 'pinocchio' needs the pin package (pip install pin)")
+    return name
+
+
 class FPRModel:
     """Geometry, kinematics and dynamics of an FPR with ``params.n`` legs."""
 
-    def __init__(self, params: RobotParams) -> None:
+    def __init__(self, params: RobotParams, backend: str | None = None) -> None:
         self.params = params
         self.n = params.n
         self._sc = dynamics_spatial.spatial_constants(params)
+        self.backend = select_backend(backend)
+        self._pin = None
+        if self.backend == "pinocchio":
+            from onboard.model.pinocchio_backend import PinocchioFPR
+
+            self._pin = PinocchioFPR(params)
+
+    def __getstate__(self) -> dict[str, Any]:  # Pinocchio's objects are rebuilt, not pickled
+        state = dict(self.__dict__)
+        state["_pin"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if self.backend == "pinocchio":
+            from onboard.model.pinocchio_backend import PinocchioFPR
+
+            self._pin = PinocchioFPR(self.params)
 
     # -- state handling -------------------------------------------------
     def frames(self, q: ArrayLike) -> Frames:
@@ -136,7 +184,14 @@ class FPRModel:
         return np.linalg.solve(M, checked_vector(tau, self.params.dof, "tau") - c)
 
     def evaluate(self, q: ArrayLike, nu: ArrayLike) -> ModelTerms:
-        """J, M, c, g at one state, sharing one set of frames."""
+        """J (2.20), M (2.63), c = Cν + g (2.25), g (2.86) at one state (the backend's)."""
+        if self._pin is not None:
+            J, M, c, g = self._pin.evaluate(checked_q(q, self.n), self._nu(nu))
+            return ModelTerms(J=J, M=M, c=c, g=g)
+        return self.evaluate_reference(q, nu)
+
+    def evaluate_reference(self, q: ArrayLike, nu: ArrayLike) -> ModelTerms:
+        """J, M, c, g by the pure-numpy reference, sharing one set of frames."""
         fr, nua = self.frames(q), self._nu(nu)
         p = self.params
         return ModelTerms(

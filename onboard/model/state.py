@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -37,12 +39,16 @@ def checked_q(q: ArrayLike, n: int, tol: float = QUAT_NORM_TOL) -> Array:
     qa = np.array(q, dtype=float)
     if qa.shape != (7 + n,):
         raise StateError(f"q must have 7 + n = {7 + n} elements, got shape {qa.shape}")
-    if not np.all(np.isfinite(qa)):
+    if not math.isfinite(float(qa.sum())) and not np.all(np.isfinite(qa)):  # one reduction when finite
         raise StateError(f"q has non-finite values: {qa.tolist()}")
-    try:
-        qa[3:7] = quat_normalized(qa[3:7], tol, name="platform quaternion q_p")
-    except QuaternionError as exc:
-        raise StateError(str(exc)) from None
+    quat = qa[3:7]
+    nrm = math.sqrt(float(quat @ quat))  # as quat_normalized, so the result is the same to the bit
+    if abs(nrm - 1.0) > tol:
+        try:
+            quat_normalized(quat, tol, name="platform quaternion q_p")
+        except QuaternionError as exc:
+            raise StateError(str(exc)) from None
+    qa[3:7] = quat / nrm
     return qa
 
 
@@ -51,6 +57,6 @@ def checked_vector(x: ArrayLike, size: int, name: str) -> Array:
     xa = np.asarray(x, dtype=float)
     if xa.shape != (size,):
         raise StateError(f"{name} must have {size} elements, got shape {xa.shape}")
-    if not np.all(np.isfinite(xa)):
+    if not math.isfinite(float(xa.sum())) and not np.all(np.isfinite(xa)):
         raise StateError(f"{name} has non-finite values: {xa.tolist()}")
     return xa

@@ -25,6 +25,7 @@ Pinocchio's work data: use one model per thread.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -35,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from onboard.model import dynamics_rne, dynamics_spatial, geometry, kinematics, statics
 from onboard.model.geometry import Frames
 from onboard.model.params import RobotParams
+from onboard.model.rotations import QUAT_NORM_TOL
 from onboard.model.state import checked_q, checked_vector
 
 Array = NDArray[np.float64]
@@ -48,6 +50,13 @@ class ModelTerms:
     M: Array  #: (6+n, 6+n) inertia matrix
     c: Array  #: (6+n,) bias C ν + g (2.25)
     g: Array  #: (6+n,) gravity wrench (2.86)
+
+    @classmethod
+    def _make(cls, J: Array, M: Array, c: Array, g: Array) -> "ModelTerms":
+        """Construct without the frozen-dataclass ``__setattr__`` per field (the control loop's path)."""
+        t = object.__new__(cls)
+        t.__dict__.update(J=J, M=M, c=c, g=g)
+        return t
 
 
 #: environment variable choosing the backend of :meth:`FPRModel.evaluate`
@@ -166,6 +175,12 @@ class FPRModel:
         """Coriolis matrix ``C(q, ν)`` with ``Ṁ = C + Cᵀ`` (2.65, 2.84)."""
         return dynamics_spatial.coriolis_matrix(self.params, self.frames(q), self._nu(nu), self._sc)
 
+    def inertia_coriolis(self, q: ArrayLike, nu: ArrayLike) -> tuple[Array, Array]:
+        """``(M, C)`` together (2.64–2.85), by the backend (Pinocchio or the spatial algorithms)."""
+        if self._pin is not None:
+            return self._pin.inertia_coriolis(checked_q(q, self.n), self._nu(nu))
+        return dynamics_spatial.inertia_coriolis(self.params, self.frames(q), self._nu(nu), self._sc)
+
     def gravity(self, q: ArrayLike) -> Array:
         """``g(q)`` by the static model (2.86–2.91)."""
         return statics.gravity_static(self.params, self.frames(q))
@@ -185,10 +200,28 @@ class FPRModel:
 
     def evaluate(self, q: ArrayLike, nu: ArrayLike) -> ModelTerms:
         """J (2.20), M (2.63), c = Cν + g (2.25), g (2.86) at one state (the backend's)."""
-        if self._pin is not None:
-            J, M, c, g = self._pin.evaluate(checked_q(q, self.n), self._nu(nu))
-            return ModelTerms(J=J, M=M, c=c, g=g)
+        pin = self._pin
+        if pin is not None:
+            nua = np.asarray(nu, dtype=float)
+            if nua.shape != (6 + self.n,) or not math.isfinite(float(nua.sum())):
+                nua = self._nu(nu)  # raises with the reference message (or a finite overflowing sum)
+            J, M, c, g = pin.evaluate_pin(self._pin_q(q), nua)
+            return ModelTerms._make(J, M, c, g)
         return self.evaluate_reference(q, nu)
+
+    def _pin_q(self, q: ArrayLike) -> Array:
+        """``checked_q`` fused with the reordering for Pinocchio (one copy; same checks and errors)."""
+        qa = np.asarray(q, dtype=float)
+        if qa.shape != (7 + self.n,) or not math.isfinite(float(qa.sum())):
+            checked_q(q, self.n)  # raises with the reference message (or passes: a finite overflowing sum)
+        qp = self._pin.pin_q(qa)  # type: ignore[union-attr]
+        quat = qp[3:7]  # x, y, z, w
+        nrm = math.sqrt(float(quat @ quat))
+        if abs(nrm - 1.0) > QUAT_NORM_TOL:
+            checked_q(q, self.n)  # raises with the reference message
+        if nrm != 1.0:
+            quat /= nrm
+        return qp
 
     def evaluate_reference(self, q: ArrayLike, nu: ArrayLike) -> ModelTerms:
         """J, M, c, g by the pure-numpy reference, sharing one set of frames."""

@@ -13,8 +13,9 @@ The FPR as a Pinocchio kinematic tree (thesis 2.3, 2.5; Table B.1 inertias):
 * an operational frame at each leg tip B_i (``ˡⁱ[l, 0, 0]``) for ``J`` (2.20).
 
 ``M`` = CRBA (upper triangle, symmetrised), ``c = C ν + g`` = RNEA with
-``ν̇ = 0`` (2.25), ``g`` = ``computeGeneralizedGravity`` (2.86), ``J`` = the
-tips' translational Jacobians in world axes. The pure-numpy model
+``ν̇ = 0`` (2.25), ``g = g₀ M e_z`` (gravity is an upward acceleration of the
+translating base, 2.39; equal to the static model 2.86), ``J`` = the tips'
+translational Jacobians in world axes. The pure-numpy model
 (:mod:`onboard.model.dynamics_spatial`, :mod:`dynamics_rne`, :mod:`statics`)
 stays the reference; ``tests/model/test_pinocchio_backend.py`` pins this one to it.
 
@@ -78,23 +79,48 @@ class PinocchioFPR:
         #: q (thesis order, w first) -> Pinocchio's [p (3), x y z w (4), θ (n)]
         self._perm = np.r_[0:3, 4:7, 3, 7:7 + n]
         self._zero = np.zeros(model.nv)
-        self._lower = np.tril_indices(model.nv, -1)
+        nv = model.nv
+        lo = np.tril_indices(nv, -1)
+        self._lower = lo
+        self._lower_flat = lo[0] * nv + lo[1]  # M's lower triangle ← its upper (CRBA fills the upper)
+        self._upper_flat = lo[1] * nv + lo[0]
+        self._g0 = float(params.g)
         self._frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self._crba, self._rnea = pin.crba, pin.rnea
         self._grav, self._jac = pin.computeGeneralizedGravity, pin.computeJointJacobians
         self._place, self._fjac = pin.updateFramePlacements, pin.getFrameJacobian
+        self._cor = pin.computeCoriolisMatrix
 
     def evaluate(self, q: Array, nu: Array) -> tuple[Array, Array, Array, Array]:
         """``(J, M, c, g)`` at ``q = [p_p, q_p (w first), θ]``, ``ν`` (validated by the caller)."""
+        return self.evaluate_pin(q[self._perm], nu)
+
+    def pin_q(self, q: Array) -> Array:
+        """Pinocchio's configuration of a thesis ``q`` (a copy)."""
+        return q[self._perm]
+
+    def evaluate_pin(self, qp: Array, nu: Array) -> tuple[Array, Array, Array, Array]:
+        """:meth:`evaluate` with Pinocchio's configuration ``qp`` (:meth:`pin_q`)."""
+        model, data = self.model, self.data
+        M = self._crba(model, data, qp).copy()  # upper triangle (2.63)
+        Mf = M.reshape(-1)
+        Mf[self._lower_flat] = Mf[self._upper_flat]
+        c = self._rnea(model, data, qp, nu, self._zero).copy()  # C ν + g (2.25)
+        # gravity acts as an upward acceleration of the base (2.39): g(q) = g₀ M e_z (= 2.86)
+        g = self._g0 * M[:, 2]
+        self._jac(model, data, qp)  # joint Jacobians and placements
+        fj, frame = self._fjac, self._frame
+        J = np.empty((3 * self.n, model.nv))
+        for i, f in enumerate(self.tips):  # the tips' translational Jacobians, world axes (2.20)
+            J[3 * i: 3 * i + 3] = fj(model, data, f, frame)[0:3]
+        return J, M, c, g
+
+    def inertia_coriolis(self, q: Array, nu: Array) -> tuple[Array, Array]:
+        """``(M, C)`` with ``Ṁ = C + Cᵀ`` (2.64–2.85): Pinocchio's Coriolis matrix is the
+        same factorisation as Echeandia & Wensing's (2.84), equal to rounding."""
         model, data = self.model, self.data
         qp = q[self._perm]
-        M = self._crba(model, data, qp).copy()  # upper triangle (2.63)
-        lo = self._lower
-        M[lo] = M.T[lo]
-        c = self._rnea(model, data, qp, nu, self._zero).copy()  # C ν + g (2.25)
-        g = self._grav(model, data, qp).copy()  # (2.86)
-        self._jac(model, data, qp)
-        self._place(model, data)
-        fj, frame = self._fjac, self._frame
-        J = np.concatenate([fj(model, data, f, frame)[0:3] for f in self.tips])  # (2.20)
-        return J, M, c, g
+        M = self._crba(model, data, qp).copy()
+        Mf = M.reshape(-1)
+        Mf[self._lower_flat] = Mf[self._upper_flat]
+        return M, self._cor(model, data, qp, nu).copy()

@@ -40,6 +40,9 @@ def test_pinocchio_terms_equal_the_reference(n: int, seed: int) -> None:
         for a, b in ((t.J, ref.J), (t.M, ref.M), (t.c, ref.c), (t.g, ref.g)):
             _close(a, b)
         np.testing.assert_array_equal(t.M, t.M.T)
+        M, C = fast.inertia_coriolis(q, nu)
+        _close(M, ref.M)
+        _close(C, fast.coriolis(q, nu))  # the same factorisation as Echeandia & Wensing's (2.84)
 
 
 def test_terms_are_not_overwritten_by_the_next_call() -> None:

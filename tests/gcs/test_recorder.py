@@ -148,7 +148,7 @@ def small_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("small")
     rec = Recorder(RecorderConfig(directory=str(d), chunk_size_bytes=2048)).start()
     for i in range(300):
-        rec.record_struct("fpr/t/agent/0/info", bm.AgentInfo(agent=0, theta_rad=0.1 * i, v_fp_mps=(0, 0, 0), seq=i))
+        rec.record_struct("fpr/t/agent/0/info", bm.AgentInfo(agent=0, theta_rad=0.001 * i, v_fp_mps=(0, 0, 0), seq=i))
     (p,) = rec.stop().files
     return p
 

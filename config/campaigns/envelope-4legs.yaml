@@ -1,0 +1,21 @@
+# The envelope scenario (config/scenarios/envelope-sweep-C.yaml: the operator asks for
+# theta = 5 deg, the ground station's envelope on onboard.wrench's zeta stops the legs
+# where zeta = 6 N) flown by the 4-leg robot (config/robot-4legs.yaml): the shipped
+# agents in lockstep SITL, exact margins for n > 3 (onboard/wrench/facets.py).
+# Two runs: two pose-noise / estimator seeds.
+#   fpr-sitl campaign config/campaigns/envelope-4legs.yaml --workers 1
+name: envelope-4legs
+scenario: config/scenarios/envelope-sweep-C.yaml
+robot: config/robot-4legs.yaml
+sitl: config/sitl.yaml
+runs: 2
+seed: 4
+overrides:
+  scenario:
+    ground_station:
+      teleop: {n_legs: 4}       # the scenario file's teleop is for three legs
+parameters:
+  - {path: scenario.seed, dist: seed}
+  - {path: sitl.noise.seed, dist: seed}
+metrics: [margin_min_n, saturated_fraction, height_min_m, roll_deg, pitch_deg, mean_theta_deg, tilt_max_deg]
+worst_by: roll_deg

@@ -1,0 +1,21 @@
+# The envelope scenario (config/scenarios/envelope-sweep-C.yaml: the operator asks for
+# theta = 5 deg, the ground station's envelope on onboard.wrench's zeta stops the legs
+# where zeta = 6 N) flown by the 6-leg robot (config/robot-6legs.yaml): the shipped
+# agents in lockstep SITL, exact margins for n > 3 (onboard/wrench/facets.py).
+# Two runs: two pose-noise / estimator seeds.
+#   fpr-sitl campaign config/campaigns/envelope-6legs.yaml --workers 1
+name: envelope-6legs
+scenario: config/scenarios/envelope-sweep-C.yaml
+robot: config/robot-6legs.yaml
+sitl: config/campaigns/sitl-6legs.yaml
+runs: 2
+seed: 6
+overrides:
+  scenario:
+    ground_station:
+      teleop: {n_legs: 6}       # the scenario file's teleop is for three legs
+parameters:
+  - {path: scenario.seed, dist: seed}
+  - {path: sitl.noise.seed, dist: seed}
+metrics: [margin_min_n, saturated_fraction, height_min_m, roll_deg, pitch_deg, mean_theta_deg, tilt_max_deg]
+worst_by: roll_deg

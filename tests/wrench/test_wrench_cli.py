@@ -95,3 +95,34 @@ def test_check_at_the_case_angles_in_radians(capsys) -> None:
     rows = [r for r in json.loads(out) if r["item"].startswith("Table 5.4")]
     assert len(rows) == 12 and all("rad)" in r["item"] for r in rows)
     assert max(abs(r["diff_pct"]) for r in rows) <= 3.0  # thesis Table 5.4 reproduced
+
+
+def test_map_on_dask_equals_in_process(capsys, tmp_path: Path) -> None:
+    """--workers 2 runs the map on a Dask LocalCluster (tools/wrench/jobs.py): same rows as in process."""
+    args = ["map", "--max", "10", "--step", "10", "--leg-step", "10", "--format", "csv", "--no-progress"]
+    rc1, one, _ = run(capsys, *args, "--workers", "1")
+    rc2, two, _ = run(capsys, *args, "--workers", "2")
+    assert rc1 == rc2 == 0
+    assert one == two and len(one.splitlines()) == 1 + 4
+
+
+def test_design_sweep(capsys) -> None:
+    """fpr-wrench design: one row per (l, r, n, f_max, gamma); a wider tilt limit gives more
+    margin (here the tilt cone binds, not f_max: 20 and 25 N give the same ζ), the same on
+    Dask (2 workers) as in process."""
+    args = ["design", "--gamma", "25", "35", "--f-max", "20", "25", "--n", "3", "--max", "10", "--step", "10",
+            "--leg-step", "5", "--threshold", "1.0", "--format", "csv", "--no-progress"]
+    rc, out, _ = run(capsys, *args, "--workers", "1")
+    assert rc == 0
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert [(float(r["f_max_n"]), float(r["gamma_deg"])) for r in rows] == [(20, 25), (20, 35), (25, 25), (25, 35)]
+    z = [float(r["zeta_opt_mean_n"]) for r in rows]
+    assert z[1] > z[0] > 0 and z[3] > z[2] > 0
+    assert all(0.0 <= float(r["admissible_fraction"]) <= 1.0 for r in rows)
+    rc2, out2, _ = run(capsys, *args, "--workers", "2")
+    assert rc2 == 0 and out2 == out
+
+
+def test_design_refuses_a_bad_design(capsys) -> None:
+    rc, _, err = run(capsys, "design", "--n", "2", "--workers", "1", "--no-progress")
+    assert rc == 2 and "n" in err and err.count("\n") == 1

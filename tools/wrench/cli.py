@@ -6,6 +6,8 @@ Examples::
     fpr-wrench margin --legs 45 --rpy 10 25 0 --format json --model paper-literal
     fpr-wrench sweep --rpy 0 0 0 --plot sweep.png
     fpr-wrench map --max 90 --step 5 --workers 2 --format csv --output map.csv --plot map.png
+    fpr-wrench map --scheduler tcp://HOST:8786 --format csv --output map.csv   # a lab's Dask cluster
+    fpr-wrench design --l 0.8 1.043 1.2 --n 3 4 --f-max 20 25 --max 30 --step 10 --format csv
     fpr-wrench sets --legs 25 45 65 --rpy 10 25 0 --plot sets.png
     fpr-wrench check          # against thesis Tables 5.1, 5.4 and Figs 5.10-5.11
     fpr-wrench check --case-angles rad   # Table 5.4 at θ = 0.28/0.785/1.30 rad
@@ -22,7 +24,6 @@ import argparse
 import logging
 import math
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -87,9 +88,27 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--max", type=float, default=90.0, help="highest roll and pitch [deg] (default 90)")
     pp.add_argument("--step", type=float, default=5.0, help="roll/pitch step [deg] (default 5)")
     pp.add_argument("--leg-step", type=float, default=1.0, help="leg-angle step [deg] (default 1)")
-    pp.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    pp.add_argument("--workers", type=int, default=2,
+                    help="Dask LocalCluster worker processes (default 2; 1: in this process)")
+    pp.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler instead")
     pp.add_argument("--plot", type=Path, help="PNG of the maps")
     pp.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    pd = sub.add_parser("design", parents=[common],
+                        help="geometry sweeps (l, r, n, f_max, gamma) over the orientation map, on Dask")
+    pd.add_argument("--l", type=float, nargs="+", help="leg lengths [m] (default: the robot's)")
+    pd.add_argument("--r", type=float, nargs="+", help="platform radii [m] (default: the robot's)")
+    pd.add_argument("--n", type=int, nargs="+", help="leg counts (default: the robot's)")
+    pd.add_argument("--f-max", type=float, nargs="+", help="thrust limits [N] (default: the robot's)")
+    pd.add_argument("--gamma", type=float, nargs="+", help="tilt limits [deg] (default: the robot's)")
+    pd.add_argument("--max", type=float, default=30.0, help="roll/pitch grid 0..max [deg] (default 30)")
+    pd.add_argument("--step", type=float, default=10.0, help="roll/pitch step [deg] (default 10)")
+    pd.add_argument("--leg-step", type=float, default=2.0, help="leg-angle step [deg] (default 2)")
+    pd.add_argument("--threshold", type=float, default=0.0, help="zeta [N] a leg angle must exceed (default 0)")
+    pd.add_argument("--workers", type=int, default=2,
+                    help="Dask LocalCluster worker processes (default 2; 1: in this process)")
+    pd.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler instead")
+    pd.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     pc = sub.add_parser("check", parents=[common], help="compare with thesis Table 5.1, Table 5.4, Figs 5.10-5.11")
     pc.add_argument(
@@ -167,9 +186,16 @@ def cmd_sweep(params: RobotParams, args: argparse.Namespace) -> list[dict[str, A
     ]
 
 
-def _map_cell(job: tuple[RobotParams, float, float, float, int, str]) -> OrientationMap:
-    params, roll, pitch, leg_step, ats, model = job
+def _map_cell(params: RobotParams, job: tuple[float, float, float, int, str]) -> OrientationMap:
+    roll, pitch, leg_step, ats, model = job
     return orientation_map(params, [roll], [pitch], leg_step, ats, model)
+
+
+def _progress(disable: bool):  # type: ignore[no-untyped-def]
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    cols = (TextColumn("jobs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+    return Progress(*cols, disable=disable, transient=False)
 
 
 def cmd_map(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
@@ -178,24 +204,15 @@ def cmd_map(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any
     if args.workers < 1:
         raise WrenchInputError(f"--workers {args.workers}: must be >= 1")
     grid = [float(a) for a in np.arange(args.min, args.max + 1e-9, args.step)]
-    jobs = [(params, r, p, args.leg_step, args.ats, args.model) for r in grid for p in grid]
+    jobs = [(r, p, args.leg_step, args.ats, args.model) for r in grid for p in grid]
     default_thrust_set(params, args.ats)  # validate limits before starting workers
     leg_sweep(params, [1.0, 0.0, 0.0, 0.0], args.leg_step, args.ats, args.model)  # validate the leg step
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from tools.wrench.jobs import run_jobs
 
-    cells: list[OrientationMap] = []
-    cols = (TextColumn("orientations"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
-    with Progress(*cols, disable=args.no_progress, transient=False) as prog:
+    with _progress(args.no_progress) as prog:
         task = prog.add_task("map", total=len(jobs))
-        if args.workers == 1:
-            for j in jobs:
-                cells.append(_map_cell(j))
-                prog.advance(task)
-        else:
-            with ProcessPoolExecutor(max_workers=args.workers) as ex:
-                for om in ex.map(_map_cell, jobs, chunksize=4):
-                    cells.append(om)
-                    prog.advance(task)
+        cells: list[OrientationMap] = run_jobs(_map_cell, jobs, params, args.workers, args.scheduler,
+                                               lambda: prog.advance(task), name="map")
     nr = len(grid)
 
     def grid_of(get) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -223,6 +240,37 @@ def cmd_map(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any
             row["admissible_high_deg"] = float(om.admissible_high_deg[i, j])
             out.append(row)
     return out
+
+
+def cmd_design(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Geometry sweep (tools/wrench/design.py), one Dask job per design."""
+    from onboard.model import load_robot_config
+    from tools.wrench.design import DesignGrid, design_params, designs, evaluate_design
+    from tools.wrench.jobs import run_jobs
+
+    if args.workers < 1:
+        raise WrenchInputError(f"--workers {args.workers}: must be >= 1")
+    if not (math.isfinite(args.step) and args.step > 0 and args.max >= 0):
+        raise WrenchInputError(f"--step {args.step} / --max {args.max}: need step > 0, max >= 0")
+    base = load_robot_config(args.config)
+    q = base.quadrotors
+    ds = designs(args.l or [base.legs.length], args.r or [base.platform.radius], args.n or [base.n_legs],
+                 args.f_max or [q.thrust_max], args.gamma or [q.tilt_max_deg])
+    for d in ds:  # refuse a bad design here, with one line, not on a worker
+        try:
+            p = design_params(base, d)
+        except (ValueError, ConfigError) as exc:
+            raise WrenchInputError(f"design {d}: {exc}") from None
+        default_thrust_set(p, args.ats)
+        if p.n < 3:
+            raise WrenchInputError(f"design {d}: n = {p.n} legs: needs n >= 3")
+    grid = DesignGrid(tuple(float(a) for a in np.arange(0.0, args.max + 1e-9, args.step)),
+                      args.leg_step, args.threshold, args.ats, args.model)
+    leg_sweep(params, [1.0, 0.0, 0.0, 0.0], args.leg_step, args.ats, args.model)  # validate the leg step
+    with _progress(args.no_progress) as prog:
+        task = prog.add_task("designs", total=len(ds))
+        return run_jobs(evaluate_design, [(d, grid) for d in ds], base, args.workers, args.scheduler,
+                        lambda: prog.advance(task), name="design")
 
 
 def cmd_sets(params: RobotParams, args: argparse.Namespace) -> list[dict[str, Any]]:
@@ -304,7 +352,8 @@ def cmd_check(params: RobotParams, args: argparse.Namespace) -> list[dict[str, A
     return rows
 
 
-COMMANDS = {"ats": cmd_ats, "margin": cmd_margin, "sweep": cmd_sweep, "map": cmd_map, "sets": cmd_sets, "check": cmd_check}
+COMMANDS = {"ats": cmd_ats, "margin": cmd_margin, "sweep": cmd_sweep, "map": cmd_map, "design": cmd_design,
+            "sets": cmd_sets, "check": cmd_check}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -39,7 +39,7 @@ _ANGLE_SLACK = 1e-7  #: widening of the angular runs [rad]; the exact sign test 
 class Leg:
     """One summand: vertices (CCW), plane image, edge tangents and outward normals."""
 
-    __slots__ = ("Q", "P", "dim", "T", "W", "t", "theta", "order")
+    __slots__ = ("Q", "P", "dim", "T", "W", "Wn", "t", "theta", "order")
 
     def __init__(self, Q: Array, P: Array, dim: int, z: Array | None) -> None:
         self.Q, self.P, self.dim = Q, P, dim
@@ -62,6 +62,45 @@ class Leg:
             self.t = None
         nrm = np.linalg.norm(self.T, axis=1)
         self.T = self.T / np.where(nrm > 0, nrm, 1.0)[:, None]
+        self.Wn = np.linalg.norm(self.W, axis=1) if self.W is not None else None
+
+
+class RowSink:
+    """Collects the facet rows (normals ``a``, offsets ``b``)."""
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[Array, Array]] = []
+
+    def add(self, a: Array, b: Array) -> None:
+        self.parts.append((a, b))
+
+
+class MarginSink:
+    """Running minima of the three margins over the rows (eq. 46; as ``margins_from_hrep``
+    on the unit rows, without building them): ζ with moments scaled by ``r_p``, ζ_f, ζ_τ."""
+
+    def __init__(self, p: Array, r_p: float) -> None:
+        self.p, self.r = p, float(r_p)
+        self.zeta = self.zeta_f = self.zeta_tau = math.inf
+        self.rows = 0
+
+    def add(self, a: Array, b: Array) -> None:
+        an = np.sqrt(np.einsum("kj,kj->k", a, a))
+        ok = an > 1e-12  # degenerate normals (unit edge vectors give |a| <= 1)
+        if not ok.all():
+            a, b, an = a[ok], b[ok], an[ok]
+        if not a.shape[0]:
+            return
+        self.rows += a.shape[0]
+        slack = b - a @ self.p
+        nf = np.sqrt(np.einsum("kj,kj->k", a[:, 0:3], a[:, 0:3]))
+        nm = np.sqrt(np.einsum("kj,kj->k", a[:, 3:6], a[:, 3:6]))
+        self.zeta = min(self.zeta, float(np.min(slack / np.sqrt(nf * nf + (self.r * nm) ** 2))))
+        mf, mm = nf > 1e-9 * an, nm > 1e-9 * an  # the unit rows' 1e-9
+        if mf.any():
+            self.zeta_f = min(self.zeta_f, float(np.min(slack[mf] / nf[mf])))
+        if mm.any():
+            self.zeta_tau = min(self.zeta_tau, float(np.min(slack[mm] / nm[mm])))
 
 
 def _complement(M: Array) -> Array | None:
@@ -90,7 +129,7 @@ def _support_rows(a: Array, legs: list[Leg], faces: dict[int, Array], planes: tu
     return b
 
 
-def _two_planes(legs: list[Leg], out: list[tuple[Array, Array]]) -> None:
+def _two_planes(legs: list[Leg], out: RowSink | MarginSink) -> None:
     """Pattern (2, 2, 1): the normal is in the 2-D complement of two planes."""
     n = len(legs)
     for j, k in itertools.combinations(range(n), 2):
@@ -115,7 +154,7 @@ def _two_planes(legs: list[Leg], out: list[tuple[Array, Array]]) -> None:
             a = np.vstack([a[pos], -a[neg]])
             e = np.concatenate([e[pos], e[neg]])
             if a.shape[0]:
-                out.append((a, _support_rows(a, legs, {l: e}, (j, k))))
+                out.add(a, _support_rows(a, legs, {l: e}, (j, k)))
 
 
 def _cofactor4(u: Array, v: Array, w: Array) -> Array:
@@ -133,7 +172,7 @@ def _cofactor4(u: Array, v: Array, w: Array) -> Array:
     return np.stack([n0, n1, n2, n3], axis=-1)
 
 
-def _one_plane(legs: list[Leg], out: list[tuple[Array, Array]]) -> None:
+def _one_plane(legs: list[Leg], out: RowSink | MarginSink) -> None:
     """Pattern (2, 1, 1, 1): the normal is in the 4-D complement of one plane."""
     n = len(legs)
     for j in range(n):
@@ -173,11 +212,12 @@ def _one_plane(legs: list[Leg], out: list[tuple[Array, Array]]) -> None:
             if not a.shape[0]:
                 continue
             faces = {trio[m]: np.concatenate([idx_p[m], idx_n[m]]) for m in range(3)}
-            out.append((a, _support_rows(a, legs, faces, (j,))))
+            out.add(a, _support_rows(a, legs, faces, (j,)))
 
 
-def _runs(theta: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
-    """Start index (into the doubled sorted angles) and count of the angles in [lo, hi] (mod 2π)."""
+def _runs(theta: Array, lo: Array, hi: Array) -> tuple[Array, Array, Array, Array, Array]:
+    """Start index (into the tripled sorted angles ``th2``) and count of the angles in
+    [lo, hi] (mod 2π), with the interval ends ``base``, ``top`` in ``th2``'s frame."""
     E = theta.shape[0]
     t0 = theta[0]
     base = t0 + np.mod(lo - t0, 2.0 * math.pi)
@@ -186,10 +226,10 @@ def _runs(theta: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
     start = np.searchsorted(th2, base, side="left")
     stop = np.searchsorted(th2, top, side="right")
     cnt = np.clip(stop - start, 0, E)
-    return start, cnt
+    return start, cnt, base, top, th2
 
 
-def _five_edges(legs: list[Leg], out: list[tuple[Array, Array]]) -> None:
+def _five_edges(legs: list[Leg], out: RowSink | MarginSink) -> None:
     """Pattern (1, 1, 1, 1, 1) with the fifth edge found by angular runs (module docstring)."""
     n = len(legs)
     usable = [i for i in range(n) if legs[i].dim >= 1]
@@ -214,7 +254,7 @@ def _prefix(legs: list[Leg], three: list[int]) -> tuple[list[Array], Array, Arra
     return gi, N, ok
 
 
-def _five_runs(legs: list[Leg], rest: list[int], last: int, out: list[tuple[Array, Array]]) -> None:
+def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | MarginSink) -> None:
     three, l4 = rest[:3], rest[3]
     gi, N, ok = _prefix(legs, three)
     gi = [ix[ok] for ix in gi]
@@ -248,6 +288,7 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: list[tuple[Arra
         if not allow.any():
             continue
         R = K3 * E4
+        robust_row = (-sigma * d5 > 1e-6 * scale5).ravel()  # the fifth leg's sign is safe
         ang, valid = [], []
         for h in hs:  # a (nearly) zero g leaves t free: no half-plane (the exact test decides)
             g = sigma * h.reshape(-1, 2)
@@ -259,6 +300,7 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: list[tuple[Arra
         for an, va in zip(reversed(ang), reversed(valid)):  # the first valid condition is the reference
             ref = np.where(va, an, ref)
             anyv |= va
+            robust_row &= va
         lo = np.where(anyv, -math.pi / 2, -math.pi)
         hi = np.where(anyv, math.pi / 2, math.pi)
         for an, va in zip(ang, valid):
@@ -270,33 +312,45 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: list[tuple[Arra
         if not keep.any():
             continue
         r = np.nonzero(keep)[0]
-        start, cnt = _runs(L5.theta, lo[r], hi[r])
+        start, cnt, base, top, th2 = _runs(L5.theta, lo[r], hi[r])
         tot = int(cnt.sum())
         if tot == 0:
             continue
         rr = np.repeat(r, cnt)
-        off = np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        f = L5.order[(np.repeat(start, cnt) + off) % L5.theta.shape[0]]
+        pos = np.repeat(start, cnt) + np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        f = L5.order[pos % L5.theta.shape[0]]
         kk, ee = rows_k[rr], rows_e[rr]
         v = sigma * np.cross(c4[kk, ee], np.einsum("kcd,kd->kc", B5[kk], L5.t[f]))
         a = np.einsum("kjc,kc->kj", N[kk], v)
-        # exact sign tests of the old code (all five edges), then the support value
-        keep2 = np.linalg.norm(a, axis=1) > 1e-9  # the old code's non-degenerate normals
-        for i, ix in ((three[0], gi[0][kk]), (three[1], gi[1][kk]), (three[2], gi[2][kk]), (l4, ee), (last, f)):
-            L = legs[i]
-            if L.W is None:
+        an = np.sqrt(np.einsum("kj,kj->k", a, a))
+        keep2 = an > 1e-9  # the old code's non-degenerate normals
+        # A tangent well inside its run satisfies every half-plane with a clear margin, so the
+        # old code's sign tests (tolerance 1e-9) pass; they are run on the others only.
+        th = th2[pos]
+        safe = np.repeat(robust_row[r], cnt) & (th - np.repeat(base, cnt) > 1e-6) & (np.repeat(top, cnt) - th > 1e-6)
+        check = np.nonzero(~safe)[0]
+        if check.size:
+            ac, anc = a[check], an[check]
+            ok = np.ones(check.size, dtype=bool)
+            for i, ix in ((three[0], gi[0][kk[check]]), (three[1], gi[1][kk[check]]), (three[2], gi[2][kk[check]]),
+                          (l4, ee[check]), (last, f[check])):
+                L = legs[i]
+                if L.W is None:
+                    continue
+                s_ = np.einsum("kj,kj->k", ac, L.W[ix])
+                ok &= s_ > -1e-9 * anc * L.Wn[ix]
+            keep2[check] &= ok
+        if not keep2.all():
+            if not keep2.any():
                 continue
-            s = np.einsum("kj,kj->k", a, L.W[ix])
-            keep2 &= s > -1e-9 * np.linalg.norm(a, axis=1) * np.linalg.norm(L.W[ix], axis=1)
-        if not keep2.any():
-            continue
-        a = a[keep2]
-        faces = {three[0]: gi[0][kk][keep2], three[1]: gi[1][kk][keep2], three[2]: gi[2][kk][keep2],
-                 l4: ee[keep2], last: f[keep2]}
-        out.append((a, _support_rows(a, legs, faces, ())))
+            a = a[keep2]
+            kk, ee, f = kk[keep2], ee[keep2], f[keep2]
+        faces = {three[0]: gi[0][kk], three[1]: gi[1][kk], three[2]: gi[2][kk], l4: ee, last: f}
+        out.add(a, _support_rows(a, legs, faces, ()))
+        continue
 
 
-def _five_direct(legs: list[Leg], five: list[int], out: list[tuple[Array, Array]]) -> None:
+def _five_direct(legs: list[Leg], five: list[int], out: RowSink | MarginSink) -> None:
     """All five legs are segments or mixed without a polygon to run over: every combination."""
     g = np.meshgrid(*[np.arange(legs[i].T.shape[0]) for i in five], indexing="ij")
     gi = [ix.ravel() for ix in g]
@@ -319,24 +373,47 @@ def _five_direct(legs: list[Leg], five: list[int], out: list[tuple[Array, Array]
     a2 = np.vstack([a[pos], -a[neg]])
     if a2.shape[0]:
         faces = {i: np.concatenate([ix[pos], ix[neg]]) for i, ix in zip(five, gi)}
-        out.append((a2, _support_rows(a2, legs, faces, ())))
+        out.add(a2, _support_rows(a2, legs, faces, ()))
+
+
+def _legs(mapped: list[Array], planes: list[Array], dims: list[int], zs: list[Array | None]) -> list[Leg] | None:
+    legs = [Leg(Q, P, d, z if d == 2 else None) for Q, P, d, z in zip(mapped, planes, dims, zs)]
+    gens = [L.P.T for L in legs if L.dim == 2] + [L.T for L in legs if L.dim == 1]
+    if not gens or np.linalg.matrix_rank(np.vstack(gens), tol=1e-9) < 6:
+        return None
+    return legs
+
+
+def _enumerate(legs: list[Leg], out: RowSink | MarginSink) -> None:
+    _two_planes(legs, out)
+    _one_plane(legs, out)
+    _five_edges(legs, out)
 
 
 def facet_rows(mapped: list[Array], planes: list[Array], dims: list[int], zs: list[Array | None]) -> tuple[Array, Array] | None:
     """Unit facet normals ``A`` (K, 6) and offsets ``b`` of ``⊕ conv(mapped[i])``;
     None if the sum is not full-dimensional (then every margin is 0)."""
-    legs = [Leg(Q, P, d, z if d == 2 else None) for Q, P, d, z in zip(mapped, planes, dims, zs)]
-    gens = [L.P.T for L in legs if L.dim == 2] + [L.T for L in legs if L.dim == 1]
-    if not gens or np.linalg.matrix_rank(np.vstack(gens), tol=1e-9) < 6:
+    legs = _legs(mapped, planes, dims, zs)
+    if legs is None:
         return None
-    out: list[tuple[Array, Array]] = []
-    _two_planes(legs, out)
-    _one_plane(legs, out)
-    _five_edges(legs, out)
-    if not out:
+    sink = RowSink()
+    _enumerate(legs, sink)
+    if not sink.parts:
         return np.zeros((0, 6)), np.zeros(0)
-    a = np.vstack([o[0] for o in out])
-    b = np.concatenate([o[1] for o in out])
+    a = np.vstack([o[0] for o in sink.parts])
+    b = np.concatenate([o[1] for o in sink.parts])
     nrm = np.linalg.norm(a, axis=1)
     keep = nrm > 1e-12 * max(float(nrm.max(initial=0.0)), 1e-300)
     return a[keep] / nrm[keep][:, None], b[keep] / nrm[keep]
+
+
+def facet_margins(mapped: list[Array], planes: list[Array], dims: list[int], zs: list[Array | None],
+                  p: Array, r_p: float) -> tuple[float, float, float] | None:
+    """(ζ, ζ_f, ζ_τ) of point ``p`` over the facets, without building the H-rep
+    (``margins_from_hrep`` of :func:`facet_rows`); None if not full-dimensional."""
+    legs = _legs(mapped, planes, dims, zs)
+    if legs is None:
+        return None
+    sink = MarginSink(p, r_p)
+    _enumerate(legs, sink)
+    return sink.zeta, sink.zeta_f, sink.zeta_tau

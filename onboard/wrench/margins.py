@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from onboard.wrench.facets import facet_margins
 from onboard.wrench.models import WrenchProblem
 from onboard.wrench.polytope import HRep, Polygon, plane_basis, slice_thrust_set, wrench_hrep
 from onboard.wrench.thrust_set import ThrustSet
@@ -113,6 +114,23 @@ def margins_of(ws: WrenchSet) -> Margins:
     return _judge(*margins_from_hrep(ws.hrep, pb.p, pb.r_p))
 
 
+def _margins_any_n(problem: WrenchProblem, ats: ThrustSet) -> Margins:
+    """``margins_of(wrench_set(problem, ats))`` without building the H-rep: the
+    minima are taken over the facets as they are enumerated (:func:`facet_margins`)."""
+    polys = []
+    for i in range(problem.A.shape[0]):
+        P = slice_thrust_set(ats, problem.u[i], float(problem.c[i]))
+        if P.dim < 0:
+            return margins_of(WrenchSet(problem, tuple(polys) + (P,), None, i))
+        polys.append(P)
+    A = problem.A
+    m = facet_margins([P.points @ A[i].T for i, P in enumerate(polys)], [A[i] @ P.basis for i, P in enumerate(polys)],
+                      [P.dim for P in polys], [P.z for P in polys], problem.p, problem.r_p)
+    if m is None:
+        return Margins(0.0, 0.0, 0.0, False, "a limb is at its thrust limit (flat wrench set): zero margin")
+    return _judge(*m)
+
+
 def _judge(z: float, zf: float, zt: float) -> Margins:
     if z > 0 and zf > 0 and zt > 0:
         return Margins(z, zf, zt, True, "")
@@ -131,7 +149,7 @@ def fast_margins(problem: WrenchProblem, ats: ThrustSet) -> Margins:
     """
     n = problem.A.shape[0]
     if n != 3:
-        return margins_of(wrench_set(problem, ats))
+        return _margins_any_n(problem, ats)
     V = ats.vertices
     e0, e1 = ats.edges[:, 0], ats.edges[:, 1]
     U = problem.u

@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from onboard.wrench.facets import facet_margins
+from onboard.wrench.four import margins_four
 from onboard.wrench.models import WrenchProblem
 from onboard.wrench.polytope import HRep, Polygon, plane_basis, slice_thrust_set, wrench_hrep
 from onboard.wrench.thrust_set import ThrustSet
@@ -117,6 +118,10 @@ def margins_of(ws: WrenchSet) -> Margins:
 def _margins_any_n(problem: WrenchProblem, ats: ThrustSet) -> Margins:
     """``margins_of(wrench_set(problem, ats))`` without building the H-rep: the
     minima are taken over the facets as they are enumerated (:func:`facet_margins`)."""
+    if problem.A.shape[0] == 4:
+        m4 = margins_four(problem, ats)
+        if m4 is not None:
+            return _judge(*m4)
     polys = []
     for i in range(problem.A.shape[0]):
         P = slice_thrust_set(ats, problem.u[i], float(problem.c[i]))

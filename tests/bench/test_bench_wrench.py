@@ -65,3 +65,54 @@ def test_bench_orientation_map_2_workers(benchmark, tmp_path: Path) -> None:
     rc = benchmark.pedantic(main, args=(args,), rounds=1, iterations=1)
     assert rc == 0
     assert len(out.read_text().splitlines()) == 1 + (19 * 19 if full else 9)
+
+
+def _best_s(fn, repeat: int) -> float:
+    import time
+
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def test_margins_per_configuration_before_after_same_run(capsys) -> None:
+    """Issue 21: ζ, ζ_f, ζ_τ of one configuration for n = 3, 4, 6 (8 with
+    FPR_BENCH_WRENCH_N8=1: the old enumeration takes ~10 s there), before (the old
+    enumeration, tests/wrench/enumeration_oracle.py, + margins_from_hrep) and after
+    (capacity_margin), in this run, best of a few; prints, asserts only equal margins."""
+    import os
+
+    from onboard.wrench import wrench_problem, wrench_set
+    from onboard.wrench.margins import margins_from_hrep
+    from tests.wrench.enumeration_oracle import minkowski_hrep_oracle
+
+    ns = [3, 4, 6] + ([8] if os.environ.get("FPR_BENCH_WRENCH_N8") == "1" else [])
+    lines = []
+    for n in ns:
+        p = params_n(n)
+        ats = default_thrust_set(p)
+        q = make_q([0, 0, 0], INCLINED, np.radians(np.linspace(35, 50, n)))
+        pb = wrench_problem(p, q)
+
+        def old():  # today's path before issue 21 (n = 3: the same W^-1 fast path)
+            if n == 3:
+                return capacity_margin(p, q)
+            ws = wrench_set(pb, ats)
+            parts = ([P.points @ pb.A[i].T for i, P in enumerate(ws.polygons)],
+                     [pb.A[i] @ P.basis for i, P in enumerate(ws.polygons)],
+                     [P.dim for P in ws.polygons], [P.z for P in ws.polygons])
+            return margins_from_hrep(minkowski_hrep_oracle(*parts), pb.p, pb.r_p)
+
+        rep = {3: 20, 4: 10, 6: 2, 8: 1}[n]
+        t_new = _best_s(lambda: capacity_margin(p, q), rep)
+        t_old = _best_s(old, rep)
+        m = capacity_margin(p, q)
+        o = old()
+        ref = (o.zeta, o.zeta_f, o.zeta_tau) if n == 3 else o
+        assert np.allclose((m.zeta, m.zeta_f, m.zeta_tau), ref, atol=1e-9)
+        lines.append(f"n={n}: before {1e3 * t_old:.2f} ms, after {1e3 * t_new:.2f} ms (x{t_old / t_new:.1f})")
+    with capsys.disabled():
+        print("\n[wrench margins per configuration] " + "; ".join(lines))

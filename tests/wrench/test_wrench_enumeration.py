@@ -108,3 +108,28 @@ def test_capacity_margin_uses_the_new_enumeration(n) -> None:
     ref = margins_from_hrep(minkowski_hrep_oracle(*_parts(pb, ws)), pb.p, pb.r_p)
     assert m.feasible
     assert np.allclose((m.zeta, m.zeta_f, m.zeta_tau), ref, rtol=0, atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(rpy=st.lists(st.floats(-60.0, 60.0), min_size=3, max_size=3), legs=st.lists(st.floats(8.0, 82.0), min_size=4, max_size=4),
+       masses=st.lists(st.floats(0.7, 1.6), min_size=4, max_size=4), f_max=st.floats(15.0, 32.0))
+def test_four_leg_vectorised_path_equals_the_oracle(rpy, legs, masses, f_max) -> None:
+    """onboard/wrench/four.py (n = 4 in one pass) against the old enumeration, feasible or not
+    (wide legs, heavy multirotors, steep orientations make some of them infeasible)."""
+    from onboard.wrench.four import margins_four
+    from onboard.wrench.margins import _judge, margins_of
+
+    _, _, pb, ws = _both(4, rpy, legs, masses, f_max, 35.0)
+    m4 = margins_four(pb, make_thrust_set(f_max, math.radians(35.0)))
+    if ws.hrep is None or not ws.hrep.full_dim:
+        assert m4 is None or not _judge(*m4).feasible
+        return
+    ref = margins_of(ws)
+    old = margins_from_hrep(minkowski_hrep_oracle(*_parts(pb, ws)), pb.p, pb.r_p)
+    assert np.allclose((ref.zeta, ref.zeta_f, ref.zeta_tau), [min(x, 0.0) for x in old] if not ref.feasible else old,
+                       atol=1e-9)
+    if m4 is None:  # not generic: the general path is used
+        return
+    got = _judge(*m4)
+    assert got.feasible == ref.feasible
+    assert np.allclose((got.zeta, got.zeta_f, got.zeta_tau), (ref.zeta, ref.zeta_f, ref.zeta_tau), atol=1e-9)

@@ -2,19 +2,21 @@
 # theta = 5 deg, the ground station's envelope on onboard.wrench's zeta stops the legs
 # where zeta = 6 N) flown by the 4-leg robot (config/robot-4legs.yaml): the shipped
 # agents in lockstep SITL, exact margins for n > 3 (onboard/wrench/facets.py).
-# Two runs: two pose-noise / estimator seeds.
+# Two runs: the scenario file's threshold (6 N, 17.5 % of the three-leg robot's weight) and
+# the same 17.5 % of this robot's weight (7.9 N); pose-noise / estimator seeds drawn per run.
 #   fpr-sitl campaign config/campaigns/envelope-4legs.yaml --workers 1
 name: envelope-4legs
 scenario: config/scenarios/envelope-sweep-C.yaml
 robot: config/robot-4legs.yaml
 sitl: config/sitl.yaml
-runs: 2
+runs: 1
 seed: 4
 overrides:
   scenario:
     ground_station:
       teleop: {n_legs: 4}       # the scenario file's teleop is for three legs
 parameters:
+  - {path: scenario.ground_station.envelope_threshold_n, dist: grid, values: [6.0, 7.9]}
   - {path: scenario.seed, dist: seed}
   - {path: sitl.noise.seed, dist: seed}
 metrics: [margin_min_n, saturated_fraction, height_min_m, roll_deg, pitch_deg, mean_theta_deg, tilt_max_deg]

@@ -2,19 +2,22 @@
 # theta = 5 deg, the ground station's envelope on onboard.wrench's zeta stops the legs
 # where zeta = 6 N) flown by the 6-leg robot (config/robot-6legs.yaml): the shipped
 # agents in lockstep SITL, exact margins for n > 3 (onboard/wrench/facets.py).
-# Two runs: two pose-noise / estimator seeds.
+# Two runs: the scenario file's threshold (6 N, 17.5 % of the three-leg robot's weight) and
+# the same 17.5 % of this robot's weight (11.6 N); pose-noise / estimator seeds drawn per run.
 #   fpr-sitl campaign config/campaigns/envelope-6legs.yaml --workers 1
 name: envelope-6legs
 scenario: config/scenarios/envelope-sweep-C.yaml
 robot: config/robot-6legs.yaml
 sitl: config/campaigns/sitl-6legs.yaml
-runs: 2
+runs: 1
 seed: 6
 overrides:
   scenario:
     ground_station:
-      teleop: {n_legs: 6}       # the scenario file's teleop is for three legs
+      teleop: {n_legs: 6, rate_hz: 20.0}  # the file's teleop is for three legs; 20 Hz: fewer
+                                          # envelope bisections (~0.3 s per margin at n = 6)
 parameters:
+  - {path: scenario.ground_station.envelope_threshold_n, dist: grid, values: [6.0, 11.6]}
   - {path: scenario.seed, dist: seed}
   - {path: sitl.noise.seed, dist: seed}
 metrics: [margin_min_n, saturated_fraction, height_min_m, roll_deg, pitch_deg, mean_theta_deg, tilt_max_deg]

@@ -89,6 +89,18 @@ def _unit(name: str, q: Quat) -> None:
         raise ValueError(f"{name} must be a unit quaternion (w first), norm is {n:.6g}")
 
 
+#: length of a signature (HMAC-SHA256, onboard.auth) and the range of a session id
+SIG_BYTES = 32
+_SESSION_MAX = 2**63
+
+
+def _signature(session: int, sig: bytes) -> None:
+    if not 0 <= session < _SESSION_MAX:
+        raise ValueError(f"session must be in [0, 2**63), got {session}")
+    if sig and len(sig) != SIG_BYTES:
+        raise ValueError(f"sig must be {SIG_BYTES} bytes (or empty), got {len(sig)}")
+
+
 def _within(name: str, value: Any, limit: float) -> None:
     """Every number in ``value`` (a number or a sequence) has ``|x| <= limit``."""
     xs = value if isinstance(value, (tuple, list)) else (value,)
@@ -232,6 +244,10 @@ class AgentTelemetry(BusMessage):
     bus_rx_dropped: int = 0              # zenoh payloads dropped (malformed, stale, dup)
     alerts: list[str] = []
     land_reason: str = ""                # why the agent is landing ("" if it is not)
+    #: inputs the core refused, "<kind>_<reason>" -> count (command_unsigned,
+    #: teleop_bad_signature, command_replayed, teleop_misfit, info_misfit, ...)
+    refused: dict[str, int] = {}
+    teleop_clamped: int = 0              # teleop references clamped to the agent's envelope
 
     def _check(self) -> None:
         if self.agent < 0:
@@ -264,8 +280,13 @@ class Teleop(BusMessage):
     controller: ControllerKind = "motion"
     #: "auto": C when every peer's ζ is fresh, else NC; or force one.
     comm_mode: Literal["auto", "C", "NC"] = "auto"
+    #: the ground station's session (random per process; 0: unsigned) and the
+    #: HMAC-SHA256 of the rest under the robot's command key (onboard.auth)
+    session: int = 0
+    sig: bytes = b""
 
     def _check(self) -> None:
+        _signature(self.session, self.sig)
         if self.theta_rate_rps and len(self.theta_rate_rps) != len(self.theta_rad):
             raise ValueError(
                 f"theta_rate_rps has {len(self.theta_rate_rps)} entries, theta_rad {len(self.theta_rad)}"
@@ -314,8 +335,13 @@ class Command(BusMessage):
     id: int                                       # unique per GCS session, echoed in the ack
     action: CommandAction
     targets: list[int] = []                       # agent indices; empty = every agent
+    #: as Teleop's: the ground station's session and the signature (onboard.auth);
+    #: ``id`` is unique within a session, ``seq`` grows with every send (a re-send too)
+    session: int = 0
+    sig: bytes = b""
 
     def _check(self) -> None:
+        _signature(self.session, self.sig)
         if any(not 0 <= t < MAX_AGENTS for t in self.targets):
             raise ValueError(f"targets must be in 0..{MAX_AGENTS - 1}, got {self.targets}")
         if self.id < 0:
@@ -342,6 +368,7 @@ class CommandAck(BusMessage):
     result: AckResult
     state: AgentState                             # agent state after handling
     reason: str = ""
+    session: int = 0                              # the command's session (ids are unique per session)
 
 
 class SimTruth(BusMessage):

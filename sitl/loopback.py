@@ -14,7 +14,9 @@ simulator clock and without sockets:
 * :class:`BusHub` — what zenoh carries between the agents and the ground
   station, delivered at once; ``link`` decides, message by message, whether a
   link is up (comm-cut faults). :meth:`BusHub.port` is agent i's
-  :class:`~onboard.runtime.ports.BusPort`.
+  :class:`~onboard.runtime.ports.BusPort`. Its ``command_key`` is the robot's
+  command key of this in-process world: the scripted ground station signs with
+  it and the agents verify with it (:mod:`onboard.auth`), as on the robot.
 
 No logic of the agent lives here: these are transports.
 """
@@ -27,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from onboard.auth import new_key
 from onboard.bus import keys
 from onboard.link.config import LinkConfig
 from onboard.link.px4 import decode_custom_mode
@@ -176,6 +179,8 @@ class BusHub:
     clock: Callable[[], float]
     robot: str = "fpr"
     link: LinkFilter = _all_up
+    #: the robot's command key in this process (a fresh one per hub)
+    command_key: bytes = field(default_factory=new_key, repr=False)
     #: agent i's view: the latest ζ_j of every agent j
     info_rx: list[list[Received[AgentInfo] | None]] = field(init=False)
     teleop_rx: list[Received[Teleop] | None] = field(init=False)

@@ -19,7 +19,7 @@ from onboard.estimation.config import CameraConfig, EkfConfig, EstimationConfig,
 from onboard.link.config import LinkConfig
 from onboard.runtime.landing import LandingConfig
 
-__all__ = ["AgentConfig", "BatteryConfig", "FailsafeConfig", "load_agent_config", "estimation_config"]
+__all__ = ["AgentConfig", "BatteryConfig", "FailsafeConfig", "TeleopLimits", "load_agent_config", "estimation_config"]
 
 
 class BatteryConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
@@ -66,6 +66,43 @@ class FailsafeConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
             raise FieldError("descent_after_s", self.descent_after_s, "must be >= marker_stale_s")
 
 
+class TeleopLimits(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    """The agent's own envelope for the operator's reference (issue 17): a teleop
+    beyond it is clamped to it (and the agent says so), whatever the ground station
+    let through. The angles are the ground station's configured envelope
+    (``config/gcs.yaml`` ``teleop``: roll/pitch ±20°, θ 20..80°; widen both
+    together), the contact force its 10 N. The speeds are twice its sticks'
+    (v_x/v_y 0.5, v_z 0.3 m/s, yaw rate 0.5 rad/s): a scripted operator adds the
+    climb to the sticks, and the scenarios' operators fly up to 0.6 m/s."""
+
+    roll_deg: float = 20.0            # |φ_p^d|
+    pitch_deg: float = 20.0           # |ϑ_p^d|
+    theta_min_deg: float = 20.0       # every θ_l^d in [theta_min, theta_max]
+    theta_max_deg: float = 80.0
+    vxy_mps: float = 1.0              # |v_x^d| and |v_y^d| (each, as the GCS's sticks)
+    vz_mps: float = 0.6               # |v_z^d|
+    yaw_rate_rps: float = 1.0         # |ψ̇_p^d|
+    contact_force_n: float = 10.0     # f_c^d <= this
+    wrench_force_n: float = 10.0      # each force component of the desired interaction wrench
+    wrench_torque_nm: float = 2.0     # each torque component of it
+
+    def __post_init__(self) -> None:
+        for name in self.__struct_fields__:
+            check_finite(name, getattr(self, name))
+        for name in ("roll_deg", "pitch_deg"):
+            v = getattr(self, name)
+            if not 0.0 < v < 90.0:
+                raise FieldError(name, v, "must be in (0, 90) deg")
+        if not 0.0 < self.theta_min_deg < 90.0:
+            raise FieldError("theta_min_deg", self.theta_min_deg, "must be in (0, 90) deg")
+        if not self.theta_min_deg <= self.theta_max_deg < 90.0:
+            raise FieldError("theta_max_deg", self.theta_max_deg, f"must be in [theta_min_deg = {self.theta_min_deg:g}, 90) deg")
+        for name in ("vxy_mps", "vz_mps", "yaw_rate_rps", "contact_force_n", "wrench_force_n", "wrench_torque_nm"):
+            v = getattr(self, name)
+            if v < 0.0:
+                raise FieldError(name, v, "must be >= 0")
+
+
 class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     """One agent (one Raspberry Pi + PX4)."""
 
@@ -92,6 +129,13 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     battery: BatteryConfig = msgspec.field(default_factory=BatteryConfig)
     failsafe: FailsafeConfig = msgspec.field(default_factory=FailsafeConfig)
     landing: LandingConfig = msgspec.field(default_factory=LandingConfig)
+    #: the robot's command key (64 hex characters, mode 0600; ``fpr-certs command-key``,
+    #: installed by ``fpr-deploy`` as /etc/fpr/tls/command.key): only commands and teleop
+    #: signed with it are obeyed (onboard.auth). None: every command and teleop is
+    #: refused (an alert says so)
+    command_key: str | None = None
+    #: the agent's own envelope for teleop references (clamped beyond it)
+    teleop_limits: TeleopLimits = msgspec.field(default_factory=TeleopLimits)
 
     def __post_init__(self) -> None:
         if not 0 <= self.agent <= 63:
@@ -132,4 +176,10 @@ def load_agent_config(path: str | Path) -> AgentConfig:
             looked = where_looked(p)
             raise ConfigError(f"{resolve(path)}: field '{name}' = {p!r}: file not found" + (f" ({looked})" if looked else ""))
         found[name] = str(f)
+    if cfg.command_key is not None:  # checked at start, one line (the core reads it when made)
+        from onboard.auth import key_problem
+
+        why = key_problem(cfg.command_key)
+        if why is not None:
+            raise ConfigError(f"{resolve(path)}: field 'command_key' = {cfg.command_key!r}: {why}")
     return msgspec.structs.replace(cfg, **found)

@@ -7,13 +7,17 @@ What it does each step, in order:
 
 1. follow the autopilot link (up/down) and its own transitions (failsafes,
    auto-disarm), collect the answers to earlier requests;
-2. ground-station commands with acknowledgements, as a state machine::
+2. ground-station commands with acknowledgements, as a state machine (only
+   commands signed with the robot's command key, never a replay: :mod:`onboard.auth`;
+   ``land`` and ``kill`` always act)::
 
        link_down -> ready -> armed -> offboard -> landing -> disarmed
            (arm)     (offboard)  (land)    (touchdown: disarm)
 
 3. estimate (the plugged :class:`~onboard.runtime.ports.StateEstimator`: ζ_i, 4.36),
-   peers' ζ_j judged fresh on arrival time, teleop χ^d (4.25);
+   peers' ζ_j judged fresh on arrival time (and dropped, counted, if they do not fit
+   the robot), teleop χ^d (4.25): signed, for this robot's n, clamped to the agent's
+   own envelope (``teleop_limits``);
 4. the failsafes of :class:`~onboard.runtime.failsafe.Supervisor` (C → NC,
    teleop hold, marker hold) and the robot-level ones (docs/failsafes.md): in
    flight, a peer landing, a peer lost (ζ silent ``peer_lost_s``), the ground
@@ -30,7 +34,8 @@ What it does each step, in order:
 6. ζ_i to the peers and, at ``telemetry_hz``, the telemetry.
 
 Time is the ``now`` argument (monotonic or simulator seconds); nothing here
-reads a clock, a socket or a device.
+reads a clock, a socket or a device (the command key file is read once, when the
+core is made).
 """
 
 from __future__ import annotations
@@ -42,8 +47,9 @@ from dataclasses import dataclass
 
 import msgspec
 
-from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck
-from onboard.runtime.config import AgentConfig
+from onboard.auth import CommandAuth
+from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck, Teleop
+from onboard.runtime.config import AgentConfig, TeleopLimits
 from onboard.runtime.failsafe import Supervisor
 from onboard.runtime.landing import Touchdown
 from onboard.runtime.ports import ControlLaw, StateEstimator
@@ -69,6 +75,10 @@ STATES = ("link_down", "ready", "armed", "offboard", "landing", "disarmed")
 #: MAV_LANDED_STATE in the air, taking off, landing
 _AIRBORNE = (LANDED_IN_AIR, 3, 4)
 _AUTO, _AUTO_LAND = 4, 6  # PX4 custom main mode AUTO, sub mode LAND
+#: a refusal shows among the telemetry's alerts this long after the last one [s]
+_REFUSAL_ALERT_S = 5.0
+#: the alert of an agent without a command key
+NO_KEY_ALERT = "no command_key: every command and teleop refused"
 
 
 @dataclass
@@ -83,14 +93,72 @@ class _Action:
     target_state: str
 
     @property
-    def cid(self) -> int | None:
-        return None if self.cmd is None else self.cmd.id
+    def cid(self) -> tuple[int, int] | None:
+        """(session, id) of the command (ids are unique within a ground-station session)."""
+        return None if self.cmd is None else (self.cmd.session, self.cmd.id)
+
+
+class _Envelope:
+    """The agent's own teleop envelope (:class:`~onboard.runtime.config.TeleopLimits`):
+    :meth:`clamp` returns the reference within it and what was clamped ("" if nothing).
+    A clamped value's rate is zeroed (the reference stops at the boundary)."""
+
+    def __init__(self, lim: TeleopLimits) -> None:
+        self.roll, self.pitch = math.radians(lim.roll_deg), math.radians(lim.pitch_deg)
+        self.th_lo, self.th_hi = math.radians(lim.theta_min_deg), math.radians(lim.theta_max_deg)
+        self.vxy, self.vz, self.yaw_rate = lim.vxy_mps, lim.vz_mps, lim.yaw_rate_rps
+        self.force, self.wf, self.wt = lim.contact_force_n, lim.wrench_force_n, lim.wrench_torque_nm
+
+    def clamp(self, m: Teleop) -> tuple[Teleop, str]:
+        vx, vy, vz = m.v_p_mps
+        w = m.wrench_d
+        lo, hi = self.th_lo, self.th_hi
+        if (abs(vx) <= self.vxy and abs(vy) <= self.vxy and abs(vz) <= self.vz and abs(m.yaw_rate_rps) <= self.yaw_rate
+                and abs(m.roll_rad) <= self.roll and abs(m.pitch_rad) <= self.pitch
+                and m.contact_force_n <= self.force and all(lo <= t <= hi for t in m.theta_rad)
+                and all(abs(f) <= self.wf for f in w[:3]) and all(abs(t) <= self.wt for t in w[3:])):
+            return m, ""  # the common case: nothing to do
+        what: list[str] = []
+
+        def lim(name: str, x: float, a: float, b: float, unit: str = "", scale: float = 1.0) -> float:
+            if a <= x <= b:
+                return x
+            y = min(b, max(a, x))
+            what.append(f"{name} {x * scale:.3g}{unit} -> {y * scale:.3g}{unit}")
+            return y
+
+        deg = math.degrees(1.0)
+        v = (lim("vx", vx, -self.vxy, self.vxy, " m/s"), lim("vy", vy, -self.vxy, self.vxy, " m/s"),
+             lim("vz", vz, -self.vz, self.vz, " m/s"))
+        a = tuple(ai if vi == v0 else 0.0 for ai, vi, v0 in zip(m.a_p_mps2, v, m.v_p_mps))
+        yaw = lim("yaw rate", m.yaw_rate_rps, -self.yaw_rate, self.yaw_rate, " rad/s")
+        roll = lim("roll", m.roll_rad, -self.roll, self.roll, " deg", deg)
+        pitch = lim("pitch", m.pitch_rad, -self.pitch, self.pitch, " deg", deg)
+        theta = [lim(f"theta[{k}]", t, lo, hi, " deg", deg) for k, t in enumerate(m.theta_rad)]
+        rates = list(m.theta_rate_rps)
+        if rates:
+            rates = [r if t == t0 else 0.0 for r, t, t0 in zip(rates, theta, m.theta_rad)]
+        wrench = tuple(lim(f"wrench[{k}]", x, -b, b) for k, (x, b) in
+                       enumerate(zip(w, (self.wf,) * 3 + (self.wt,) * 3)))
+        out = msgspec.structs.replace(
+            m, v_p_mps=v, a_p_mps2=a, yaw_rate_rps=yaw, yaw_acc_rps2=m.yaw_acc_rps2 if yaw == m.yaw_rate_rps else 0.0,
+            roll_rad=roll, roll_rate_rps=m.roll_rate_rps if roll == m.roll_rad else 0.0,
+            pitch_rad=pitch, pitch_rate_rps=m.pitch_rate_rps if pitch == m.pitch_rad else 0.0,
+            theta_rad=theta, theta_rate_rps=rates, wrench_d=wrench,
+            contact_force_n=lim("contact force", m.contact_force_n, 0.0, self.force, " N"),
+        )
+        return out, ", ".join(what)
 
 
 class AgentCore:
     """One agent's logic; :meth:`step` is the whole tick."""
 
-    def __init__(self, cfg: AgentConfig, n_agents: int, estimator: StateEstimator, control: ControlLaw) -> None:
+    def __init__(
+        self, cfg: AgentConfig, n_agents: int, estimator: StateEstimator, control: ControlLaw,
+        *, auth: CommandAuth | None = None,
+    ) -> None:
+        """``auth``: how commands and teleop are verified; default: with the key file
+        ``cfg.command_key`` (read here, once), or refusing everything without one."""
         self.cfg = cfg
         self.i = cfg.agent
         self.n = n_agents
@@ -111,6 +179,14 @@ class AgentCore:
         self.estimator_errors = 0
         self.mismatched_info = 0
         self.setpoints_sent = 0
+        #: inputs refused, "<kind>_<reason>" -> count (telemetry ``refused``)
+        self.refused: dict[str, int] = {}
+        self.teleop_clamped = 0
+        self.auth = auth if auth is not None else CommandAuth.from_file(cfg.command_key)
+        if not self.auth.has_key:
+            self.alerts.add(NO_KEY_ALERT)
+            log.warning("agent %d: %s (set command_key in its config: docs/security.md)", self.i, NO_KEY_ALERT)
+        self.envelope = _Envelope(cfg.teleop_limits)
         # what the last step saw and did
         self.own: Estimate | None = None
         self.last_own: Estimate | None = None
@@ -126,7 +202,12 @@ class AgentCore:
         self.autopilot_lands = False      #: this quadrotor is landed by its autopilot, not by us
         # internal
         self._actions: list[_Action] = []
-        self._acked: OrderedDict[int, CommandAck] = OrderedDict()
+        self._acked: OrderedDict[tuple[int, int], CommandAck] = OrderedDict()
+        self._teleop: Received[Teleop] | None = None   # the last teleop accepted (signed, fits, clamped)
+        self._teleop_seen: Teleop | None = None        # the last one looked at (the port repeats its latest)
+        self._peer_seen: list[AgentInfo | None] = [None] * n_agents
+        self._refused_at: dict[str, float] = {}
+        self._clamp_what = ""
         self._tokens = 0
         self._seq_info = self._seq_telem = self._seq_ack = 0
         self._t_telem = -math.inf
@@ -182,6 +263,7 @@ class AgentCore:
         self._track_link(now, vs)
         for cmd in inp.commands:
             self._on_command(now, cmd, vs)
+        tele = self._accept_teleop(now, inp.teleop)
         self._service_actions(now, inp)
         self._track_autopilot(now, vs)
 
@@ -199,7 +281,6 @@ class AgentCore:
             ev = self.touchdown.update(now, vs, all(p.touchdown for p in peers if p is not None))
             if ev:
                 self._event(ev, logging.INFO)
-        tele = inp.teleop
         ref, self.teleop_fresh = self.sup.reference(
             now, tele.msg if tele else None, tele.t_rx if tele else None, own, peers
         )
@@ -271,7 +352,7 @@ class AgentCore:
             heard = rec.t_rx if rec is not None else -math.inf
             if now - max(heard, t0) > fs.peer_lost_s:
                 return f"agent {j} lost (no zeta for {now - max(heard, t0):.1f} s)"
-        tele = inp.teleop
+        tele = self._teleop  # only the ground station's (signed) teleop says it is there
         heard = tele.t_rx if tele is not None else -math.inf
         if now - max(heard, t0) > fs.gcs_lost_s:
             return f"ground station lost (no teleop for {now - max(heard, t0):.1f} s)"
@@ -308,12 +389,62 @@ class AgentCore:
                 out.append(None)
                 continue
             z = rec.msg
+            new, self._peer_seen[j] = z is not self._peer_seen[j], z  # count each arrival once
             if z.agent != j:
-                self.mismatched_info += 1
+                if new:
+                    self.mismatched_info += 1
+                    self._refuse(now, "info", "mismatched", f"zeta of agent {z.agent} on agent {j}'s key")
+                out.append(None)
+                continue
+            why = z.misfit(self.n)
+            if why is not None:  # a ζ no controller of this robot can use
+                if new:
+                    self._refuse(now, "info", "misfit", f"agent {j}: {why}")
                 out.append(None)
                 continue
             out.append(z if z.valid else None)
         return out
+
+    # -- what the ground station sends: signed, for this robot, within the envelope --
+    def _refuse(self, now: float, kind: str, reason: str, detail: str) -> None:
+        """Drop one input: counted (telemetry ``refused``), logged (the first of a kind
+        and reason, then every 100th), an alert for a few seconds."""
+        key = f"{kind}_{reason}"
+        n = self.refused[key] = self.refused.get(key, 0) + 1
+        self._refused_at[key] = now
+        if n == 1 or n % 100 == 0:
+            log.warning("agent %d: refused %s (%s, %d so far): %s", self.i, kind, reason, n, detail)
+
+    def _accept_teleop(self, now: float, rec: Received[Teleop] | None) -> Received[Teleop] | None:
+        """The teleop to fly: the latest that is signed, not a replay and for this
+        robot, clamped to the agent's envelope; else the last such one."""
+        if rec is None or rec.msg is self._teleop_seen:
+            return self._teleop
+        m = self._teleop_seen = rec.msg
+        why = self.auth.check(m, "teleop")
+        if why is None and (mis := m.misfit(self.n)) is not None:
+            why = "misfit"
+            self._refuse(now, "teleop", why, mis)
+            return self._teleop
+        if why is not None:
+            if why != "no_key":
+                self._refuse(now, "teleop", why, f"seq {m.seq}, session {m.session:#x}")
+            else:
+                self.refused["teleop_no_key"] = self.refused.get("teleop_no_key", 0) + 1
+            return self._teleop
+        clamped, what = self.envelope.clamp(m)
+        if what:
+            self.teleop_clamped += 1
+            self.alerts.add("teleop clamped to the agent's envelope")
+            if not self._clamp_what:
+                self._event(f"teleop beyond the agent's envelope (teleop_limits), clamped: {what}")
+            rec = Received(clamped, rec.key, rec.t_rx)
+        elif self._clamp_what:
+            self.alerts.discard("teleop clamped to the agent's envelope")
+            self._event("teleop back within the agent's envelope", logging.INFO)
+        self._clamp_what = what
+        self._teleop = rec
+        return rec
 
     def _failsafe_reference(self, now: float, own: Estimate | None, ref: Reference, vs: VehicleState) -> Reference:
         action = self.sup.marker(now, own)
@@ -364,8 +495,11 @@ class AgentCore:
         ack = CommandAck(
             id=cmd.id, agent=self.i, action=cmd.action, result=result,  # type: ignore[arg-type]
             state=self.state, reason=reason, stamp_s=now, seq=self._seq_ack,  # type: ignore[arg-type]
+            session=cmd.session,
         )
-        self._acked[cmd.id] = ack
+        key = (cmd.session, cmd.id)
+        self._acked[key] = ack
+        self._acked.move_to_end(key)
         if len(self._acked) > 256:
             self._acked.popitem(last=False)
         self._out.acks.append(ack)
@@ -373,15 +507,27 @@ class AgentCore:
         log.log(level, "agent %d: command %d %s %s%s", self.i, cmd.id, cmd.action, result, f" ({reason})" if reason else "")
 
     def _on_command(self, now: float, cmd: Command, vs: VehicleState) -> None:
+        # who sent it first: a command that is not the ground station's (unsigned, badly
+        # signed, a replay) or not for this robot is dropped, counted, never answered
+        why = self.auth.check(cmd, "command")
+        if why is None and (mis := cmd.misfit(self.n)) is not None:
+            return self._refuse(now, "command", "misfit", f"{cmd.action} (id {cmd.id}): {mis}")
+        if why is not None:
+            return self._refuse(now, "command", why, f"{cmd.action} (id {cmd.id}, seq {cmd.seq}, "
+                                f"session {cmd.session:#x})")
         if not cmd.addresses(self.i):
-            return
-        if cmd.id in self._acked:  # the GCS resent it: answer again (new seq), do not redo
-            self._seq_ack += 1
-            self._out.acks.append(msgspec.structs.replace(self._acked[cmd.id], seq=self._seq_ack, stamp_s=now))
-            return
-        if any(a.cid == cmd.id for a in self._actions):
-            return
+            return None
+        key = (cmd.session, cmd.id)
         st, a = self.state, cmd.action
+        cached = self._acked.get(key)
+        # the GCS resent it: answer again (new seq), do not redo; but land and kill
+        # always act (nothing answered before may make them no-ops), unless nothing is left to do
+        if cached is not None and (a not in ("land", "kill") or (a == "land" and st in ("ready", "disarmed"))):
+            self._seq_ack += 1
+            self._out.acks.append(msgspec.structs.replace(cached, seq=self._seq_ack, stamp_s=now))
+            return None
+        if any(x.cid == key for x in self._actions):
+            return None
         if st == "link_down":
             return self._ack(now, cmd, "rejected", "PX4 link down")
         if a == "kill":
@@ -390,8 +536,17 @@ class AgentCore:
                     self._ack(now, x.cmd, "failed", "superseded by kill")
             self._actions = [_Action(cmd, a, self._request("force_disarm"), now, "disarmed")]
             return None
+        if a == "land":  # land supersedes an arm or an offboard on its way (not a land, disarm or kill)
+            gone = [x for x in self._actions if x.cmd is not None and x.action in ("arm", "offboard")]
+            for x in gone:
+                self._ack(now, x.cmd, "failed", "superseded by land")  # type: ignore[arg-type]
+                self._actions.remove(x)
+            if gone and st in ("ready", "disarmed"):  # an arm was on its way to the autopilot: undo it
+                self._actions.append(_Action(cmd, a, self._request("disarm"), now, "disarmed"))
+                return None
         if any(x.cmd is not None for x in self._actions):
-            return self._ack(now, cmd, "rejected", f"busy with {self._actions[0].action}")
+            busy = next(x for x in self._actions if x.cmd is not None)
+            return self._ack(now, cmd, "rejected", f"busy with {busy.action}")
         if a == "arm":
             if st not in ("ready", "disarmed"):
                 return self._ack(now, cmd, "rejected", f"cannot arm in state {st}")
@@ -478,6 +633,9 @@ class AgentCore:
             alerts.append("peers stale: NC")
         if not self.teleop_fresh:
             alerts.append("teleop silent: holding chi")
+        for key, t in self._refused_at.items():
+            if now - t <= _REFUSAL_ALERT_S:
+                alerts.append(f"refusing {key.replace('_', ' ', 1)}")
         sp = self.setpoint
         scale_en = vs.params.get("MC_BAT_SCALE_EN", -1)
         return AgentTelemetry(
@@ -497,6 +655,7 @@ class AgentCore:
             loop_rate_hz=inp.loop.rate_hz, loop_period_mean_s=inp.loop.period_mean_s,
             loop_jitter_p99_s=inp.loop.jitter_p99_s, loop_overruns=inp.loop.overruns,
             bus_rx_dropped=inp.bus_rx_dropped, alerts=alerts, land_reason=self.land_reason,
+            refused=dict(self.refused), teleop_clamped=self.teleop_clamped,
             stamp_s=now, seq=self._seq_telem,
         )
 

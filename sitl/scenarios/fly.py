@@ -14,7 +14,7 @@ the in-process bus. Sensing is a choice:
 
 :class:`Operator` is the ground station of a lockstep flight: it waits for
 every agent ready, arms, switches to OFFBOARD (commands with acks, over the
-bus, as ``fpr-gcs`` does), then streams the teleop reference of
+bus, as ``fpr-gcs`` does, signed with the hub's command key), then streams the teleop reference of
 ``reference(t, sim)`` — t in seconds since every agent is in OFFBOARD, the
 "take-off" — and optionally commands ``land``. :func:`fly` runs it all and
 records the flight from the plant's ground truth (:class:`FlightRecord`).
@@ -30,6 +30,7 @@ from typing import Literal
 import msgspec
 import numpy as np
 
+from onboard.auth import CommandAuth, Signer
 from onboard.configfile import convert
 from onboard.control.config import BatteryThrust, ControlGains
 from onboard.estimation.camera import QueueCamera
@@ -125,13 +126,14 @@ class Operator:
         self.why = ""
         self.t_takeoff: float | None = None
         self.teleop: Teleop | None = None
+        self.signer = Signer(hub.command_key)
         self._t0: float | None = None
         self._cid = 0
         self._seq = 0
 
     def _command(self, action: str) -> int:
         self._cid += 1
-        self.hub.send_command(Command(id=self._cid, action=action, seq=self._cid))  # type: ignore[arg-type]
+        self.hub.send_command(self.signer.sign(Command(id=self._cid, action=action)))  # type: ignore[arg-type]
         return self._cid
 
     def _acks(self, cid: int) -> tuple[bool, str]:
@@ -180,8 +182,8 @@ class Operator:
         if msg is not None:
             self._seq += 1
             self.teleop = msgspec.structs.replace(msg, seq=self._seq, stamp_s=now)
-        if self.teleop is not None:
-            self.hub.publish_teleop(self.teleop)
+        if self.teleop is not None:  # every send signed afresh (its own seq): a repeat is no replay
+            self.hub.publish_teleop(self.signer.sign(self.teleop))
 
     def _fail(self, why: str) -> None:
         self.phase, self.why = "failed", why
@@ -257,7 +259,8 @@ def lockstep_agents(
                 control = FailingLaw(control, lambda t: fc.on("controller", i, t))
             if any(f.kind == "autopilot_link" and f.agent == i for f in fc.faults):
                 port = CutLink(port, lambda t: fc.since("autopilot_link", i, t), cfg.link.timeout_s)
-        core = AgentCore(cfg, params.n, ZetaEstimator(params, i, pose), control)
+        core = AgentCore(cfg, params.n, ZetaEstimator(params, i, pose), control,
+                         auth=CommandAuth(hub.command_key))
         camera = None if cams is None else cams[i].sink
         return AgentDriver(core, port, hub.port(i), camera)
 

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from onboard.agent import Agent
+from onboard.auth import Signer, format_key, new_key
 from onboard.bus import keys
 from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck, Teleop
 from onboard.bus.session import Bus, BusConfig
@@ -20,6 +23,16 @@ from tests.link.px4_peer import Px4Peer, free_udp_port
 from tests.ports import free_tcp_port
 
 ROBOT_YAML = "config/robot.yaml"
+
+
+def write_command_key(folder: str | Path | None = None) -> tuple[Path, bytes]:
+    """A fresh command key file (mode 0600) in ``folder`` (default: a new temporary one)."""
+    d = Path(folder) if folder is not None else Path(tempfile.mkdtemp(prefix="fpr-key-"))
+    key = new_key()
+    p = d / "command.key"
+    p.write_text(format_key(key))
+    p.chmod(0o600)
+    return p, key
 
 
 
@@ -52,6 +65,7 @@ class Rig:
     acks: object
     telem: object
     robot: str
+    signer: Signer | None = None
     acks_seen: list = field(default_factory=list)
 
     def tick_until(self, pred, timeout=10.0, period=0.01, each=None):
@@ -70,6 +84,11 @@ class Rig:
         self.tick_until(lambda: False, timeout=seconds, period=period, each=each)
 
     def send(self, msg):
+        """As the ground station: signed with the robot's command key (a new seq each time)."""
+        self.send_raw(self.signer.sign(msg) if self.signer is not None else msg)
+
+    def send_raw(self, msg):
+        """As given (unsigned, forged, replayed: what an attacker puts on the bus)."""
         key = {Command: keys.command(self.robot), Teleop: keys.teleop(self.robot)}[type(msg)]
         self.gcs.session.put(key, self._codec(type(msg)).encode(msg))
 
@@ -97,7 +116,9 @@ class Rig:
         self.peer.stop()
 
 
-def make_rig(index=0, failsafe=None, estimator=None, start_peer=True, **peer_kw) -> Rig:
+def make_rig(index=0, failsafe=None, estimator=None, start_peer=True, signed=True, agent_extra=None,
+             **peer_kw) -> Rig:
+    """``signed``: the agent has a command key and the rig's ground station signs with it."""
     robot = f"a{os.getpid()}x{free_tcp_port()}"
     udp = free_udp_port()
     port = free_tcp_port()
@@ -108,10 +129,17 @@ def make_rig(index=0, failsafe=None, estimator=None, start_peer=True, **peer_kw)
         "rate_hz": 100.0,
         "telemetry_hz": 20.0,
         "link": {"url": f"udp://127.0.0.1:{udp}", "sysid": index + 1, "heartbeat_hz": 5.0, "timeout_s": 0.5,
-                 "offboard_prestream_s": 0.3},
+                 "offboard_prestream_s": 0.3,
+                 "autopilot_pin_s": 0.2},  # the peer is alone on its port: lock it at once
         "bus": {"robot": robot, "listen": [f"tcp/127.0.0.1:{port}"]},
         "failsafe": failsafe or {},
+        **(agent_extra or {}),
     }
+    signer = None
+    if signed:
+        key_file, key = write_command_key()
+        raw["command_key"] = str(key_file)
+        signer = Signer(key)
     cfg = convert(raw, AgentConfig, "test-agent.yaml")
     params = load_robot(ROBOT_YAML)
     est = estimator or PlaceholderEstimator(index, math.radians(45))
@@ -123,7 +151,7 @@ def make_rig(index=0, failsafe=None, estimator=None, start_peer=True, **peer_kw)
     gcs = Bus(BusConfig(robot=robot, listen=[f"tcp/127.0.0.1:{free_tcp_port()}"], connect=[f"tcp/127.0.0.1:{port}"])).open()
     acks = gcs.inbox(keys.all_agents(robot, "ack"), CommandAck)
     telem = gcs.inbox(keys.all_agents(robot, "telemetry"), AgentTelemetry)
-    rig = Rig(agent, peer, gcs, ctrl, est, acks, telem, robot)
+    rig = Rig(agent, peer, gcs, ctrl, est, acks, telem, robot, signer)
     end = time.monotonic() + 10
     while not (gcs.peers() and agent.bus.peers()) and time.monotonic() < end:
         time.sleep(0.01)

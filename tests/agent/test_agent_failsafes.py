@@ -147,7 +147,7 @@ def test_bad_bus_payloads_are_counted_not_raised():
         assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and t.bus_rx_dropped >= 4)
         assert a.port.peers_in.drops["version"] == 1 and a.port.cmd_in.drops.total == 2
         assert rig.tick_until(lambda: a.core.mismatched_info >= 1)  # dropped, never used as zeta_2
-        assert a.state == "ready"
+        assert rig.tick_until(lambda: a.state == "ready")  # the link locks on the autopilot meanwhile
         assert a.core.controller_errors == 0
     finally:
         rig.close()

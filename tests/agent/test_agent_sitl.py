@@ -24,7 +24,8 @@ from onboard.runtime.config import AgentConfig
 from onboard.runtime.control_law import HoverHoldControl
 from onboard.runtime.sensing import PlaceholderEstimator
 from onboard.runtime.loop import ManualClock
-from tests.agent.harness import free_tcp_port
+from onboard.auth import Signer
+from tests.agent.harness import free_tcp_port, write_command_key
 
 sitl_helpers = pytest.importorskip("tests.sitl.helpers")
 
@@ -37,11 +38,13 @@ def test_agents_command_the_sitl_autopilots_in_lockstep():
     ports = [free_tcp_port() for _ in range(rig.params.n)]
     agents: list[Agent] = []
     gcs = None
+    key_file, key = write_command_key()
+    signer = Signer(key)
     try:
         for i in range(rig.params.n):
             cfg = convert(
                 {
-                    "agent": i, "gains_config": None, "rate_hz": 50.0,
+                    "agent": i, "gains_config": None, "rate_hz": 50.0, "command_key": str(key_file),
                     "link": {"url": f"udp://127.0.0.1:{mcfg.remote_port_base + i}", "sysid": mcfg.sysid_base + i},
                     "bus": {"robot": robot, "listen": [f"tcp/127.0.0.1:{ports[i]}"],
                             "connect": [f"tcp/127.0.0.1:{p}" for p in ports[:i]]},
@@ -69,7 +72,7 @@ def test_agents_command_the_sitl_autopilots_in_lockstep():
             return pred()
 
         def command(cid, action):
-            gcs.session.put(keys.command(robot), Codec(Command).encode(Command(id=cid, action=action, seq=cid)))
+            gcs.session.put(keys.command(robot), Codec(Command).encode(signer.sign(Command(id=cid, action=action))))
             assert step(lambda: len([x for x in seen if x.id == cid]) == len(agents)), [x for x in seen if x.id == cid]
             return [x for x in seen if x.id == cid]
 

@@ -34,6 +34,19 @@ first, so the MCAP is closed properly).
 
 The robot is ``config/robot.yaml`` (β = 45°); ``--robot`` overrides it.
 The agents use the camera extrinsics of Table D.1 (estimation defaults).
+
+**Faults** (issue 16, docs/failsafes.md "Real processes"): ``--fault SPEC``
+(repeatable; :mod:`sitl.demo_faults`) kills, stalls or restarts an agent,
+kills the ground station, cuts one bus link or one MAVLink link at a script
+time, e.g. ``--fault kill:agent1@10``, ``--fault stop:agent1@10+1.2``,
+``--fault kill:gcs@10``, ``--netns --fault cut:agent0-agent1@10+4``. A fault
+run puts :mod:`sitl.demo_mavtap` on every MAVLink link (the autopilots' own
+armed state), keeps a black box of the bus, stops once every quadrotor is
+disarmed, and writes ``faults.json`` (end state) instead of the flight checks;
+exit 0 only if the end-state checks pass (no split, all disarmed or all
+flying, touchdown < 1 m/s, tilt < 30°). ``--netns`` runs every process in a
+network namespace of its own on a private bridge (:mod:`sitl.demo_netns`,
+root only).
 """
 
 from __future__ import annotations
@@ -45,14 +58,14 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable
 
 from onboard.configfile import ConfigError
 from onboard.configpaths import resolve
-from sitl.demo_ports import Ports, busy_ports, endpoint
+from sitl.demo_ports import Ports, busy_ports
 from sitl.demo_processes import Children
 
 if TYPE_CHECKING:  # the heavier imports wait for cmd_demo: `fpr-sitl lockstep` does not pay for them
@@ -89,6 +102,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     d.add_argument("--robot-name", default="fpr", help="bus robot name (default: %(default)s)")
     d.add_argument("--ready-timeout", type=float, default=90.0, help="seconds for every agent to be ready")
     d.add_argument("--no-report", action="store_true", help="assess the flight without the HTML report")
+    d.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject a fault: kill:agentK@T, restart:agentK@T+D, stop:agentK@T+D, kill:gcs@T, "
+                   "cut:agentJ-agentK@T[+D] (--netns), cut:mavlinkK@T+D; T in script seconds (sitl/demo_faults.py)")
+    d.add_argument("--netns", action="store_true",
+                   help="each process in its own network namespace on a private bridge (root; sitl/demo_netns.py)")
     return d
 
 
@@ -183,9 +201,110 @@ def _wait_ready(monitor: Monitor, timeout_s: float, checkpoint: Callable[[str], 
     raise DemoError("ready", f"not ready after {timeout_s:.0f} s: {'; '.join(why)}")
 
 
+@dataclass
+class _Net:
+    """Where the processes run: their bus addresses, their namespaces (``--netns``), the MAVLink tap."""
+
+    hosts: Any                      # sitl.demo_configs.Hosts
+    netns: Any = None               # sitl.demo_netns.Netns
+    tap_spec: Path | None = None
+
+    def prefix(self, node: str) -> list[str]:
+        return self.netns.exec_prefix(node) if self.netns is not None else []
+
+
+def _network(args: argparse.Namespace, n: int, ports: Ports, out: Path, tapped: bool, use_netns: bool,
+             tap_ports: list[tuple[int, int]]) -> tuple[_Net, int]:
+    """The run's network and the port the autopilots send to (the agents', or the tap's)."""
+    import os
+
+    from sitl.demo_configs import Hosts
+
+    if not tapped:
+        return _Net(Hosts()), ports.agent_mavlink
+    if use_netns:
+        from sitl.demo_netns import Netns, NetnsError, cleanup_stale
+
+        cleanup_stale()
+        ns = Netns(f"fpr{os.getpid()}", ["sim", *[f"agent{i}" for i in range(n)], "gcs", "mon"])
+        try:
+            ns.create()
+        except NetnsError as exc:
+            ns.close()
+            raise DemoError("network", str(exc)) from None
+        log.info("demo: %d network namespaces %s-* on a private bridge: %s", len(ns.nodes), ns.prefix,
+                 ", ".join(f"{k} {a}" for k, a in ns.addresses.items()))
+        hosts = Hosts(gcs=ns.address("gcs"), sim=ns.address("sim"),
+                      agents=tuple(ns.address(f"agent{i}") for i in range(n)))
+        # each link's two ends: the ports the autopilot and the agent use anyway, each in its own namespace
+        spec = [{"i": i, "ap_ns": ns.name("sim"), "ap_bind": ["127.0.0.1", ports.agent_mavlink + i],
+                 "ap_addr": ["127.0.0.1", ports.autopilot_mavlink + i], "agent_ns": ns.name(f"agent{i}"),
+                 "agent_bind": ["127.0.0.1", ports.autopilot_mavlink + i],
+                 "agent_addr": ["127.0.0.1", ports.agent_mavlink + i]} for i in range(n)]
+        net, remote = _Net(hosts, ns), ports.agent_mavlink
+    else:
+        hosts = Hosts(autopilot_ports=tuple(b for _, b in tap_ports))
+        spec = [{"i": i, "ap_ns": None, "ap_bind": ["127.0.0.1", a], "ap_addr": ["127.0.0.1", ports.autopilot_mavlink + i],
+                 "agent_ns": None, "agent_bind": ["127.0.0.1", b], "agent_addr": ["127.0.0.1", ports.agent_mavlink + i]}
+                for i, (a, b) in enumerate(tap_ports)]
+        net, remote = _Net(hosts), tap_ports[0][0]
+    net.tap_spec = out / "config" / "mavtap.json"
+    net.tap_spec.parent.mkdir(parents=True, exist_ok=True)
+    net.tap_spec.write_text(json.dumps(spec, indent=1))
+    return net, remote
+
+
+def _fault_flight(args: argparse.Namespace, out: Path, n: int, faults: list[Any], phases: Phases, children: Children,
+                  monitor: Monitor, blackbox: Any, netns: Any, checkpoint: Callable[[str], None]) -> int:
+    """The flight of a fault run: inject at script times, stop once every quadrotor is disarmed, the end state."""
+    from sitl.demo_faults import Injector, TapFollower, analyse, summary
+
+    inj = Injector(faults, children, netns, children.procs.get("mavtap"))
+    follow = TapFollower(out / "mavtap.jsonl", n)
+    gcs = children.procs["gcs"]
+    children.expected_exit.add("gcs")  # its script may fail once the robot has landed on its own
+    t_gcs = time.monotonic()
+    t_gcs_end: float | None = None
+    t0: float | None = None  # monotonic time of script time 0 (from the first arm command seen)
+    why = f"time limit ({phases.end + 60:.0f} s)"
+    while time.monotonic() - t_gcs < phases.end + 60:
+        checkpoint("flight")
+        monitor.progress()
+        follow.poll()
+        now = time.monotonic()
+        if t0 is None and blackbox.t_arm_cmd is not None:
+            t0 = blackbox.t_arm_cmd - phases.arm
+        if t0 is not None:
+            inj.tick(now - t0)
+        if not inj.pending and follow.ever_armed and follow.all_disarmed_for(now) >= 2.0:
+            why = "every quadrotor disarmed"
+            break
+        if gcs.poll() is not None and t_gcs_end is None:
+            t_gcs_end = now
+        if t_gcs_end is not None and not inj.pending and now - t_gcs_end > 20.0:
+            why = "ground station gone for 20 s"
+            break
+        time.sleep(0.05)
+    log.info("demo: fault run over (%s)", why)
+    children.stop(["gcs"])  # SIGINT: it closes its MCAP
+    children.stop([f"agent{i}" for i in range(n)] + ["sim", "mavtap"])
+    blackbox.close()
+    t0_wall = None if t0 is None else time.time() - (time.monotonic() - t0)
+    res = analyse(out, args.robot_name, n, faults, inj.events, t0_wall)
+    for line in res["lines"]:
+        log.info("%s", line)
+    print(f"fpr-sitl demo: fault run {', '.join(f.text for f in faults)}: {summary(res)}")
+    print(f"fpr-sitl demo: end state {out / 'faults.json'}; black box {out / 'blackbox'}/; logs {out / 'logs'}/")
+    if not res["passed"]:
+        raise DemoError("checks", next(ln for ln in res["lines"] if not ln.startswith("PASS")))
+    print("fpr-sitl demo: fault run PASSED: " + "; ".join(ln[6:] for ln in res["lines"]), flush=True)
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """Run the demo; 0 if every stage passed, 1 with a one-line reason otherwise (2: bad input)."""
     from sitl.demo_configs import write_configs
+    from sitl.demo_faults import FaultError, check_cuts, parse_fault
     from sitl.demo_monitor import Monitor
 
     t_start = time.monotonic()
@@ -196,6 +315,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     handlers = _setup_logging(logs)
     children = Children(logs, cwd=out)
     monitor: Monitor | None = None
+    netns = None
+    blackbox = None
     interrupted = {"flag": False}
 
     def _sigint(*_: object) -> None:
@@ -214,23 +335,52 @@ def cmd_demo(args: argparse.Namespace) -> int:
     try:
         inp = _inputs(args)
         robot, n, script, phases = inp.robot, inp.n, inp.script, inp.phases
-        ports = Ports.from_base(args.port_base, n) if args.port_base else Ports.standard(n)
-        busy = busy_ports(ports)
-        if busy:
-            raise DemoError("ports", f"{', '.join(busy)} already in use (another demo, PX4 or fpr-agent?): "
-                            "try --port-base N")
+        use_netns = bool(getattr(args, "netns", False))
         try:
-            agent_cfgs, gcs_cfg = write_configs(out, ports, args.robot_name, robot, n, inp.sitl, inp.sitl_path, out)
+            faults = [parse_fault(f, n, use_netns) for f in getattr(args, "fault", [])]
+            check_cuts(faults)
+        except FaultError as exc:
+            raise DemoError("arguments", str(exc)) from None
+        if use_netns:
+            from sitl.demo_netns import unavailable
+
+            why = unavailable()
+            if why:
+                raise DemoError("arguments", f"--netns: {why}")
+        tapped = bool(faults) or use_netns  # the MAVLink links go through sitl.demo_mavtap
+        ports = Ports.from_base(args.port_base, n) if args.port_base else Ports.standard(n)
+        tap_ports = [(ports.agent_mavlink + 20 + i, ports.autopilot_mavlink + 20 + i) for i in range(n)]
+        if not use_netns:  # in namespaces of their own the ports are all free
+            busy = busy_ports(ports)
+            if tapped:
+                from sitl.demo_ports import _port_free
+
+                busy += [f"udp/{q}" for pair in tap_ports for q in pair if not _port_free("udp", q)]
+            if busy:
+                raise DemoError("ports", f"{', '.join(busy)} already in use (another demo, PX4 or fpr-agent?): "
+                                "try --port-base N")
+        hosts, sim_mav_remote = _network(args, n, ports, out, tapped, use_netns, tap_ports)
+        if use_netns:
+            netns = hosts.netns
+        try:
+            agent_cfgs, gcs_cfg = write_configs(out, ports, args.robot_name, robot, n, inp.sitl, inp.sitl_path, out,
+                                                hosts.hosts)
         except ConfigError as exc:
             raise DemoError("config", str(exc)) from None
         log.info("demo: output in %s; robot %s (n = %d); script %s (%.0f s)", out, robot, n, script, phases.end)
         py = sys.executable
         life_s = phases.end + args.ready_timeout + 120
-        sim = [py, "-m", "sitl.demo_sim", "--robot", str(robot), "--sitl", str(inp.sitl_path), "--autopilot", args.autopilot,
+        h = hosts.hosts
+        if tapped:  # first, so that its sockets are there when the autopilots and agents start
+            children.start("mavtap", [py, "-m", "sitl.demo_mavtap", "--spec", str(hosts.tap_spec), "--log",
+                                      str(out / "mavtap.jsonl"), "--duration", str(life_s)], stdin=subprocess.PIPE)
+        sim = hosts.prefix("sim") + [
+               py, "-m", "sitl.demo_sim", "--robot", str(robot), "--sitl", str(inp.sitl_path), "--autopilot", args.autopilot,
                "--duration", str(life_s), "--robot-name", args.robot_name,
-               "--remote-port-base", str(ports.agent_mavlink), "--local-port-base", str(ports.autopilot_mavlink),
-               "--bus-listen", endpoint(ports.sim_bus), "--bus-connect", endpoint(ports.gcs)]
-        sim += [x for p in ports.agent_bus for x in ("--bus-connect", endpoint(p))]
+               "--remote-port-base", str(sim_mav_remote), "--local-port-base", str(ports.autopilot_mavlink),
+               "--bus-listen", f"tcp/{h.sim}:{ports.sim_bus}", "--bus-connect", f"tcp/{h.gcs}:{ports.gcs}",
+               "--bus-no-gossip"] + (["--bus-insecure"] if use_netns else [])
+        sim += [x for i, p in enumerate(ports.agent_bus) for x in ("--bus-connect", f"tcp/{h.agent(i)}:{p}")]
         sim += [x for p in agent_cfgs for x in ("--agent-config", str(p))]
         if args.joint_offset:
             sim.append("--joint-offset")
@@ -239,15 +389,31 @@ def cmd_demo(args: argparse.Namespace) -> int:
         children.start("sim", sim)
         for i, p in enumerate(agent_cfgs):
             # --duration bounds an orphan's life should the demo itself be killed (SIGKILL)
-            children.start(f"agent{i}", [py, "-m", "onboard.agent", "--config", str(p), "--duration", str(life_s)])
-        monitor = Monitor(args.robot_name, ports.monitor_bus, [endpoint(p) for p in ports.agent_bus], n)
+            children.start(f"agent{i}", hosts.prefix(f"agent{i}") + [py, "-m", "onboard.agent", "--config", str(p),
+                                                                      "--duration", str(life_s)])
+        if netns is not None:  # this thread, and zenoh's threads started from now on, join the monitor's namespace
+            from sitl.demo_netns import enter
+
+            enter(netns.name("mon"))
+        watch = [f"tcp/{h.agent(i)}:{p}" for i, p in enumerate(ports.agent_bus)]
+        if faults:  # the black box also records the truth and the ground station's commands
+            watch += [f"tcp/{h.sim}:{ports.sim_bus}", f"tcp/{h.gcs}:{ports.gcs}"]
+        monitor = Monitor(args.robot_name, ports.monitor_bus, watch, n, insecure=use_netns)
+        if faults:
+            from sitl.demo_faults import BlackBox
+
+            blackbox = BlackBox(monitor.bus, args.robot_name, out / "blackbox")
         # ---- stage: every agent ready
         _wait_ready(monitor, args.ready_timeout, checkpoint)
         log.info("demo: all %d agents ready (%.1f s after start); starting the ground station", n, time.monotonic() - t_start)
         # ---- stage: the ground station plays the script and records
-        gcs = children.start("gcs", [py, "-m", "gcs.cli", "--config", str(gcs_cfg), "run", "--headless",
-                                     "--script", str(script), "--duration", str(phases.end + 60)])
+        gcs = children.start("gcs", hosts.prefix("gcs") + [py, "-m", "gcs.cli", "--config", str(gcs_cfg), "run",
+                                                            "--headless", "--script", str(script),
+                                                            "--duration", str(phases.end + 60)])
         t_gcs = time.monotonic()
+        if faults:
+            assert blackbox is not None
+            return _fault_flight(args, out, n, faults, phases, children, monitor, blackbox, netns, checkpoint)
         while gcs.poll() is None:
             checkpoint("flight")
             monitor.progress()
@@ -295,9 +461,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(f"fpr-sitl demo: FAILED at {exc}", file=sys.stderr, flush=True)
         return 2 if exc.stage in ("arguments", "script", "config") else 1
     finally:
+        if blackbox is not None:
+            blackbox.close()
         if monitor is not None:
             monitor.close()
         children.stop_all()
+        if netns is not None:
+            netns.close()
         signal.signal(signal.SIGINT, old[0])
         signal.signal(signal.SIGTERM, old[1])
         for h in handlers:

@@ -7,11 +7,30 @@ with the robot, the ports and the recorder directory (its fleet follows the
 robot, :func:`gcs.config.load_gcs_config`). Every file written is loaded back
 through its own loader, so a bad template fails here with one line naming the
 file, the field and the value.
+
+**The bus is a full mesh** (docs/failsafes.md, "Bus"): every agent dials the
+ground station and every other agent, the ground station dials every agent
+and the simulator, so each pair has a direct link and a dead link costs only
+that pair; gossip is off, since with it zenoh stops delivering to a node while
+one of its links is silently dead. Each agent is told where its autopilot
+talks from (``link.autopilot_address``, as on the field): the link is certain
+at the first datagram, without waiting for a HEARTBEAT and the pinning window,
+so a restarted agent commands again at once.
+
+The run has a command key of its own (``<out>/config/command.key``, mode
+0600, :mod:`onboard.auth`): the ground station signs its commands and teleop
+with it, every agent verifies them (``command_key`` in each config).
+
+With :class:`Hosts` the processes live at their own addresses (``fpr-sitl demo
+--netns``: one network namespace each); such a bus is beyond loopback, on a
+private bridge with no uplink, and is written ``insecure: true``.
 """
 
 from __future__ import annotations
 
 import copy
+import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,12 +41,59 @@ from onboard.configfile import ConfigError, read_config_text
 from onboard.configpaths import resolve
 from onboard.runtime.config import load_agent_config
 from sitl.config import SitlConfig
-from sitl.demo_ports import Ports, endpoint
+from sitl.demo_ports import Ports
 
-__all__ = ["AGENT_TEMPLATE", "GCS_TEMPLATE", "write_configs"]
+__all__ = ["AGENT_TEMPLATE", "GCS_TEMPLATE", "Hosts", "write_configs"]
 
 AGENT_TEMPLATE = "config/demo/agent.yaml"
 GCS_TEMPLATE = "config/demo/gcs.yaml"
+
+
+@dataclass(frozen=True)
+class Hosts:
+    """Where each process is on the bus, and where each agent's autopilot talks from.
+
+    The default: everything on 127.0.0.1, agent i's autopilot at
+    ``127.0.0.1:ports.autopilot_mavlink + i``."""
+
+    gcs: str = "127.0.0.1"
+    sim: str = "127.0.0.1"
+    agents: tuple[str, ...] = ()                 #: agent i's address (empty: all 127.0.0.1)
+    autopilot_ports: tuple[int, ...] = ()        #: agent i's autopilot port (empty: ports.autopilot_mavlink + i)
+
+    def agent(self, i: int) -> str:
+        return self.agents[i] if self.agents else "127.0.0.1"
+
+    def autopilot_port(self, ports: Ports, i: int) -> int:
+        return self.autopilot_ports[i] if self.autopilot_ports else ports.autopilot_mavlink + i
+
+    @property
+    def local(self) -> bool:
+        return all(h.startswith("127.") for h in (self.gcs, self.sim, *self.agents))
+
+    def bus(self, connect: list[str], listen: list[str]) -> dict[str, Any]:
+        """The mesh settings of one node's ``bus`` section."""
+        out: dict[str, Any] = {"listen": listen, "connect": connect, "gossip": False}
+        if not self.local:
+            out["insecure"] = True  # a private bridge in namespaces of its own, no uplink
+        return out
+
+
+def _ep(host: str, port: int) -> str:
+    return f"tcp/{host}:{port}"
+
+
+def _command_key(cfg_dir: Path) -> Path:
+    """A fresh command key for this run (mode 0600, written under a temporary name, then renamed)."""
+    from onboard.auth import format_key, new_key
+
+    p = cfg_dir / "command.key"
+    tmp = cfg_dir / ".command.key.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(format_key(new_key()))
+    os.replace(tmp, p)
+    return p.absolute()
 
 
 def _template(name: str) -> tuple[Path, dict[str, Any]]:
@@ -39,25 +105,29 @@ def _template(name: str) -> tuple[Path, dict[str, Any]]:
 
 
 def _agent(template: dict[str, Any], i: int, ports: Ports, robot_name: str, robot: Path, gains: Path,
-           sitl: SitlConfig) -> dict[str, Any]:
+           sitl: SitlConfig, hosts: Hosts, key: Path) -> dict[str, Any]:
     c = copy.deepcopy(template)
     c["agent"] = i
+    c["command_key"] = str(key)
     c["robot_config"] = str(robot)
     c["gains_config"] = str(gains)
     link = c.setdefault("link", {})
     link["url"] = f"udp://127.0.0.1:{ports.agent_mavlink + i}"
     link["sysid"] = sitl.mavlink.sysid_base + i
+    link["autopilot_address"] = f"127.0.0.1:{hosts.autopilot_port(ports, i)}"
     bus = c.setdefault("bus", {})
     bus["robot"] = robot_name
-    bus["listen"] = [endpoint(ports.agent_bus[i])]
-    bus["connect"] = [endpoint(ports.gcs)] + [endpoint(p) for j, p in enumerate(ports.agent_bus) if j != i]
+    bus.update(hosts.bus(listen=[_ep(hosts.agent(i), ports.agent_bus[i])],
+                         connect=[_ep(hosts.gcs, ports.gcs)] + [_ep(hosts.agent(j), p) for j, p in enumerate(ports.agent_bus)
+                                                                if j != i]))
     c["battery"] = {"a_f": sitl.battery.a_f[i], "b_f": sitl.battery.b_f[i]}
     return c
 
 
 def write_configs(out: Path, ports: Ports, robot_name: str, robot: Path, n: int, sitl: SitlConfig,
-                  sitl_path: Path, record_dir: Path) -> tuple[list[Path], Path]:
+                  sitl_path: Path, record_dir: Path, hosts: Hosts | None = None) -> tuple[list[Path], Path]:
     """Write ``uav1.yaml`` .. ``uav<n>.yaml`` and ``gcs.yaml`` into ``out/config``; their paths."""
+    hosts = hosts or Hosts()
     if len(sitl.battery.a_f) < n:
         raise ConfigError(f"{sitl_path}: field 'battery.a_f' = {sitl.battery.a_f}: needs one true battery per "
                           f"quadrotor, the robot ({robot}) has n_legs = {n}")
@@ -68,19 +138,22 @@ def write_configs(out: Path, ports: Ports, robot_name: str, robot: Path, n: int,
     gains = resolve(gains_name)
     if not gains.is_file():
         raise ConfigError(f"{src}: field 'gains_config' = {gains_name!r}: file not found")
+    key = _command_key(cfg_dir)
     agents = []
     for i in range(n):
         p = cfg_dir / f"uav{i + 1}.yaml"
-        p.write_text(yaml.safe_dump(_agent(template, i, ports, robot_name, robot, gains.absolute(), sitl),
+        p.write_text(yaml.safe_dump(_agent(template, i, ports, robot_name, robot, gains.absolute(), sitl, hosts, key),
                                     sort_keys=False))
         load_agent_config(p)
         agents.append(p)
     _, g = _template(GCS_TEMPLATE)
     g["robot_config"] = str(robot)
+    g["command_key"] = str(key)
     # the GCS starts last: it connects to everyone at once (no wait for the others' connect retries)
     bus = g.setdefault("bus", {})
-    bus.update(robot=robot_name, listen=[endpoint(ports.gcs)],
-               connect=[endpoint(p) for p in ports.agent_bus] + [endpoint(ports.sim_bus)])
+    bus["robot"] = robot_name
+    bus.update(hosts.bus(listen=[_ep(hosts.gcs, ports.gcs)],
+                         connect=[_ep(hosts.agent(i), p) for i, p in enumerate(ports.agent_bus)] + [_ep(hosts.sim, ports.sim_bus)]))
     g.setdefault("recorder", {})["directory"] = str(record_dir)
     gp = cfg_dir / "gcs.yaml"
     gp.write_text(yaml.safe_dump(g, sort_keys=False))

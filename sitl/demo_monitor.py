@@ -24,9 +24,11 @@ MIN_DETECTION_HZ = 5.0
 class Monitor:
     """Listens on ``listen``, connects to the agents; reports states and readiness."""
 
-    def __init__(self, robot: str, listen: int, connect: list[str], n: int) -> None:
+    def __init__(self, robot: str, listen: int, connect: list[str], n: int, *, insecure: bool = False) -> None:
         self.n = n
-        self.bus = Bus(BusConfig(robot=robot, listen=[endpoint(listen)], connect=connect)).open()
+        # gossip off: the demo's bus is a full mesh (docs/failsafes.md, Bus); insecure: --netns
+        self.bus = Bus(BusConfig(robot=robot, listen=[endpoint(listen)], connect=connect, gossip=False,
+                                 insecure=insecure)).open()
         self.inbox = self.bus.inbox(keys.all_agents(robot, "telemetry"), AgentTelemetry)
         self.keys = [keys.agent_telemetry(robot, i) for i in range(n)]
         self._last_state: dict[int, str] = {}

@@ -23,24 +23,46 @@ class Children:
     def __init__(self, log_dir: Path, cwd: Path) -> None:
         self.log_dir, self.cwd = log_dir, cwd
         self.procs: dict[str, subprocess.Popen] = {}
+        self.argv: dict[str, list[str]] = {}
         self.t_start: dict[str, float] = {}
+        #: children a fault run kills on purpose: their exit is not a failure
+        self.expected_exit: set[str] = set()
         self.cpu: dict[str, float] = {}
         self._files: list[IO[str]] = []
 
-    def start(self, name: str, argv: list[str]) -> subprocess.Popen:
-        f = open(self.log_dir / f"{name}.log", "w")
+    def start(self, name: str, argv: list[str], *, stdin: int | None = None, append: bool = False) -> subprocess.Popen:
+        """Start ``argv`` as ``name`` (its log: ``<log_dir>/<name>.log``, appended to with ``append``)."""
+        f = open(self.log_dir / f"{name}.log", "a" if append else "w")
         self._files.append(f)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         # own session: a Ctrl-C reaches the demo only, which then stops the children in order
-        p = subprocess.Popen(argv, cwd=self.cwd, stdout=f, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        p = subprocess.Popen(argv, cwd=self.cwd, stdout=f, stderr=subprocess.STDOUT, env=env, start_new_session=True,
+                             stdin=stdin)
         self.procs[name] = p
+        self.argv[name] = list(argv)
         self.t_start[name] = time.monotonic()
         log.info("started %s (pid %d): %s", name, p.pid, " ".join(argv[1:]))
         return p
 
+    def restart(self, name: str) -> subprocess.Popen:
+        """Start ``name`` again with the same command line (as a supervisor would), its log appended to."""
+        old = self.procs[name]
+        if old.poll() is None:
+            raise RuntimeError(f"{name} (pid {old.pid}) is still running")
+        self.expected_exit.discard(name)
+        return self.start(name, self.argv[name], append=True)
+
+    def signal(self, name: str, sig: int) -> int:
+        """Send ``sig`` to child ``name``; its pid."""
+        p = self.procs[name]
+        if sig in (signal.SIGKILL, signal.SIGTERM, signal.SIGINT):
+            self.expected_exit.add(name)
+        p.send_signal(sig)
+        return p.pid
+
     def dead(self) -> list[tuple[str, int]]:
-        """(name, exit code) of every child that has exited."""
-        return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None]
+        """(name, exit code) of every child that has exited (but those a fault run killed)."""
+        return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None and n not in self.expected_exit]
 
     def cpu_s(self, name: str) -> float | None:
         """CPU time (user + system) the child used so far, from /proc (None if gone)."""
@@ -64,6 +86,10 @@ class Children:
                 log.info("%s: %.1f s CPU over %.0f s (%.2f core)", n, cpu, up, cpu / up)
         for n, p in ps:
             if p.poll() is None:
+                try:  # a child a fault run stopped (SIGSTOP) must run to see its SIGTERM
+                    p.send_signal(signal.SIGCONT)
+                except OSError:
+                    pass
                 p.send_signal(signal.SIGINT if n == "gcs" else signal.SIGTERM)
         end = time.monotonic() + timeout_s
         for n, p in ps:

@@ -65,6 +65,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--robot-name", default="fpr")
     ap.add_argument("--bus-connect", action="append", default=[], metavar="ENDPOINT")
     ap.add_argument("--bus-listen", action="append", default=[], metavar="ENDPOINT")
+    ap.add_argument("--bus-no-gossip", action="store_true",
+                    help="gossip scouting off (the demo's full mesh: docs/failsafes.md, Bus)")
+    ap.add_argument("--bus-insecure", action="store_true",
+                    help="allow a bus beyond loopback without TLS (the demo's private network namespaces)")
     ap.add_argument("--truth-hz", type=float, default=20.0)
     ap.add_argument("--agent-config", action="append", default=[], metavar="YAML",
                     help="agent i's config (its camera/marker sections give the rendered camera); one per agent")
@@ -132,7 +136,8 @@ def run(args: argparse.Namespace) -> int:
         for e in eps:
             log.info("autopilot %d: sysid %d, UDP 127.0.0.1:%d -> %s:%d", e.ap.index, e.ap.sysid, e.local_port, *e.remote)
     bus = Bus(BusConfig(robot=args.robot_name, connect=list(args.bus_connect),
-                        listen=list(args.bus_listen) or ["tcp/127.0.0.1:0"])).open()
+                        listen=list(args.bus_listen) or ["tcp/127.0.0.1:0"], gossip=not args.bus_no_gossip,
+                        insecure=args.bus_insecure)).open()
     key = publish_truth(sim, bus, args.robot_name, args.truth_hz)
     log.info("ground truth on %s at %.0f Hz", key, args.truth_hz)
     pubs: list[CameraPublisher] = []

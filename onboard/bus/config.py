@@ -168,6 +168,13 @@ class BusConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     #: multicast scouting finds peers without endpoints; off by default so that
     #: parallel runs (tests, several SITLs) never cross-talk
     multicast_scouting: bool = False
+    #: gossip scouting (zenoh's default: on): a node tells its peers about the
+    #: others it knows, so they connect to each other from one entry point. A
+    #: robot with complete connect lists (every pair dialled, the demo, the
+    #: uavN configs) sets it off: with gossip on, zenoh 1.10 stops delivering
+    #: *everything* to a node (from every peer) while one of its links is
+    #: silently dead, until that link is back (docs/failsafes.md, "Bus")
+    gossip: bool = True
     #: transport lease [ms]: a peer silent this long is declared gone and its
     #: liveliness tokens vanish. zenoh's default (10000) is far too slow.
     lease_ms: int = 1000
@@ -219,7 +226,7 @@ class BusConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
             "mode": self.mode,
             "listen": {"endpoints": list(self.listen)},
             "connect": {"endpoints": list(self.connect)},
-            "scouting": {"multicast": {"enabled": self.multicast_scouting}},
+            "scouting": {"multicast": {"enabled": self.multicast_scouting}, "gossip": {"enabled": self.gossip}},
             "transport": {"link": link},
         }
         if acl_enabled:

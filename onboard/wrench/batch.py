@@ -43,7 +43,9 @@ def batch_margins(problems: list[WrenchProblem], ats: ThrustSet) -> list[Margins
     if K == 0:
         return []
     if any(p.A.shape[0] != 3 for p in problems):
-        return [margins_of(wrench_set(p, ats)) for p in problems]
+        from onboard.wrench.margins import fast_margins
+
+        return [fast_margins(p, ats) for p in problems]  # n > 3: facets.py / four.py, same results
     V = ats.vertices
     e0, e1 = ats.edges[:, 0], ats.edges[:, 1]
     ne = e0.shape[0]

@@ -7,6 +7,12 @@ counted by reason), recorded (re-encoded as JSON for MCAP), and dispatched to
 the health model and the fleet commander. Agent presence comes from zenoh
 liveliness tokens ``fpr/<robot>/agent/<i>/alive`` (with history, so agents
 already up are seen at start).
+
+What the ground station publishes — teleop and commands — is signed with the
+robot's command key (:class:`onboard.auth.Signer`: this process's session, a
+new ``seq`` per send, HMAC-SHA256), on typed publishers that attach zenoh's
+``source_info`` (per-sender sequence tracking at the agents). Without a key
+they go unsigned and the agents refuse them.
 """
 
 from __future__ import annotations
@@ -16,13 +22,15 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import msgspec
 import zenoh
 
 from onboard.bus import keys
 from onboard.bus.codec import Codec, DropCounter, WireFormat
-from onboard.bus.session import BusConfig, zenoh_config
+from onboard.auth import Signer, load_key
+from onboard.bus.session import BusConfig, TypedPublisher, zenoh_config
 from onboard.messages import AgentInfo, AgentTelemetry, BusMessage, Command, CommandAck, MESSAGE_TYPES, Teleop
 
 from .recorder import Recorder
@@ -44,6 +52,9 @@ class GcsLink:
     Callbacks (all optional) run on zenoh's threads and must be quick:
     ``on_telemetry(msg, now)``, ``on_info(msg, now)``, ``on_ack(msg)``,
     ``on_alive(agent, alive, now)``.
+
+    ``command_key``: the robot's command key (a key file, or its 32 bytes);
+    None: teleop and commands go unsigned (every agent with a key refuses them).
     """
 
     def __init__(
@@ -53,8 +64,13 @@ class GcsLink:
         recorder: Recorder | None = None,
         wire: WireFormat = "msgpack",
         clock: Callable[[], float] = time.monotonic,
+        command_key: str | Path | bytes | None = None,
     ) -> None:
         self.session, self.robot = session, keys.check_robot(robot)
+        self.signer: Signer | None = None
+        if command_key is not None:
+            self.signer = Signer(command_key if isinstance(command_key, bytes) else load_key(command_key))
+        self._warned_unsigned = False
         self.recorder, self.clock = recorder, clock
         self.codecs = {t: Codec(t, wire) for t in MESSAGE_TYPES}
         self.drops = DropCounter()
@@ -64,8 +80,8 @@ class GcsLink:
         self.on_ack: Callable[[CommandAck], None] | None = None
         self.on_alive: Callable[[int, bool, float], None] | None = None
         self._lock = threading.Lock()
-        self._teleop_pub = session.declare_publisher(keys.teleop(robot))
-        self._cmd_pub = session.declare_publisher(keys.command(robot))
+        self._teleop_pub = self._publisher(keys.teleop(robot), Teleop, wire)
+        self._cmd_pub = self._publisher(keys.command(robot), Command, wire)
         self._sub = session.declare_subscriber(keys.robot_all(robot), self._on_sample)
         self._alive = session.liveliness().declare_subscriber(
             keys.all_agents(robot, "alive"), self._on_alive, history=True
@@ -94,11 +110,37 @@ class GcsLink:
         return sorted(found)
 
     # ---------------------------------------------------------------- outgoing
-    def publish_teleop(self, msg: Teleop) -> None:
-        self._teleop_pub.put(self.codecs[Teleop].encode(msg))
+    def _publisher(self, key: str, typ: type, wire: WireFormat) -> TypedPublisher:
+        """As :meth:`onboard.bus.session.Bus.publisher` (source_info on every sample)."""
+        pub = self.session.declare_publisher(key, express=True, congestion_control=zenoh.CongestionControl.DROP)
+        return TypedPublisher(pub, typ, wire)
 
-    def send_command(self, msg: Command) -> None:
-        self._cmd_pub.put(self.codecs[Command].encode(msg))
+    @property
+    def auth_session(self) -> int:
+        """This ground station's signing session (0: unsigned)."""
+        return self.signer.session if self.signer is not None else 0
+
+    def _sign(self, msg):
+        if self.signer is not None:
+            return self.signer.sign(msg)
+        if not self._warned_unsigned:
+            self._warned_unsigned = True
+            _log.warning("no command_key: teleop and commands go unsigned, every agent refuses them "
+                         "(docs/security.md)")
+        return msg
+
+    def publish_teleop(self, msg: Teleop) -> Teleop:
+        """Sign (a new seq) and publish; returns what was published."""
+        msg = self._sign(msg)
+        self._teleop_pub.put(msg)
+        return msg
+
+    def send_command(self, msg: Command) -> Command:
+        """Sign (a new seq: a re-send is a new message with the same id) and publish;
+        returns what was published."""
+        msg = self._sign(msg)
+        self._cmd_pub.put(msg)
+        return msg
 
     # ---------------------------------------------------------------- incoming
     def _on_alive(self, sample: zenoh.Sample) -> None:
@@ -147,7 +189,7 @@ class GcsLink:
             try:
                 x.undeclare()
             except Exception:
-                pass
+                pass  # TypedPublisher.undeclare never raises; zenoh's may
 
 
 def _as_json(data: bytes) -> bytes:

@@ -144,7 +144,7 @@ def _command(args, cfg) -> int:
             raise ConfigError(f"--agents {args.agents!r}: must be comma-separated integers") from None
     session = _session(cfg)
     try:
-        link = GcsLink(session, cfg.robot, wire=cfg.bus.wire)
+        link = GcsLink(session, cfg.robot, wire=cfg.bus.wire, command_key=cfg.command_key)
         health = HealthModel(cfg.health, expected=cfg.agents)
         link.on_alive = health.set_alive
         fleet = FleetCommander(link.send_command, lambda: sorted(set(cfg.agents) | set(health.alive_agents())),

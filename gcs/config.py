@@ -69,6 +69,10 @@ class GcsConfig(_S):
     health: HealthBounds = HealthBounds()
     envelope: EnvelopeSettings = EnvelopeSettings()
     fleet: FleetSettings = FleetSettings()
+    #: the robot's command key (``fpr-certs command-key``; the agents' ``command_key``):
+    #: commands and teleop are signed with it (onboard.auth). None: they go unsigned,
+    #: and every agent refuses them (a warning at start)
+    command_key: str | None = None
 
     @property
     def robot(self) -> str:
@@ -83,6 +87,12 @@ def load_gcs_config(path: str | Path) -> GcsConfig:
     """Load and validate; ``agents`` and ``teleop.n_legs`` follow the robot's ``n_legs``."""
     cfg = load(path, GcsConfig)
     src, text = read_config_text(path)
+    if cfg.command_key is not None:
+        from onboard.auth import key_problem
+
+        why = key_problem(cfg.command_key)
+        if why is not None:
+            raise ConfigError(f"{src}: field 'command_key' = {cfg.command_key!r}: {why}")
     raw = yaml.safe_load(text)
     given = {"agents": "agents" in raw, "teleop.n_legs": "n_legs" in (raw.get("teleop") or {})}
     return follow_robot(cfg, str(src), given)

@@ -3,9 +3,11 @@
 A :class:`~onboard.messages.Command` goes to every addressed agent; each
 answers a :class:`~onboard.messages.CommandAck` with the same ``id``. The
 command is re-sent every ``resend_s`` until every target has answered or the
-timeout expires (agents handle a repeated ``id`` once); the
-:class:`CommandReport` then says who accepted, who refused and who did not
-answer.
+timeout expires (agents handle a repeated ``id`` once; ``land`` and ``kill``
+act again); the :class:`CommandReport` then says who accepted, who refused and
+who did not answer. When ``send`` returns the message it published (signed:
+:meth:`gcs.bus.GcsLink.send_command`), only acks of that signing session count
+(ids are unique per session, so another ground station's acks never answer ours).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ class CommandReport:
     acks: dict[int, CommandAck] = field(default_factory=dict)
     elapsed_s: float = 0.0
     timeout_s: float = 0.0
+    session: int = 0  #: the signing session the command went out with (0: unsigned/unknown)
 
     @property
     def missing(self) -> list[int]:
@@ -74,7 +77,7 @@ class FleetCommander:
 
     def __init__(
         self,
-        send: Callable[[Command], None],
+        send: Callable[[Command], Command | None],
         known_agents: Callable[[], Iterable[int]],
         timeout_s: float = 2.0,
         resend_s: float = 0.25,
@@ -92,7 +95,8 @@ class FleetCommander:
         """Feed every CommandAck received from the bus."""
         with self._cv:
             rep = self._pending.get(ack.id)
-            if rep is None or ack.agent not in rep.targets or ack.action != rep.action:
+            if (rep is None or ack.agent not in rep.targets or ack.action != rep.action
+                    or (rep.session and ack.session != rep.session)):
                 self.stray_acks += 1
                 return
             rep.acks[ack.agent] = ack
@@ -130,7 +134,11 @@ class FleetCommander:
             self._pending[cid] = rep
         try:
             while True:
-                self.send(msg)
+                sent = self.send(msg)
+                if isinstance(sent, Command) and sent.session and not rep.session:
+                    with self._cv:  # an ack that came back before we knew our session must be ours
+                        rep.session = sent.session
+                        rep.acks = {a: k for a, k in rep.acks.items() if k.session == sent.session}
                 with self._cv:
                     deadline = min(t0 + timeout, self.clock() + self.resend_s)
                     while rep.missing and self.clock() < deadline:

@@ -66,7 +66,8 @@ class GroundStation:
         self.config, self.clock = config, clock
         self.alerts = AlertLog()
         self.recorder = Recorder(config.recorder, alerts=self.alerts) if config.record else None
-        self.link = GcsLink(session, config.robot, recorder=self.recorder, wire=config.bus.wire, clock=clock)  # type: ignore[arg-type]
+        self.link = GcsLink(session, config.robot, recorder=self.recorder, wire=config.bus.wire, clock=clock,  # type: ignore[arg-type]
+                            command_key=config.command_key)
         self.health = HealthModel(config.health, self.alerts, expected=config.agents)
         self.link.on_alive = self.health.set_alive
         self.link.on_telemetry = self.health.update_telemetry

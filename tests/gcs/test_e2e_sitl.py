@@ -25,6 +25,7 @@ from gcs.config import GcsConfig
 from gcs.recorder import RecorderConfig, recover
 from gcs.station import GroundStation
 from gcs.teleop import ScriptSource, load_script
+from tests.agent.harness import write_command_key
 from tests.ports import port_free, random_base
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -61,10 +62,12 @@ def _wait(cond, timeout: float) -> bool:
 def test_gcs_arms_flies_script_lands_and_records(tmp_path: Path) -> None:
     base = _port_base()
     robot = "e2e"
+    key_file, _ = write_command_key(tmp_path)  # the robot's command key: the GCS signs, the agents verify
     for i in range(3):
         c = yaml.safe_load((ROOT / "config" / "agents" / f"uav{i + 1}.yaml").read_text())
         c["link"]["url"] = f"udp://127.0.0.1:{base + 100 + i}"
         c["bus"]["robot"] = robot
+        c["command_key"] = str(key_file)
         c["bus"]["listen"] = [f"tcp/127.0.0.1:{base + 1 + i}"]
         c["bus"]["connect"] = [f"tcp/127.0.0.1:{base}"] + [f"tcp/127.0.0.1:{base + 1 + j}" for j in range(3) if j != i]
         for k in ("robot_config", "gains_config"):
@@ -75,7 +78,7 @@ def test_gcs_arms_flies_script_lands_and_records(tmp_path: Path) -> None:
     cfg = msgspec.structs.replace(
         GcsConfig(), bus=BusConfig(robot=robot, listen=[f"tcp/127.0.0.1:{base}"]),
         recorder=RecorderConfig(directory=str(tmp_path / "logs")),
-        fleet=msgspec.structs.replace(GcsConfig().fleet, timeout_s=4.0),
+        fleet=msgspec.structs.replace(GcsConfig().fleet, timeout_s=4.0), command_key=str(key_file),
     )
     session = zenoh.open(loopback_config(listen=[ep]))
     script = tmp_path / "script.yaml"

@@ -28,9 +28,11 @@ Both of the paper's orientation cases are flown: flat, and inclined
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -55,6 +57,23 @@ RATE_HZ = 50.0
 SWEEP_START_S = 4.0  #: after the climb (3 s) has settled
 DURATION_S = 22.0
 TILT_S = 4.0  #: time given to the tilt before the leg sweep (inclined case)
+#: the agents' own envelope (AgentConfig.teleop_limits, issue 17) as wide as the
+#: operator's here, so that only the ground station's envelope protects
+WIDE_AGENTS = {"teleop_limits": {"roll_deg": 30.0, "pitch_deg": 30.0, "theta_min_deg": 5.0, "theta_max_deg": 85.0}}
+
+
+@contextlib.contextmanager
+def wide_agents():
+    """The scenario runner's agents with :data:`WIDE_AGENTS`."""
+    import sitl.scenarios.runner as runner
+
+    real = runner.lockstep_agents
+
+    def wide(*a, agent_overrides=None, **kw):
+        return real(*a, agent_overrides={**WIDE_AGENTS, **(agent_overrides or {})}, **kw)
+
+    with mock.patch.object(runner, "lockstep_agents", wide):
+        yield
 
 
 def operator_script(incline_deg: tuple[float, float] = (0.0, 0.0)) -> Script:
@@ -108,7 +127,8 @@ def fly_sweep(envelope_on: bool, incline_deg: tuple[float, float] = (0.0, 0.0), 
                                     envelope_threshold_n=THRESHOLD if envelope_on else None),
         criteria=Criteria(after_s=1.0),
     )
-    res = fly_scenario(sc, model, cfg)[0]
+    with wide_agents():
+        res = fly_scenario(sc, model, cfg)[0]
     assert res.armed_ok, res.operator_failure
     margin = wrench_margin_fn(model.params)
     t = np.asarray(res.times_s)
@@ -190,7 +210,8 @@ def test_scenario_file_passes_only_with_the_envelope(monkeypatch) -> None:
                                                                              envelope_threshold_n=None))
     model = FPRModel(load_robot(ROOT / "config" / "robot.yaml"))
     cfg = load_sitl_config(ROOT / "config" / "sitl.yaml")
-    r_on, r_off = run_scenario(sc, model, cfg), run_scenario(off, model, cfg)
+    with wide_agents():
+        r_on, r_off = run_scenario(sc, model, cfg), run_scenario(off, model, cfg)
     assert r_on.passed, [(c.name, c.value, c.limit) for c in r_on.criteria]
     assert not r_off.passed
     failed = {c.name for c in r_off.criteria if not c.passed}

@@ -279,12 +279,14 @@ while True:
 
 @pytest.fixture(scope="module")
 def robot_pki(tmp_path_factory):
+    from tools.certs.cmdkey import write_command_key
     from tools.certs.pki import init_pki
     from tools.certs.mavkey import write_mavlink_key
 
     d = tmp_path_factory.mktemp("pki") / "pki"
     init_pki(d, ["gcs", "uav1", "uav2", "uav3", "sim"])
     write_mavlink_key(d / "uav2.mavkey")
+    write_command_key(d / "command.key")
     return d
 
 
@@ -292,6 +294,7 @@ def tls_agent_cfg(d: Path, creds: Path, port: int, index: int = 1, **extra) -> s
     bus = {"robot": "test", "listen": [f"tls/127.0.0.1:{port}"],
            "tls": {"root_ca": f"{creds}/ca.pem", "cert": f"{creds}/node.pem", "key": f"{creds}/node.key"},
            "access_control": "config/zenoh/field-tls.json5"}
+    extra.setdefault("command_key", f"{creds}/command.key")
     return agent_cfg(d, f"pi{index}", agent=index, bus=bus,
                      link={"url": "udp://127.0.0.1:14541", "signing_key": f"{creds}/mavlink.key"}, **extra)
 
@@ -318,7 +321,7 @@ def test_deploy_installs_the_credentials_and_the_agent_comes_up_on_the_field_bus
     assert "deployment of t1: OK on every host" in out and "liveliness token fpr/test/agent/1/alive" in out
     assert stat.S_IMODE(os.stat(creds).st_mode) == 0o700
     want = {"ca.pem": ("ca.pem", 0o644), "node.pem": ("uav2.pem", 0o644), "node.key": ("uav2.key", 0o600),
-            "mavlink.key": ("uav2.mavkey", 0o600)}
+            "mavlink.key": ("uav2.mavkey", 0o600), "command.key": ("command.key", 0o600)}
     assert sorted(p.name for p in creds.iterdir()) == sorted(want)      # no temporary file, no CA key
     for name, (src, m) in want.items():
         assert (creds / name).read_bytes() == (robot_pki / src).read_bytes()
@@ -330,6 +333,8 @@ def test_deploy_installs_the_credentials_and_the_agent_comes_up_on_the_field_bus
     ("foreign-cert", "credentials: "),
     ("wrong-path", "field 'bus.tls.key' = "),
     ("no-mavkey", "credentials: "),
+    ("no-command-key", "credentials: "),
+    ("config-without-command-key", "field 'command_key' = None: "),
 ])
 def test_bad_credentials_stop_before_any_pi_is_touched(tmp_path, robot_pki, capsys, case, needle):
     from tools.certs.pki import init_pki
@@ -346,7 +351,12 @@ def test_bad_credentials_stop_before_any_pi_is_touched(tmp_path, robot_pki, caps
     if case == "no-mavkey":
         (pki / "uav2.mavkey").unlink()
         more = "uav2.mavkey: cannot read"
-    agent = tls_agent_cfg(tmp_path, creds, 7451)
+    if case == "no-command-key":
+        (pki / "command.key").unlink()
+        more = "command.key: cannot read"
+    if case == "config-without-command-key":
+        more = "refuses every command"
+    agent = tls_agent_cfg(tmp_path, creds, 7451, **({"command_key": None} if case == "config-without-command-key" else {}))
     if case == "wrong-path":
         text = Path(agent).read_text().replace("/etc/fpr/tls/node.key", "/home/pi/node.key")
         Path(agent).write_text(text)
@@ -370,6 +380,7 @@ def test_dry_run_shows_the_credential_steps(tmp_path, robot_pki, capsys):
     assert main(["--config", str(cfg), "--dry-run"]) == 0
     out = capsys.readouterr().out
     for needle in ("install credentials: /etc/fpr/tls (mode 0700)", "uav2.key -> /etc/fpr/tls/node.key (mode 0600)",
-                   "ca.pem -> /etc/fpr/tls/ca.pem (mode 0644)", "uav2.mavkey -> /etc/fpr/tls/mavlink.key (mode 0600)"):
+                   "ca.pem -> /etc/fpr/tls/ca.pem (mode 0644)", "uav2.mavkey -> /etc/fpr/tls/mavlink.key (mode 0600)",
+                   "command.key -> /etc/fpr/tls/command.key (mode 0600)"):
         assert needle in out, needle
     assert "ca.key" not in out

@@ -6,10 +6,11 @@
     fpr-certs check --pki pki/                       # every node: signed by the CA, key matches, valid
     fpr-certs acl --agents 4                         # the zenoh access_control block for 4 agents
     fpr-certs mavlink-key --pki pki/                 # a MAVLink signing key per agent (uav<k>.mavkey)
+    fpr-certs command-key --pki pki/ [--force]       # the robot's command key (command.key; init makes one)
     fpr-certs provision-px4 --key pki/uav1.mavkey --url serial:///dev/ttyACM0:57600   # PX4 over USB
 
-Writes ``ca.pem`` / ``ca.key`` and ``<name>.pem`` / ``<name>.key`` (keys 0600,
-folder 0700). Keep ``ca.key`` off the robot: ``fpr-deploy`` copies only
+Writes ``ca.pem`` / ``ca.key``, ``<name>.pem`` / ``<name>.key`` and the robot's
+command key ``command.key`` (keys 0600, folder 0700). Keep ``ca.key`` off the robot: ``fpr-deploy`` copies only
 ``ca.pem`` and the Pi's own certificate and key (docs/security.md).
 Exit 0 on success, 1 if a check fails, 2 on bad input.
 """
@@ -78,6 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--pki", required=True, type=Path)
     k.add_argument("--name", action="append", help="for these nodes (default: every uav<k>.pem in --pki)")
     k.add_argument("--force", action="store_true")
+    ck = sub.add_parser("command-key", help="a new command key for the robot (command.key, 0600): the ground "
+                        "station signs commands and teleop with it, the agents obey only those")
+    ck.add_argument("--pki", required=True, type=Path)
+    ck.add_argument("--force", action="store_true", help="replace the key (redeploy the GCS and every agent)")
     p = sub.add_parser("provision-px4", help="send a signing key to a PX4 (SETUP_SIGNING) and confirm it signs")
     p.add_argument("--key", required=True, type=Path)
     p.add_argument("--url", required=True, help="MAVLink URL of the PX4 (USB: serial:///dev/ttyACM0:57600)")
@@ -105,9 +110,20 @@ def main(argv: list[str] | None = None) -> int:
             names = node_names(_n_agents(args), sim=not args.no_sim) + list(args.extra)
             files = init_pki(args.out, names, days=args.days, ca_days=args.ca_days,
                              addresses=_sans(args.san), force=args.force)
+            from .cmdkey import COMMAND_KEY, write_command_key
+
+            key = write_command_key(args.out / COMMAND_KEY, args.force)
             print(f"fpr-certs: CA {args.out / CA_CERT} (key {args.out / 'ca.key'}: keep it off the robot)")
             for f in files:
                 print(f"  {f.cn:8s} {f.cert}  {f.key}")
+            print(f"  command key {key} (the ground station's and every agent's command_key)")
+            return 0
+        if args.cmd == "command-key":
+            from .cmdkey import COMMAND_KEY, write_command_key
+
+            if not args.pki.is_dir():
+                raise PkiError(f"{args.pki}: no such folder (fpr-certs init --out {args.pki})")
+            print(f"fpr-certs: command key {write_command_key(args.pki / COMMAND_KEY, args.force)}")
             return 0
         if args.cmd == "issue":
             f = issue_node(args.pki, args.name, days=args.days, addresses=args.san, force=args.force)

@@ -109,6 +109,9 @@ class CredentialOptions(msgspec.Struct, forbid_unknown_fields=True, frozen=True)
     dir: str = "/etc/fpr/tls"           # on each Pi: ca.pem, node.pem, node.key (0600), folder 0700
     #: also install <pki>/<name>.mavkey (fpr-certs mavlink-key) as <dir>/mavlink.key (0600)
     mavlink_keys: bool = False
+    #: also install the robot's command key <pki>/command.key (fpr-certs init / command-key)
+    #: as <dir>/command.key (0600); each agent config must name it (``command_key``)
+    command_key: bool = True
     #: refuse certificates that expire sooner than this [days]
     min_days: float = 30.0
 

@@ -19,11 +19,15 @@ liveliness:
 # The field bus (docs/security.md): each Pi gets the robot's CA, its own certificate
 # and key (uav<index+1>, made by `fpr-certs init --out pki/`) in credentials.dir
 # (ca.pem, node.pem, node.key 0600, folder 0700; never the CA key), and with
-# mavlink_keys its MAVLink signing key (`fpr-certs mavlink-key --pki pki/`) as mavlink.key.
+# mavlink_keys its MAVLink signing key (`fpr-certs mavlink-key --pki pki/`) as mavlink.key,
+# and the robot's command key (pki/command.key, made by `fpr-certs init`) as command.key:
+# each agent config then says `command_key: /etc/fpr/tls/command.key` (without it the
+# agent refuses every command; the ground station's command_key names pki/command.key).
 # credentials:
 #   pki: ../../pki                # relative to this file; keep it (and ca.key) off the robot
 #   dir: /etc/fpr/tls             # owned by the ssh user (create it once with sudo)
 #   mavlink_keys: true
+#   command_key: true             # the default
 hosts:                            # index: the 0-based agent (leg) index, as on the bus
   # agent_config: relative to this file (config/agents/uav1.yaml is agent 0, thesis quadrotor 1)
   - {name: pi1, host: 192.168.1.11, index: 0, agent_config: ../../config/agents/uav1.yaml}

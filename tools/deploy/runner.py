@@ -179,6 +179,15 @@ def _credentials(c: CredentialOptions, h: HostSpec, bundle: AgentBundle) -> list
         except SigningKeyError as exc:
             raise PreflightError(f"{h.name}: credentials: {exc} (fpr-certs mavlink-key --pki {pki} --name {cn})") from None
         out.append((pki / f"{cn}.mavkey", c.remote("mavlink.key"), 0o600))
+    if c.command_key:
+        from onboard.auth import CommandKeyError
+        from onboard.auth import load_key as load_command_key
+
+        try:
+            load_command_key(pki / "command.key")
+        except CommandKeyError as exc:
+            raise PreflightError(f"{h.name}: credentials: {exc} (fpr-certs command-key --pki {pki})") from None
+        out.append((pki / "command.key", c.remote("command.key"), 0o600))
     acfg = bundle.agent
     bus_tls = getattr(getattr(acfg, "bus", None), "tls", None)
     if bus_tls is not None:
@@ -190,6 +199,10 @@ def _credentials(c: CredentialOptions, h: HostSpec, bundle: AgentBundle) -> list
     if c.mavlink_keys and link_key is not None and link_key != c.remote("mavlink.key"):
         raise PreflightError(f"{h.name}: agent config {h.agent_config}: field 'link.signing_key' = {link_key!r}: "
                              f"fpr-deploy installs it as {c.remote('mavlink.key')!r}")
+    if c.command_key and acfg is not None and getattr(acfg, "command_key", None) != c.remote("command.key"):
+        raise PreflightError(f"{h.name}: agent config {h.agent_config}: field 'command_key' = "
+                             f"{getattr(acfg, 'command_key', None)!r}: fpr-deploy installs the robot's command key as "
+                             f"{c.remote('command.key')!r} (without it the agent refuses every command)")
     return out
 
 

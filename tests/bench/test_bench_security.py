@@ -8,7 +8,12 @@
   refused by the size cap; the uncapped decode is timed beside it;
 - one MAVLink ATTITUDE_QUATERNION through the link's parser and handler,
   unsigned and signed (SHA-256 verification), plus the signing of one
-  setpoint.
+  setpoint;
+- the agent core's checks of what the ground station sends (onboard.auth):
+  one signed teleop / command verified (HMAC-SHA256 + replay guard), the
+  core's whole acceptance of a new teleop (verify, fits n, the envelope's
+  fast path) and of the same latest teleop seen again on the next tick, a
+  teleop clamped to the envelope, and the ground station's signing.
 
 No timing is asserted (shared machine); figures go to docs/performance.md by hand.
 """
@@ -110,3 +115,79 @@ def test_bench_mavlink_setpoint_encode(benchmark, signed):
         m.signing.secret_key, m.signing.sign_outgoing, m.signing.link_id = os.urandom(32), True, 1
     msg = m.set_attitude_target_encode(0, 1, 1, 7, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5)
     benchmark(msg.pack, m)
+
+
+# -- signed commands and teleop (issue 17, the core's checks) -------------------------
+TELEOP = Teleop(v_p_mps=(0.1, 0.0, 0.05), roll_rad=0.05, theta_rad=[0.8, 0.8, 0.8], theta_rate_rps=[0.0, 0.0, 0.0],
+                a_p_mps2=(0.01, 0.0, 0.0), stamp_s=1.0)
+
+
+def _signed(msg, n=20_001):
+    from onboard.auth import Signer, new_key
+
+    key = new_key()
+    signer = Signer(key)
+    codec = Codec(type(msg))  # what the agent gets: decoded from the wire
+    return key, [codec.decode(codec.encode(signer.sign(msg))) for _ in range(n)]
+
+
+@pytest.mark.parametrize("kind", ["teleop", "command"])
+def test_bench_signed_message_verified(benchmark, kind):
+    from onboard.auth import CommandAuth
+    from onboard.messages import Command
+
+    key, msgs = _signed(TELEOP if kind == "teleop" else Command(id=7, action="land", targets=[0, 1, 2]))
+    guard = CommandAuth(key)
+    it = iter(msgs)
+    assert benchmark.pedantic(lambda: guard.check(next(it), kind), rounds=20_000, iterations=1) is None
+
+
+def _core(key):
+    import math as _m
+
+    from onboard.auth import CommandAuth
+    from onboard.model import FPRModel, load_robot
+    from onboard.runtime.config import AgentConfig
+    from onboard.runtime.control_law import HoverHoldControl
+    from onboard.runtime.core import AgentCore
+    from onboard.runtime.sensing import PlaceholderEstimator
+
+    params = load_robot("config/robot.yaml")
+    return AgentCore(AgentConfig(agent=0), params.n, PlaceholderEstimator(0, _m.radians(45)),
+                     HoverHoldControl(FPRModel(params), 0, 8.02, -61.66), auth=CommandAuth(key))
+
+
+@pytest.mark.parametrize("case", ["new", "same-again"])
+def test_bench_core_teleop_accepted(benchmark, case):
+    """The core's _accept_teleop: a newly arrived teleop, or the port's latest seen again."""
+    from onboard.runtime.types import Received
+
+    key, msgs = _signed(TELEOP)
+    core = _core(key)
+    recs = [Received(m, "fpr/r/teleop", 1.0 + k * 0.02) for k, m in enumerate(msgs)]
+    if case == "new":
+        it = iter(recs)
+        out = benchmark.pedantic(lambda: core._accept_teleop(1.0, next(it)), rounds=20_000, iterations=1)
+    else:
+        core._accept_teleop(1.0, recs[0])
+        out = benchmark(core._accept_teleop, 1.0, recs[0])
+    assert out is not None and not core.refused and core.teleop_clamped == 0
+
+
+def test_bench_teleop_clamped_to_the_envelope(benchmark):
+    import math as _m
+
+    from onboard.runtime.config import TeleopLimits
+    from onboard.runtime.core import _Envelope
+
+    env = _Envelope(TeleopLimits())
+    beyond = msgspec.structs.replace(TELEOP, roll_rad=_m.radians(80.0))
+    out, what = benchmark(env.clamp, beyond)
+    assert what and out.roll_rad == pytest.approx(_m.radians(20.0))
+
+
+def test_bench_ground_station_signs_a_teleop(benchmark):
+    from onboard.auth import Signer, new_key
+
+    signer = Signer(new_key())
+    assert benchmark(signer.sign, TELEOP).sig

@@ -168,6 +168,7 @@ def test_a_stranger_cannot_arm_offboard_or_climb(rig) -> None:
     assert max(ref_v) == 0.0
     assert rig.tick_until(lambda: (t := rig.telemetry()) is not None and t.refused.get("command_unsigned", 0) >= 10
                           and t.refused.get("command_bad_signature", 0) >= 1 and t.refused.get("teleop_unsigned", 0) >= 1)
+    print("refused:", rig.telemetry().refused)
     assert any(x.startswith("refusing command") for x in rig.telemetry().alerts)
     # the ground station's own, signed, are obeyed
     rig.command(4, "arm")

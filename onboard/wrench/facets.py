@@ -68,11 +68,16 @@ class Leg:
 class RowSink:
     """Collects the facet rows (normals ``a``, offsets ``b``)."""
 
+    p = np.zeros(6)  #: slacks are taken against the origin: slack = b
+
     def __init__(self) -> None:
         self.parts: list[tuple[Array, Array]] = []
 
     def add(self, a: Array, b: Array) -> None:
         self.parts.append((a, b))
+
+    def add_slack(self, a: Array, slack: Array) -> None:
+        self.parts.append((a, slack))
 
 
 class MarginSink:
@@ -85,14 +90,17 @@ class MarginSink:
         self.rows = 0
 
     def add(self, a: Array, b: Array) -> None:
+        self.add_slack(a, b - a @ self.p)
+
+    def add_slack(self, a: Array, slack: Array) -> None:
+        """Rows given by their slack ``b − a·p`` at this sink's ``p``."""
         an = np.sqrt(np.einsum("kj,kj->k", a, a))
         ok = an > 1e-12  # degenerate normals (unit edge vectors give |a| <= 1)
         if not ok.all():
-            a, b, an = a[ok], b[ok], an[ok]
+            a, slack, an = a[ok], slack[ok], an[ok]
         if not a.shape[0]:
             return
         self.rows += a.shape[0]
-        slack = b - a @ self.p
         nf = np.sqrt(np.einsum("kj,kj->k", a[:, 0:3], a[:, 0:3]))
         nm = np.sqrt(np.einsum("kj,kj->k", a[:, 3:6], a[:, 3:6]))
         self.zeta = min(self.zeta, float(np.min(slack / np.sqrt(nf * nf + (self.r * nm) ** 2))))
@@ -229,7 +237,7 @@ def _runs(theta: Array, lo: Array, hi: Array) -> tuple[Array, Array, Array, Arra
     return start, cnt, base, top, th2
 
 
-def _five_edges(legs: list[Leg], out: RowSink | MarginSink) -> None:
+def _five_edges(legs: list[Leg], out: RowSink | MarginSink) -> None:  # noqa: C901
     """Pattern (1, 1, 1, 1, 1) with the fifth edge found by angular runs (module docstring)."""
     n = len(legs)
     usable = [i for i in range(n) if legs[i].dim >= 1]
@@ -278,6 +286,13 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | Margi
     if L4.W is not None:
         o4 = np.einsum("kjc,ej->kec", N, L4.W)  # (K3, E4, 3)
         hs.append(np.einsum("kec,kcd->ked", np.cross(o4, c4), B5))
+    # the normal is linear in the fifth tangent: a = σ N [c4]x B5 t =: σ M_row t, (K3·E4, 6, 2)
+    cB = np.cross(c4[:, :, None, :], np.transpose(B5, (0, 2, 1))[:, None, :, :])  # (K3, E4, 2, 3)
+    Mrow = np.einsum("kjc,kedc->kejd", N, cB).reshape(K3 * E4, 6, 2)
+    # the prefix's and the fourth edge's face vertices, minus the sink's point: slack = a·(D + Q5[f]) + vertex legs
+    Dk = legs[three[0]].Q[gi[0]] + legs[three[1]].Q[gi[1]] + legs[three[2]].Q[gi[2]] - out.p  # (K3, 6)
+    Drow = (Dk[:, None, :] + L4.Q[None, :E4, :]).reshape(K3 * E4, 6)
+    others = [i for i in range(len(legs)) if i not in (*three, l4, last)]
     nb = np.cross(B5[:, :, 0], B5[:, :, 1])  # (K3, 3): b1 × b2
     d5 = np.einsum("kec,kc->ke", c4, nb)  # fifth leg's own condition: sign(σ) = −sign(d5)
     scale5 = np.linalg.norm(c4, axis=2) * np.linalg.norm(nb, axis=1)[:, None]
@@ -320,8 +335,7 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | Margi
         pos = np.repeat(start, cnt) + np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt)
         f = L5.order[pos % L5.theta.shape[0]]
         kk, ee = rows_k[rr], rows_e[rr]
-        v = sigma * np.cross(c4[kk, ee], np.einsum("kcd,kd->kc", B5[kk], L5.t[f]))
-        a = np.einsum("kjc,kc->kj", N[kk], v)
+        a = np.einsum("kdc,kc->kd", Mrow[rr], sigma * L5.t[f])
         an = np.sqrt(np.einsum("kj,kj->k", a, a))
         keep2 = an > 1e-9  # the old code's non-degenerate normals
         # A tangent well inside its run satisfies every half-plane with a clear margin, so the
@@ -344,10 +358,12 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | Margi
             if not keep2.any():
                 continue
             a = a[keep2]
-            kk, ee, f = kk[keep2], ee[keep2], f[keep2]
-        faces = {three[0]: gi[0][kk], three[1]: gi[1][kk], three[2]: gi[2][kk], l4: ee, last: f}
-        out.add(a, _support_rows(a, legs, faces, ()))
-        continue
+            rr, f = rr[keep2], f[keep2]
+        slack = np.einsum("kj,kj->k", a, Drow[rr] + L5.Q[f])
+        for i in others:  # legs at a vertex: their support value
+            if legs[i].Q.shape[0]:
+                slack += (a @ legs[i].Q.T).max(axis=1)
+        out.add_slack(a, slack)
 
 
 def _five_direct(legs: list[Leg], five: list[int], out: RowSink | MarginSink) -> None:

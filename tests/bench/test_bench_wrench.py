@@ -106,9 +106,11 @@ def test_margins_per_configuration_before_after_same_run(capsys) -> None:
                      [P.dim for P in ws.polygons], [P.z for P in ws.polygons])
             return margins_from_hrep(minkowski_hrep_oracle(*parts), pb.p, pb.r_p)
 
-        rep = {3: 20, 4: 10, 6: 2, 8: 1}[n]
-        t_new = _best_s(lambda: capacity_margin(p, q), rep)
-        t_old = _best_s(old, rep)
+        rep = {3: 20, 4: 10, 6: 3, 8: 2}[n]
+        t_new = t_old = float("inf")
+        for _ in range(rep):  # interleaved, so that the other jobs' load hits both alike
+            t_new = min(t_new, _best_s(lambda: capacity_margin(p, q), 1))
+            t_old = min(t_old, _best_s(old, 1))
         m = capacity_margin(p, q)
         o = old()
         ref = (o.zeta, o.zeta_f, o.zeta_tau) if n == 3 else o

@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     sub = None
     if args.record:
         sub = s.declare_subscriber(args.record, lambda smp: got.append(f"rec {smp.key_expr} {smp.payload.to_bytes().hex()}"))
-    time.sleep(0.3)  # declarations reach the peer
+    time.sleep(0.5)  # declarations reach the peers
     print("connected", flush=True)
     sent = 0
     for _ in range(args.repeat):

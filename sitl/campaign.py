@@ -276,7 +276,11 @@ def build_run(docs: Mapping[str, dict[str, Any]], params: list[ParamSpec], value
     for p in params:  # a sub-struct that is null (e.g. the scenario's wind) comes back with its defaults
         head, rest = p.path.split(".", 1)
         _materialize(d[head], _parse_path(rest))
-    d = {k: _plain(convert(v, types[k], f"campaign {k}")) for k, v in d.items()}
+    for k, v in list(d.items()):  # fill the created structs' defaults (lists to index into)
+        try:
+            d[k] = _plain(convert(v, types[k], f"campaign {k}"))
+        except ConfigError:
+            pass  # a created struct with required fields (e.g. comm_cut): the values fill them
     for p in params:
         head, rest = p.path.split(".", 1)
         _set(d[head], _parse_path(rest), values[p.column], p.op, p.path)

@@ -1,8 +1,9 @@
 """Campaign throughput on Dask (issue 21): scenario-seconds per wall-second on 1
 and 2 LocalCluster workers, and the overhead per run, measured in one run.
 
-``FPR_BENCH_CAMPAIGN_RUNS`` (default 4) runs of a ``FPR_BENCH_CAMPAIGN_S``-second
-(default 3) C-controller hover per worker count. Prints; never asserts a time.
+``FPR_BENCH_CAMPAIGN_RUNS`` (default 2; the figures in docs/performance.md: 6)
+runs of a ``FPR_BENCH_CAMPAIGN_S``-second (default 2; docs: 3) C-controller hover
+per worker count. Prints; never asserts a time.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ def _spec(runs: int, duration: float) -> CampaignSpec:
 def test_campaign_throughput_1_and_2_workers(tmp_path, capsys) -> None:
     from distributed import Client, LocalCluster
 
-    runs = int(os.environ.get("FPR_BENCH_CAMPAIGN_RUNS", "4"))
-    dur = float(os.environ.get("FPR_BENCH_CAMPAIGN_S", "3"))
+    runs = int(os.environ.get("FPR_BENCH_CAMPAIGN_RUNS", "2"))
+    dur = float(os.environ.get("FPR_BENCH_CAMPAIGN_S", "2"))
     out = {}
     for w in (1, 2):
         with LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None) as lc, \

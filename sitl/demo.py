@@ -378,9 +378,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
                py, "-m", "sitl.demo_sim", "--robot", str(robot), "--sitl", str(inp.sitl_path), "--autopilot", args.autopilot,
                "--duration", str(life_s), "--robot-name", args.robot_name,
                "--remote-port-base", str(sim_mav_remote), "--local-port-base", str(ports.autopilot_mavlink),
-               "--bus-listen", f"tcp/{h.sim}:{ports.sim_bus}", "--bus-connect", f"tcp/{h.gcs}:{ports.gcs}",
+               "--bus-listen", f"tcp/{h.sim}:{ports.sim_bus}",  # dials nobody: the agents and the GCS dial it
                "--bus-no-gossip"] + (["--bus-insecure"] if use_netns else [])
-        sim += [x for i, p in enumerate(ports.agent_bus) for x in ("--bus-connect", f"tcp/{h.agent(i)}:{p}")]
         sim += [x for p in agent_cfgs for x in ("--agent-config", str(p))]
         if args.joint_offset:
             sim.append("--joint-offset")

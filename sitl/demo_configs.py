@@ -8,11 +8,14 @@ robot, :func:`gcs.config.load_gcs_config`). Every file written is loaded back
 through its own loader, so a bad template fails here with one line naming the
 file, the field and the value.
 
-**The bus is a full mesh** (docs/failsafes.md, "Bus"): every agent dials the
-ground station and every other agent, the ground station dials every agent
-and the simulator, so each pair has a direct link and a dead link costs only
-that pair; gossip is off, since with it zenoh stops delivering to a node while
-one of its links is silently dead. Each agent is told where its autopilot
+**The bus is a full mesh, each link dialled from one end** (docs/failsafes.md,
+"Bus"): the ground station (started last) dials every agent and the
+simulator; agent i dials the simulator and the agents before it (j < i). So
+every pair has one direct link and a dead link costs only that pair. Never
+both ends: with zenoh 1.10, a link both ends dial that dies silently makes
+its nodes deaf to *every* peer until it is back. Gossip is off (the lists are
+complete; gossip's autoconnect adds links of its own); a lost link is redialled
+every ``connect_retry_s`` (0.2 s), so a restarted agent is linked again at once. Each agent is told where its autopilot
 talks from (``link.autopilot_address``, as on the field): the link is certain
 at the first datagram, without waiting for a HEARTBEAT and the pinning window,
 so a restarted agent commands again at once.
@@ -43,7 +46,10 @@ from onboard.runtime.config import load_agent_config
 from sitl.config import SitlConfig
 from sitl.demo_ports import Ports
 
-__all__ = ["AGENT_TEMPLATE", "GCS_TEMPLATE", "Hosts", "write_configs"]
+__all__ = ["AGENT_TEMPLATE", "GCS_TEMPLATE", "Hosts", "RETRY_S", "write_configs"]
+
+#: a lost (or not yet reachable) link is dialled again this often [s]
+RETRY_S = 0.2
 
 AGENT_TEMPLATE = "config/demo/agent.yaml"
 GCS_TEMPLATE = "config/demo/gcs.yaml"
@@ -73,7 +79,7 @@ class Hosts:
 
     def bus(self, connect: list[str], listen: list[str]) -> dict[str, Any]:
         """The mesh settings of one node's ``bus`` section."""
-        out: dict[str, Any] = {"listen": listen, "connect": connect, "gossip": False}
+        out: dict[str, Any] = {"listen": listen, "connect": connect, "gossip": False, "connect_retry_s": RETRY_S}
         if not self.local:
             out["insecure"] = True  # a private bridge in namespaces of its own, no uplink
         return out
@@ -117,9 +123,10 @@ def _agent(template: dict[str, Any], i: int, ports: Ports, robot_name: str, robo
     link["autopilot_address"] = f"127.0.0.1:{hosts.autopilot_port(ports, i)}"
     bus = c.setdefault("bus", {})
     bus["robot"] = robot_name
+    # one dialler per link: the simulator and the agents before this one (the ground station dials us)
     bus.update(hosts.bus(listen=[_ep(hosts.agent(i), ports.agent_bus[i])],
-                         connect=[_ep(hosts.gcs, ports.gcs)] + [_ep(hosts.agent(j), p) for j, p in enumerate(ports.agent_bus)
-                                                                if j != i]))
+                         connect=[_ep(hosts.sim, ports.sim_bus)] + [_ep(hosts.agent(j), ports.agent_bus[j])
+                                                                    for j in range(i)]))
     c["battery"] = {"a_f": sitl.battery.a_f[i], "b_f": sitl.battery.b_f[i]}
     return c
 
@@ -149,7 +156,7 @@ def write_configs(out: Path, ports: Ports, robot_name: str, robot: Path, n: int,
     _, g = _template(GCS_TEMPLATE)
     g["robot_config"] = str(robot)
     g["command_key"] = str(key)
-    # the GCS starts last: it connects to everyone at once (no wait for the others' connect retries)
+    # the GCS starts last: it dials everyone at once (no wait for the others' connect retries)
     bus = g.setdefault("bus", {})
     bus["robot"] = robot_name
     bus.update(hosts.bus(listen=[_ep(hosts.gcs, ports.gcs)],

@@ -28,7 +28,7 @@ class Monitor:
         self.n = n
         # gossip off: the demo's bus is a full mesh (docs/failsafes.md, Bus); insecure: --netns
         self.bus = Bus(BusConfig(robot=robot, listen=[endpoint(listen)], connect=connect, gossip=False,
-                                 insecure=insecure)).open()
+                                 connect_retry_s=0.2, insecure=insecure)).open()
         self.inbox = self.bus.inbox(keys.all_agents(robot, "telemetry"), AgentTelemetry)
         self.keys = [keys.agent_telemetry(robot, i) for i in range(n)]
         self._last_state: dict[int, str] = {}

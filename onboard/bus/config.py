@@ -17,6 +17,7 @@ when the file is loaded and to the final zenoh configuration (a
 from __future__ import annotations
 
 import ipaddress
+import math
 import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -175,6 +176,10 @@ class BusConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     #: *everything* to a node (from every peer) while one of its links is
     #: silently dead, until that link is back (docs/failsafes.md, "Bus")
     gossip: bool = True
+    #: retry a connect endpoint that is not (or no longer) reachable every this
+    #: many seconds (zenoh's default: 1 s, backing off to 4 s); a restarted peer
+    #: is then linked again within this of its start (docs/failsafes.md, "Bus")
+    connect_retry_s: float | None = None
     #: transport lease [ms]: a peer silent this long is declared gone and its
     #: liveliness tokens vanish. zenoh's default (10000) is far too slow.
     lease_ms: int = 1000
@@ -204,6 +209,9 @@ class BusConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
             raise FieldError("lease_ms", self.lease_ms, "must be in 100..60000 ms")
         if not 1 <= self.keep_alive <= 20:
             raise FieldError("keep_alive", self.keep_alive, "must be in 1..20")
+        if self.connect_retry_s is not None and not (math.isfinite(self.connect_retry_s)
+                                                     and 0.01 <= self.connect_retry_s <= 60.0):
+            raise FieldError("connect_retry_s", self.connect_retry_s, "must be in 0.01..60 s")
         for name in ("listen", "connect"):
             for ep in getattr(self, name):
                 if "/" not in ep:
@@ -229,6 +237,9 @@ class BusConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
             "scouting": {"multicast": {"enabled": self.multicast_scouting}, "gossip": {"enabled": self.gossip}},
             "transport": {"link": link},
         }
+        if self.connect_retry_s is not None:
+            ms = int(round(self.connect_retry_s * 1000))
+            out["connect"]["retry"] = {"period_init_ms": ms, "period_max_ms": ms, "period_increase_factor": 1.0}
         if acl_enabled:
             out["access_control"] = {"enabled": True, "default_permission": "deny"}
         return out

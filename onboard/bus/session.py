@@ -114,7 +114,7 @@ def _flat(d: dict, prefix: str = "") -> list[tuple[str, object]]:
     out: list[tuple[str, object]] = []
     for k, v in d.items():
         key = f"{prefix}{k}"
-        if isinstance(v, dict) and key not in ("transport/link/tls", "access_control"):
+        if isinstance(v, dict) and key not in ("transport/link/tls", "access_control", "connect/retry"):
             out.extend(_flat(v, key + "/"))
         else:
             out.append((key, v))

@@ -19,7 +19,6 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from onboard.wrench.facets import _cofactor4
 from onboard.wrench.models import WrenchProblem
 from onboard.wrench.polytope import plane_basis
 from onboard.wrench.thrust_set import ThrustSet
@@ -121,24 +120,39 @@ def margins_four(problem: WrenchProblem, ats: ThrustSet) -> tuple[float, float, 
     jj = np.arange(4)[:, None]
     u = TC[jj, _TRIOS]  # (4, 3, E, 4)
     w = WC[jj, _TRIOS]
-    nc = _cofactor4(u[:, 0, :, None, None, :], u[:, 1, None, :, None, :], u[:, 2, None, None, :, :])  # (4,E,E,E,4)
-    s = [(nc * w[:, m].reshape((4,) + tuple(E if ax == m else 1 for ax in range(3)) + (4,))).sum(axis=-1)
-         for m in range(3)]
+    # generalised cross product of one edge of each trio leg (as facets._cofactor4), by components
+    x, v, z = u[:, 0][:, :, None, None, :], u[:, 1][:, None, :, None, :], u[:, 2][:, None, None, :, :]
+    p01 = v[..., 0] * z[..., 1] - v[..., 1] * z[..., 0]
+    p02 = v[..., 0] * z[..., 2] - v[..., 2] * z[..., 0]
+    p03 = v[..., 0] * z[..., 3] - v[..., 3] * z[..., 0]
+    p12 = v[..., 1] * z[..., 2] - v[..., 2] * z[..., 1]
+    p13 = v[..., 1] * z[..., 3] - v[..., 3] * z[..., 1]
+    p23 = v[..., 2] * z[..., 3] - v[..., 3] * z[..., 2]
+    ncs = (x[..., 1] * p23 - x[..., 2] * p13 + x[..., 3] * p12,
+           -(x[..., 0] * p23 - x[..., 2] * p03 + x[..., 3] * p02),
+           x[..., 0] * p13 - x[..., 1] * p03 + x[..., 3] * p01,
+           -(x[..., 0] * p12 - x[..., 1] * p02 + x[..., 2] * p01))  # each (4, E, E, E)
     pos = np.ones((4, E, E, E), dtype=bool)
     neg = pos.copy()
     for m in range(3):
-        sc = (1e-9 * Wn[_TRIOS[:, m]]).reshape((4,) + tuple(E if ax == m else 1 for ax in range(3)))
-        vm = valid[_TRIOS[:, m]].reshape((4,) + tuple(E if ax == m else 1 for ax in range(3)))
-        pos &= (s[m] > -sc) & vm
-        neg &= (s[m] < sc) & vm
-    a6 = np.einsum("jabcx,jdx->jabcd", nc, C)  # (4,E,E,E,6)
+        shape = (4,) + tuple(E if ax == m else 1 for ax in range(3))
+        wm = w[:, m]
+        s_m = (ncs[0] * wm[..., 0].reshape(shape) + ncs[1] * wm[..., 1].reshape(shape)
+               + ncs[2] * wm[..., 2].reshape(shape) + ncs[3] * wm[..., 3].reshape(shape))
+        sc = (1e-9 * Wn[_TRIOS[:, m]]).reshape(shape)
+        vm = valid[_TRIOS[:, m]].reshape(shape)
+        pos &= (s_m > -sc) & vm
+        neg &= (s_m < sc) & vm
     Qt = Q[_TRIOS]  # (4, 3, E, 6)
-    D = (Qt[:, 0, :, None, None, :] + Qt[:, 1, None, :, None, :] + Qt[:, 2, None, None, :, :]
-         + (Q[:, 0] - p)[:, None, None, None, :])  # faces' vertex sum − p
-    sl = np.einsum("jabcd,jabcd->jabc", a6, D)
-    for mask, sign in ((pos, 1.0), (neg, -1.0)):
-        if mask.any():
-            take(sign * a6[mask], sign * sl[mask])
+    Q0p = Q[:, 0] - p
+    for mask, sign in ((pos, 1.0), (neg, -1.0)):  # only the facets get a 6-D normal and a slack
+        j, i1, i2, i3 = np.nonzero(mask)
+        if not j.size:
+            continue
+        nck = np.stack([c_[j, i1, i2, i3] for c_ in ncs], axis=1)  # (K, 4)
+        a6 = sign * np.einsum("kx,kdx->kd", nck, C[j])
+        D = Qt[j, 0, i1] + Qt[j, 1, i2] + Qt[j, 2, i3] + Q0p[j]  # faces' vertex sum − p
+        take(a6, np.einsum("kd,kd->k", a6, D))
 
     # --- (2, 2, 1): planes j, k, an edge of leg l, leg m at a vertex
     _, s2, vt2 = np.linalg.svd(np.concatenate([np.transpose(P[_PAIRS[:, 0]], (0, 2, 1)),

@@ -8,10 +8,13 @@ Pure numpy/scipy. Public API::
     rng = admissible_leg_range(params, quat, threshold=1.0)
 
 Modules: ``thrust_set`` (ATS, Table 5.1), ``models`` (Jᵀ/g(q) default, paper,
-paper-literal), ``polytope`` (exact facets of the AWS, any n), ``margins``
-(ζ, ζ_f, ζ_τ), ``batch`` (vectorised sweeps), ``api``, ``maps`` (roll/pitch
-maps), ``sets`` (projections and static sets for plots), ``gaws`` (the paper's
-``A_t W⁻¹`` pipeline for n = 3, a cross-check), ``lp`` (LP reference).
+paper-literal), ``polytope`` (slices, the exact H-rep of the AWS, any n),
+``facets`` (its facet enumeration, output-sensitive for the all-edge pattern;
+margins as running minima), ``four`` (n = 4 in one vectorised pass),
+``margins`` (ζ, ζ_f, ζ_τ), ``batch`` (vectorised sweeps), ``api``, ``maps``
+(roll/pitch maps), ``sets`` (projections and static sets for plots), ``gaws``
+(the paper's ``A_t W⁻¹`` pipeline for n = 3, a cross-check), ``lp`` (LP
+reference).
 """
 
 from onboard.wrench.api import (

@@ -16,8 +16,10 @@ orthogonal to 5 independent generator directions, each summand giving its
 whole plane (2 directions), one edge (1) or nothing (vertex). Enumerating
 those patterns gives candidate normals ``a``; the support value
 ``h(a) = Σ_i max_k a·A_i p_ik`` makes ``aᵀw <= h(a)`` a supporting half-space.
-Every facet is among the candidates; a sign test (each chosen edge must be
-its polygon's face in direction ``a``) drops candidates that are not facets,
+Every facet is among the candidates (enumerated by :mod:`onboard.wrench.facets`,
+the all-edge pattern by runs of tangents instead of all ``E⁵`` combinations);
+a sign test (each chosen edge must be its polygon's face in direction ``a``)
+drops candidates that are not facets,
 and ``b = h(a)`` keeps every remaining row a valid supporting half-space, so
 the distance from an interior point to the boundary — the minimum over rows
 of ``(b − aᵀp)/‖a‖`` — is exact. For ``n = 3`` the patterns are only

@@ -87,7 +87,7 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
             gains_config: config/gains.yaml
             rate_hz: {HZ}
             telemetry_hz: 10.0
-            link: {{url: "udp://127.0.0.1:{udps[i]}", sysid: {i + 1}}}
+            link: {{url: "udp://127.0.0.1:{udps[i]}", sysid: {i + 1}, autopilot_pin_s: 0.2}}
             bus: {{robot: {robot}, listen: ["tcp/127.0.0.1:{zports[i]}"], connect: {json.dumps(others)}}}
         """))
         cfgs.append(p)

@@ -92,4 +92,5 @@ def test_bench_lockstep_1s_with_the_shipped_agents(benchmark, rate_hz) -> None:
         rig.sim.every(1.0 / rate_hz, fn, offset_s=rig.sim.time_s)
     benchmark.pedantic(rig.sim.run, args=(1.0,), rounds=5, iterations=1, warmup_rounds=1)
     assert all(a.main_mode == MainMode.OFFBOARD for a in rig.autopilots)
-    print(f"\nshipped agents at {rate_hz:g} Hz: {1.0 / benchmark.stats['mean']:.1f}x real time")
+    if benchmark.stats is not None:  # None when the suite runs with --benchmark-disable
+        print(f"\nshipped agents at {rate_hz:g} Hz: {1.0 / benchmark.stats['mean']:.1f}x real time")

@@ -26,8 +26,10 @@ def test_px4_only_in_realtime_or_with_a_build(capsys, monkeypatch) -> None:
     assert err.count("\n") == 1 and "give a PX4 build (--px4 DIR|TAR.GZ or FPR_PX4)" in err
     assert main(["--autopilot", "px4-hil:/dev/ttyFPRnone0", "lockstep", "--duration", "1"]) == 2
     assert "fpr-sitl realtime" in capsys.readouterr().err
-    assert main(["--autopilot", "px4-sitl", "--px4", "/nonexistent", "scenario", "x.yaml"]) == 2
-    assert "`scenario` runs only 'builtin'" in capsys.readouterr().err
+    assert main(["--autopilot", "px4-sitl", "scenario", "config/scenarios/hover-45-C.yaml"]) == 2
+    assert "give a PX4 build (--px4 DIR|TAR.GZ or FPR_PX4)" in capsys.readouterr().err  # scenarios fly PX4 with one
+    assert main(["--autopilot", "px4-sitl", "--px4", "/nonexistent", "scenario", "config/scenarios/hover-45-C.yaml"]) == 2
+    assert capsys.readouterr().err == "fpr-sitl: PX4 build /nonexistent: no such file or directory\n"
     assert main(["--px4", "/nonexistent", "lockstep"]) == 2
     assert "--px4 /nonexistent: only with --autopilot px4-sitl" in capsys.readouterr().err
     assert main(["--autopilot", "px4-sitl", "--px4", "/nonexistent/px4", "lockstep"]) == 2

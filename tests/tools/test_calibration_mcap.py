@@ -197,8 +197,11 @@ def test_agent_fills_the_fields_and_the_gcs_records_them(tmp_path):
     assert tel.acc_z_mps2 == pytest.approx(9.81)                # FRD z -9.81 -> FLU +9.81
     assert tel.p_enu_m == pytest.approx((2.0, 1.0, 3.0))       # NED (1, 2, -3)
     R = quat_to_rot(np.array(tel.quat_enu_flu))
-    assert R[:, 0] == pytest.approx([0.0, 1.0, 0.0], abs=1e-6)  # body x (forward) points north
-    assert tel.v_enu_mps == pytest.approx((0.0, 1.0, 0.0), abs=1e-6)
+    # the peer echoes the agent's attitude setpoint (the placeholder's hover-share tilt, a few
+    # degrees): the heading is what the conversion must get right, body x (forward) north
+    fwd = R[:2, 0] / np.linalg.norm(R[:2, 0])
+    assert fwd == pytest.approx([0.0, 1.0], abs=1e-6) and R[2, 2] > 0.98
+    assert tel.v_enu_mps == pytest.approx(R[:, 0], abs=1e-6)  # 1 m/s body forward, in ENU
     (path,) = rec.stats.files
     hl = read_mcap(path, agent=0)
     assert len(hl) >= 2 and np.all(hl.acc_z == pytest.approx(9.81))

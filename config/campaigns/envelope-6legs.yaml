@@ -14,8 +14,9 @@ seed: 6
 overrides:
   scenario:
     ground_station:
-      teleop: {n_legs: 6, rate_hz: 20.0}  # the file's teleop is for three legs; 20 Hz: fewer
-                                          # envelope bisections (~0.3 s per margin at n = 6)
+      teleop: {n_legs: 6, rate_hz: 10.0}  # the file's teleop is for three legs; 10 Hz and 18 s:
+                                          # fewer envelope bisections (~0.2 s per margin at n = 6)
+    duration_s: 18.0
 parameters:
   - {path: scenario.ground_station.envelope_threshold_n, dist: grid, values: [6.0, 11.6]}
   - {path: scenario.seed, dist: seed}

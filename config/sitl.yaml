@@ -10,8 +10,8 @@ rotors:
   drag_to_thrust: 0.016      # c_Q / c_T [m] (3.41)
   time_constant: 0.03        # first-order motor lag [s]
 battery:                     # true f_max = a_f V + b_f (C.2), Table C.1; one per quadrotor,
-  a_f: [8.02, 8.22, 8.15, 8.02]      # at least the robot's n_legs (the 4th, for config/robot-4legs.yaml:
-  b_f: [-61.66, -64.01, -62.28, -61.66]  # a copy of quadrotor 1's)
+  a_f: [8.02, 8.22, 8.15, 8.02, 8.22, 8.15]      # at least the robot's n_legs (Table C.1's three,
+  b_f: [-61.66, -64.01, -62.28, -61.66, -64.01, -62.28]  # repeated for the 4- and 6-leg robots)
   cells: 3
   cell_full_v: 4.2
   cell_empty_v: 3.5

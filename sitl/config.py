@@ -76,9 +76,9 @@ class BatteryConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     ``P = k_p Σ_j f_j^{3/2}`` (momentum theory).
     """
 
-    #: [N/V]; Table C.1's three, and a fourth (quadrotor 1's) for a 4-leg robot
-    a_f: list[float] = msgspec.field(default_factory=lambda: [8.02, 8.22, 8.15, 8.02])
-    b_f: list[float] = msgspec.field(default_factory=lambda: [-61.66, -64.01, -62.28, -61.66])  #: [N]
+    #: [N/V]; Table C.1's three, repeated for robots of up to 6 legs
+    a_f: list[float] = msgspec.field(default_factory=lambda: [8.02, 8.22, 8.15, 8.02, 8.22, 8.15])
+    b_f: list[float] = msgspec.field(default_factory=lambda: [-61.66, -64.01, -62.28, -61.66, -64.01, -62.28])  #: [N]
     cells: int = 3
     cell_full_v: float = 4.2
     cell_empty_v: float = 3.5

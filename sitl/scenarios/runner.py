@@ -306,7 +306,8 @@ def scenario_reference(sc: Scenario, model: FPRModel, gains: ControlGains, rate_
 
         gs = sc.ground_station
         env = None if gs.envelope_threshold_n is None else Envelope(wrench_margin_fn(model.params), gs.envelope_threshold_n)
-        shaper, source = TeleopShaper(gs.teleop, env), ScriptSource(Script(steps=list(gs.script)))
+        tcfg = gs.teleop if gs.teleop.n_legs == n else msgspec.structs.replace(gs.teleop, n_legs=n)  # the robot's n
+        shaper, source = TeleopShaper(tcfg, env), ScriptSource(Script(steps=list(gs.script)))
     prev: list[tuple[float, float, np.ndarray]] = []
 
     def reference(t: float, sim: Simulation) -> Teleop:

@@ -79,6 +79,8 @@ __all__ = ["add_parser", "cmd_demo", "DemoError"]
 
 SCRIPT = "config/demo/script.yaml"
 SCRIPT_SHORT = "config/demo/script-short.yaml"
+#: a fault run's default: take off, hover level, land at 24 s (the tilt is the fault's doing)
+SCRIPT_FAULT = "config/demo/script-hover.yaml"
 
 
 class DemoError(RuntimeError):
@@ -93,7 +95,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``demo`` on ``fpr-sitl``'s subparsers."""
     d = sub.add_parser("demo", help="real-time demo: simulator + n fpr-agent + scripted ground station -> MCAP + report")
     d.add_argument("--short", action="store_true", help=f"the compressed script ({SCRIPT_SHORT})")
-    d.add_argument("--script", type=Path, help=f"scripted operator YAML (default: {SCRIPT})")
+    d.add_argument("--script", type=Path, help=f"scripted operator YAML (default: {SCRIPT}; with --fault: {SCRIPT_FAULT})")
     d.add_argument("--robot", dest="demo_robot", metavar="YAML",
                    help="robot YAML (default: fpr-sitl's --robot, config/robot.yaml); one agent per leg")
     d.add_argument("--out", type=Path, help="output directory (default: ./out/demo-<UTC timestamp>/)")
@@ -164,7 +166,8 @@ def _inputs(args: argparse.Namespace) -> DemoInputs:
         sitl = load_sitl_config(sitl_path)
     except ConfigError as exc:
         raise DemoError("config", str(exc)) from None
-    script = resolve(args.script or (SCRIPT_SHORT if args.short else SCRIPT)).absolute()
+    default = SCRIPT_FAULT if getattr(args, "fault", None) else (SCRIPT_SHORT if args.short else SCRIPT)
+    script = resolve(args.script or default).absolute()
     try:
         phases = load_phases(script)
     except ConfigError as exc:
@@ -276,13 +279,14 @@ def _fault_flight(args: argparse.Namespace, out: Path, n: int, faults: list[Any]
             t0 = blackbox.t_arm_cmd - phases.arm
         if t0 is not None:
             inj.tick(now - t0)
-        if not inj.pending and follow.ever_armed and follow.all_disarmed_for(now) >= 2.0:
+        settled = not inj.pending and (not inj.events or now - inj.events[-1]["mono"] >= 6.0)
+        if settled and follow.ever_armed and follow.all_disarmed_for(now) >= 2.0:
             why = "every quadrotor disarmed"
             break
         if gcs.poll() is not None and t_gcs_end is None:
             t_gcs_end = now
-        if t_gcs_end is not None and not inj.pending and now - t_gcs_end > 20.0:
-            why = "ground station gone for 20 s"
+        if t_gcs_end is not None and settled and now - t_gcs_end > (20.0 if follow.ever_armed else 2.0):
+            why = "ground station gone" + (" for 20 s" if follow.ever_armed else ", nothing armed")
             break
         time.sleep(0.05)
     log.info("demo: fault run over (%s)", why)
@@ -290,7 +294,7 @@ def _fault_flight(args: argparse.Namespace, out: Path, n: int, faults: list[Any]
     children.stop([f"agent{i}" for i in range(n)] + ["sim", "mavtap"])
     blackbox.close()
     t0_wall = None if t0 is None else time.time() - (time.monotonic() - t0)
-    res = analyse(out, args.robot_name, n, faults, inj.events, t0_wall)
+    res = analyse(out, args.robot_name, n, faults, inj.events, t0_wall, blackbox.zeta_gaps)
     for line in res["lines"]:
         log.info("%s", line)
     print(f"fpr-sitl demo: fault run {', '.join(f.text for f in faults)}: {summary(res)}")

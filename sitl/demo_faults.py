@@ -52,6 +52,8 @@ __all__ = ["Fault", "FaultError", "parse_fault", "Injector", "BlackBox", "analys
 CHECKS = {"tilt_max_deg": 30.0, "touchdown_speed_mps": 1.0}
 #: platform this far above its take-off height counts as flying [m]
 AIRBORNE_M = 0.10
+#: a pause of an agent's ζ longer than this is noted (ζ runs at 50 Hz; the peers go NC after 0.2 s) [s]
+ZETA_GAP_S = 0.15
 _SPEC = re.compile(r"^(?P<kind>kill|restart|stop|cut):(?P<target>[a-z0-9-]+)@(?P<at>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?$")
 _NODE = re.compile(r"^(agent\d+|gcs|sim)$")
 
@@ -214,22 +216,27 @@ class BlackBox:
     def __init__(self, bus: Any, robot: str, directory: Path) -> None:
         from gcs.recorder import Recorder, RecorderConfig
         from onboard.bus import keys
-        from onboard.messages import (
-            AgentTelemetry,
-            Command,
-            CommandAck,
-            SimTruth,
-            Teleop,
-        )
+        from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck, SimTruth, Teleop
 
         directory.mkdir(parents=True, exist_ok=True)
         self.rec = Recorder(RecorderConfig(directory=str(directory), prefix="fpr-blackbox", flush_interval_s=0.5)).start()
         self.t_arm_cmd: float | None = None   # monotonic time the first arm command was seen
         self.t_land_cmd: float | None = None
+        #: pauses of each agent's ζ as its peers see them: (agent, wall from, wall to) when longer than ZETA_GAP_S
+        self.zeta_gaps: list[tuple[int, float, float]] = []
+        self._zeta_last: dict[int, float] = {}
+        bus.inbox(keys.all_agents(robot, "info"), AgentInfo, on_message=self._on_info)
         for key, typ in ((keys.sim_truth(robot), SimTruth), (keys.all_agents(robot, "telemetry"), AgentTelemetry),
                          (keys.all_agents(robot, "ack"), CommandAck), (keys.command(robot), Command),
                          (keys.teleop(robot), Teleop)):
             bus.inbox(key, typ, on_message=self._on)
+
+    def _on_info(self, r: Any) -> None:  # ζ at 50 Hz per agent: only its pauses are kept
+        i, t = r.msg.agent, time.time()
+        last = self._zeta_last.get(i)
+        if last is not None and t - last > ZETA_GAP_S:
+            self.zeta_gaps.append((i, last, t))
+        self._zeta_last[i] = t
 
     def _on(self, r: Any) -> None:
         msg = r.msg
@@ -288,7 +295,7 @@ def _read_tap(path: Path) -> list[dict[str, Any]]:
 
 
 def analyse(out: Path, robot: str, n: int, faults: list[Fault], events: list[dict[str, Any]],
-            script_t0_wall: float | None, t_land_cmd_wall: float | None = None) -> dict[str, Any]:
+            script_t0_wall: float | None, zeta_gaps: list[tuple[int, float, float]] | None = None) -> dict[str, Any]:
     """The end state of a fault run from ``out/blackbox/*.mcap`` and ``out/mavtap.jsonl``; written to ``out/faults.json``."""
     topics = _read_mcaps(sorted((out / "blackbox").glob("*.mcap")))
     tap = _read_tap(out / "mavtap.jsonl")
@@ -372,6 +379,28 @@ def analyse(out: Path, robot: str, n: int, faults: list[Fault], events: list[dic
     disarm_times = [s[-1][0] for s in armed_series.values() if s and not s[-1][1]]
     if t_fault is not None and res["all_disarmed"] and disarm_times:
         res["all_disarmed_after_fault_s"] = max(disarm_times) - t_fault
+    zg = zeta_gaps or []
+    res["zeta_gaps"] = [{"agent": i, "gap_s": round(b - a, 3), "at_s": _rel(a, script_t0_wall)} for i, a, b in zg
+                        if b - a > 0.2]
+    # a restarted agent: how long its peers and its autopilot went without it (kill -> first ζ / setpoint of the new process)
+    for e in events:
+        if e["action"] != "restart":
+            continue
+        k = int(e["target"][5:])
+        kill = next((x for x in events if x["fault"] == e["fault"] and x["action"] == "kill"), None)
+        if kill is None:
+            continue
+        zeta_back = next((b for i, a, b in zg if i == k and a <= kill["t"] + 0.05 and b > e["t"]), None)
+        sp_back = next((x["to_mono"] for x in tap if x.get("event") == "setpoint_gap" and x["i"] == k
+                        and x["to_mono"] > e["mono"]), None)
+        tele = [t for t, _m in topics.get(f"fpr/{robot}/agent/{k}/telemetry", []) if t > e["t"]]
+        res.setdefault("restarts", []).append({
+            "agent": k, "restart_after_kill_s": round(e["t"] - kill["t"], 3),
+            "first_telemetry_after_start_s": round(tele[0] - e["t"], 3) if tele else None,
+            "first_zeta_after_start_s": round(zeta_back - e["t"], 3) if zeta_back else None,
+            "first_setpoint_after_start_s": round(sp_back - e["mono"], 3) if sp_back else None,
+            "zeta_outage_s": round(zeta_back - kill["t"], 3) if zeta_back else None,
+            "setpoint_outage_s": round(sp_back - kill["mono"], 3) if sp_back else None})
     gaps = [e for e in tap if e.get("event") == "setpoint_gap"]
     res["setpoint_gaps"] = [{"agent": e["i"], "gap_s": e["gap_s"],
                              "at_s": _rel(e["t"] - e["gap_s"], script_t0_wall)} for e in gaps if e["gap_s"] > 0.2]

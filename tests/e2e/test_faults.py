@@ -1,0 +1,159 @@
+"""End to end: faults in the real-time demo's real processes (issue 16; docs/failsafes.md "Real processes").
+
+``fpr-sitl demo --fault SPEC`` (:mod:`sitl.demo_faults`): the simulator, three
+``fpr-agent`` processes (camera → ArUco → EKF → control) and ``fpr-gcs`` over
+real UDP and zenoh, the default fault script (config/demo/script-hover.yaml:
+take off, hover level at θ = 45°, land at 24 s), the fault 3 s into the
+hover (script t = 10 s, ~0.75 m up). The end state comes from the demo's black
+box (the ground truth) and each autopilot's own armed state
+(:mod:`sitl.demo_mavtap`), in ``faults.json``.
+
+What is asserted is what the design promises (docs/failsafes.md):
+
+- kill -9 of one agent for good: not flyable level on this plant (lockstep: 48°
+  built-in, 94° PX4), so the guarantees — no split, every quadrotor disarmed,
+  touchdown < 1 m/s, the others landing within peer_lost_s (1.5 s) + 0.5 s;
+  the tilt is printed, not bounded;
+- SIGSTOP of one agent for 1.2 s (< peer_lost_s): flown through — no failsafe
+  landing, the commanded landing at 24 s, tilt < 30° throughout (lockstep: 4°),
+  touchdown < 0.5 m/s, every quadrotor disarmed;
+- kill -9 of the ground station: every agent lands gcs_lost_s (5 s) later
+  (within 0.6 s), at least one says "ground station lost" in its telemetry
+  (the others follow its ζ "landing"), tilt < 30°, touchdown < 1 m/s, all disarmed;
+- one agent↔agent bus link cut 4 s (``--netns``: each process in its own
+  network namespace, the two bridge ports isolated): teleop and camera frames
+  keep reaching every agent (the bus is a mesh), the two cut agents lose each
+  other and land (peer_lost_s), the third with them; tilt < 30°, touchdown
+  < 1 m/s, all disarmed.
+
+SIGSTOP for 3 s and a restart after 0.8 s run with ``FPR_FAULTS_ALL=1`` (CI
+time); ``python -m tests.e2e.fault_table`` runs them all, repeatedly, for the
+docs' figures. Real time on a shared 2-core machine: one run at a time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from .helpers import port_base
+
+ROOT = Path(__file__).resolve().parents[2]
+PEER_LOST_S = 1.5
+GCS_LOST_S = 5.0
+
+pytestmark = pytest.mark.slow
+
+
+def run_fault(out: Path, *faults: str, netns: bool = False, timeout_s: float = 240.0) -> tuple[int, str, str, dict[str, Any]]:
+    """One fault run of the demo; (exit code, stdout, stderr, faults.json)."""
+    argv = [sys.executable, "-m", "sitl.cli", "demo", "--out", str(out), "--no-report"]
+    argv += ["--netns"] if netns else ["--port-base", str(port_base())]
+    for f in faults:
+        argv += ["--fault", f]
+    p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout_s)
+    res_path = out / "faults.json"
+    assert res_path.is_file(), (p.returncode, p.stdout[-3000:], p.stderr[-2000:])
+    return p.returncode, p.stdout, p.stderr, json.loads(res_path.read_text())
+
+
+def _guarantees(r: dict[str, Any], why: str) -> None:
+    """What every fault run must end in: one robot, landed and disarmed, softly."""
+    assert not r["split_end"] and r["split_in_air_s"] < 0.5, (why, r["armed_end"], r["split_in_air_s"], r["lines"])
+    assert r["all_disarmed"], (why, r["autopilots_final"], r["lines"])
+    assert r["touchdown_speed_mps"] < 1.0, (why, r["touchdown_speed_mps"], r["lines"])
+
+
+def _show(name: str, r: dict[str, Any]) -> None:
+    print(f"\n{name}: tilt max {r['tilt_max_deg']:.1f} deg, touchdown {r.get('touchdown_speed_mps', float('nan')):.2f} m/s, "
+          f"others landing {r.get('others_landing_after_fault_s')} s after the fault, "
+          f"disarmed {r.get('all_disarmed_after_fault_s')} s after, land reasons "
+          f"{ {i: a.get('land_reason') for i, a in r['agents'].items()} }")
+
+
+def test_agent_killed_for_good_the_robot_lands_as_one(tmp_path: Path) -> None:
+    rc, out, err, r = run_fault(tmp_path / "demo", "kill:agent1@10")
+    _show("kill -9 agent1", r)
+    _guarantees(r, "kill")
+    assert r["failsafe_landing"]
+    for i in (0, 2):
+        a = r["agents"][str(i)]
+        assert a["landing_after_fault_s"] is not None and a["landing_after_fault_s"] <= PEER_LOST_S + 0.5, (i, a)
+    assert any("agent 1 lost" in (r["agents"][str(i)]["land_reason"] or "") for i in (0, 2)), r["agents"]
+    # its own PX4 landed it (offboard loss -> AUTO.LAND), it was not left flying
+    assert (r["autopilots_final"]["1"]["main_mode"], r["autopilots_final"]["1"]["sub_mode"]) == (4, 6), r["autopilots_final"]
+
+
+def test_agent_stalled_1_2_s_is_flown_through(tmp_path: Path) -> None:
+    rc, out, err, r = run_fault(tmp_path / "demo", "stop:agent1@10+1.2")
+    _show("SIGSTOP agent1 1.2 s", r)
+    assert rc == 0, (out[-2000:], err[-1000:])
+    gap = [g for g in r["setpoint_gaps"] if g["agent"] == 1 and 9.5 < g["at_s"] < 11.0]
+    assert gap and 1.1 <= gap[0]["gap_s"] <= 1.6, r["setpoint_gaps"]  # the stall really happened
+    assert not r["failsafe_landing"], {i: a.get("land_reason") for i, a in r["agents"].items()}
+    assert 23.5 <= r["landing_start_s"] <= 25.0, r["landing_start_s"]  # the commanded land at 24 s
+    assert r["tilt_max_deg"] < 30.0, r["lines"]
+    _guarantees(r, "stop 1.2 s")
+    assert r["touchdown_speed_mps"] < 0.5, r["touchdown_speed_mps"]
+
+
+def test_ground_station_killed_the_robot_lands_after_gcs_lost_s(tmp_path: Path) -> None:
+    rc, out, err, r = run_fault(tmp_path / "demo", "kill:gcs@10")
+    _show("kill -9 gcs", r)
+    assert rc == 0, (out[-2000:], err[-1000:])
+    reasons = [a.get("land_reason") or "" for a in r["agents"].values()]
+    assert any(x.startswith("ground station lost") for x in reasons), reasons
+    for i, a in r["agents"].items():
+        assert GCS_LOST_S <= a["landing_after_fault_s"] <= GCS_LOST_S + 0.6, (i, a)
+    assert r["tilt_max_deg"] < 30.0, r["lines"]
+    _guarantees(r, "kill gcs")
+
+
+def test_one_agent_link_cut_teleop_still_reaches_every_agent(tmp_path: Path) -> None:
+    from sitl.demo_netns import unavailable
+
+    why = unavailable()
+    if why:
+        pytest.skip(why)
+    rc, out, err, r = run_fault(tmp_path / "demo", "cut:agent0-agent1@10+4", netns=True)
+    _show("cut agent0-agent1 4 s", r)
+    assert rc == 0, (out[-2000:], err[-1000:])
+    during = r["during"]["cut:agent0-agent1@10+4"]
+    for i, d in during.items():  # from 1 s after the cut (the lease) to its end
+        assert d["samples"] >= 20, (i, d)  # its telemetry reached the black box too
+        assert d["teleop_fresh"] == d["samples"], (f"agent {i}: teleop silent during the cut", d)
+        assert d["detection_rate_hz_mean"] >= 10.0, (f"agent {i}: camera frames during the cut", d)
+    assert during["0"]["peers_fresh"] == [2] and during["1"]["peers_fresh"] == [2], during  # the cut is real
+    assert during["2"]["peers_fresh"] == [0, 1], during
+    for i in ("0", "1"):
+        assert "lost" in r["agents"][i]["land_reason"] or "landing" in r["agents"][i]["land_reason"], r["agents"]
+        assert r["agents"][i]["landing_after_fault_s"] <= PEER_LOST_S + 0.5, r["agents"][i]
+    assert r["others_landing_after_fault_s"] <= PEER_LOST_S + 0.5, r["agents"]
+    assert r["tilt_max_deg"] < 30.0, r["lines"]
+    _guarantees(r, "cut")
+
+
+@pytest.mark.skipif(not os.environ.get("FPR_FAULTS_ALL"), reason="CI time: FPR_FAULTS_ALL=1 runs it "
+                    "(python -m tests.e2e.fault_table gives the figures)")
+def test_agent_stalled_3_s_the_robot_lands_as_one(tmp_path: Path) -> None:
+    rc, out, err, r = run_fault(tmp_path / "demo", "stop:agent1@10+3")
+    _show("SIGSTOP agent1 3 s", r)
+    _guarantees(r, "stop 3 s")
+    assert r["failsafe_landing"]
+    for i in (0, 2):
+        assert r["agents"][str(i)]["landing_after_fault_s"] <= PEER_LOST_S + 0.5, r["agents"]
+
+
+@pytest.mark.skipif(not os.environ.get("FPR_FAULTS_ALL"), reason="CI time: FPR_FAULTS_ALL=1 runs it "
+                    "(python -m tests.e2e.fault_table gives the figures)")
+def test_agent_restarted_no_split(tmp_path: Path) -> None:
+    rc, out, err, r = run_fault(tmp_path / "demo", "restart:agent1@10+0.8")
+    _show("kill -9 agent1 + restart 0.8 s", r)
+    print("restart:", r.get("restarts"))
+    _guarantees(r, "restart")

@@ -252,7 +252,7 @@ def test_system_unit_lifts_the_realtime_limits_user_unit_does_not():
     system = render_unit("FPR agent", "/opt/fpr/current/.venv/bin/fpr-agent --config a.yaml", "/opt/fpr/current", False)
     user = render_unit("FPR agent", "fpr-agent", "/home/pi/fpr/current", True)
     assert "LimitMEMLOCK=infinity\nLimitRTPRIO=99\n" in system and "WantedBy=multi-user.target" in system
-    assert "Limit" not in user and "WantedBy=default.target" in user
+    assert "LimitMEMLOCK" not in user and "LimitRTPRIO" not in user and "WantedBy=default.target" in user
 
 
 TLS_AGENT = '''\

@@ -33,6 +33,8 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import TypeVar
 
+from onboard.secretfile import read_secret
+
 import msgspec
 
 from onboard.messages import SIG_BYTES, Command, Teleop
@@ -93,15 +95,7 @@ def format_key(key: bytes) -> str:
 
 def load_key(path: str | Path) -> bytes:
     """The 32-byte key in ``path`` (64 hex characters; mode 0600 or stricter)."""
-    p = Path(path).expanduser()
-    try:
-        st = p.stat()
-        data = p.read_bytes()
-    except OSError as exc:
-        raise CommandKeyError(f"{p}: cannot read: {exc.strerror or exc}") from None
-    if st.st_mode & 0o077:
-        raise CommandKeyError(f"{p}: mode {st.st_mode & 0o777:04o}: a command key must not be readable by "
-                              "group/others (chmod 600)")
+    p, data = read_secret(path, "a command key", CommandKeyError)
     m = _HEX.match(data)
     if m is None:
         raise CommandKeyError(f"{p}: not a command key (64 hex characters; fpr-certs command-key writes one)")

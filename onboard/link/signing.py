@@ -25,6 +25,8 @@ import re
 import time
 from pathlib import Path
 
+from onboard.secretfile import read_secret
+
 __all__ = ["SigningKeyError", "load_key", "key_problem", "timestamp_now", "EPOCH_2015", "format_key"]
 
 #: MAVLink signing timestamps count 10 µs units since 2015-01-01 00:00:00 UTC
@@ -47,15 +49,7 @@ def key_problem(path: str | Path) -> str | None:
 
 def load_key(path: str | Path) -> bytes:
     """The 32-byte secret key in ``path`` (formats in the module docstring)."""
-    p = Path(path).expanduser()
-    try:
-        st = p.stat()
-        data = p.read_bytes()
-    except OSError as exc:
-        raise SigningKeyError(f"{p}: cannot read: {exc.strerror or exc}") from None
-    if st.st_mode & 0o077:
-        raise SigningKeyError(f"{p}: mode {st.st_mode & 0o777:04o}: a signing key must not be readable by "
-                              "group/others (chmod 600)")
+    p, data = read_secret(path, "a signing key", SigningKeyError)
     m = _HEX.match(data)
     if m is not None:
         key = bytes.fromhex(m.group(1).decode())

@@ -33,11 +33,10 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import TypeVar
 
-from onboard.secretfile import read_secret
-
 import msgspec
 
 from onboard.messages import SIG_BYTES, Command, Teleop
+from onboard.secretfile import read_secret
 
 __all__ = [
     "KEY_BYTES", "SIG_BYTES", "CommandKeyError", "new_key", "format_key", "load_key", "key_problem",

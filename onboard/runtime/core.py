@@ -199,7 +199,6 @@ class AgentCore:
         #: why this agent, and so the robot, is landing ("" when it is not)
         self.land_reason = ""
         self.failsafe = False             #: the landing is a failsafe (descent at the autopilot's land speed)
-        self.autopilot_lands = False      #: this quadrotor is landed by its autopilot, not by us
         # internal
         self._actions: list[_Action] = []
         self._acked: OrderedDict[tuple[int, int], CommandAck] = OrderedDict()
@@ -228,7 +227,7 @@ class AgentCore:
             if new == "landing":
                 self.touchdown.start(now)
             if new in ("ready", "disarmed"):
-                self.land_reason, self.failsafe, self.autopilot_lands = "", False, False
+                self.land_reason, self.failsafe = "", False
                 self._flight_t0 = None
                 self.alerts = {a for a in self.alerts if not a.startswith("landing: ")}
             self.state = new
@@ -237,14 +236,13 @@ class AgentCore:
     def _event(self, text: str, level: int = logging.WARNING) -> None:
         log.log(level, "agent %d: %s", self.i, text)
 
-    def _land(self, now: float, reason: str, *, failsafe: bool, autopilot: bool = False) -> None:
-        """Land this agent (and, through ζ_i, the robot): ``autopilot``: its autopilot lands it."""
+    def _land(self, now: float, reason: str, *, failsafe: bool) -> None:
+        """Land this agent (and, through ζ_i, the robot)."""
         if not self.land_reason:
             self.land_reason, self.failsafe = reason, failsafe
             if failsafe:
                 self.alerts.add(f"landing: {reason}")
                 self._event(f"robot failsafe: {reason}: landing")
-        self.autopilot_lands = self.autopilot_lands or autopilot
         if self.state not in ("landing", "link_down"):
             self._set_state(now, "landing", reason)
 
@@ -301,7 +299,7 @@ class AgentCore:
     def _track_link(self, now: float, vs: VehicleState) -> None:
         if not vs.alive:
             if self.state in ("offboard", "landing"):  # its offboard-loss failsafe will land it
-                self._land(now, "PX4 link lost", failsafe=True, autopilot=True)
+                self._land(now, "PX4 link lost", failsafe=True)
             if self.state != "link_down":
                 self._set_state(now, "link_down", "autopilot link lost: stopped commanding")
             self.alerts.add("PX4 link down")
@@ -330,7 +328,7 @@ class AgentCore:
         elif self.state == "offboard" and not vs.offboard:
             self._event(f"PX4 left OFFBOARD (now {vs.mode})")
             if vs.landed_state in _AIRBORNE:  # its own failsafe (or a pilot) took over in flight
-                self._land(now, f"autopilot took over ({vs.mode})", failsafe=True, autopilot=True)
+                self._land(now, f"autopilot took over ({vs.mode})", failsafe=True)
             else:
                 self._set_state(now, "armed", f"PX4 mode {vs.mode}")
         elif self.state in ("ready", "disarmed") and vs.armed:
@@ -362,7 +360,6 @@ class AgentCore:
         """Landing while the autopilot is not in OFFBOARD: make sure it lands this quadrotor."""
         if not (vs.alive and vs.armed) or vs.offboard:
             return
-        self.autopilot_lands = True
         if (vs.main_mode, vs.sub_mode) != (_AUTO, _AUTO_LAND) and now - self._t_autopilot_land >= 2.0:
             self._t_autopilot_land = now
             self._request("land")

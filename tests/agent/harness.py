@@ -25,9 +25,13 @@ from tests.ports import free_tcp_port
 ROBOT_YAML = "config/robot.yaml"
 
 
+#: the test process's key files (removed when it exits)
+_KEYS = tempfile.TemporaryDirectory(prefix="fpr-key-")
+
+
 def write_command_key(folder: str | Path | None = None) -> tuple[Path, bytes]:
-    """A fresh command key file (mode 0600) in ``folder`` (default: a new temporary one)."""
-    d = Path(folder) if folder is not None else Path(tempfile.mkdtemp(prefix="fpr-key-"))
+    """A fresh command key file (mode 0600) in ``folder`` (default: the process's temporary one)."""
+    d = Path(folder) if folder is not None else Path(tempfile.mkdtemp(dir=_KEYS.name))
     key = new_key()
     p = d / "command.key"
     p.write_text(format_key(key))

@@ -16,6 +16,12 @@ from onboard.configfile import FieldError, check_finite, load
 from onboard.configfile import check_nonneg as _nonneg
 from onboard.configfile import check_positive as _pos
 
+
+def _seed(v: int) -> None:
+    """A random seed numpy accepts (a negative one fails at run time)."""
+    if v < 0:
+        raise FieldError("seed", v, "must be >= 0")
+
 __all__ = [
     "PhysicsConfig",
     "RotorConfig",
@@ -145,6 +151,7 @@ class NoiseConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     def __post_init__(self) -> None:
         for name in ("gyro_rad_s", "gyro_bias_rad_s", "accel_m_s2", "attitude_deg", "velocity_m_s", "position_m"):
             _nonneg(name, getattr(self, name))
+        _seed(self.seed)
 
 
 class AutopilotConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -217,6 +224,7 @@ class CameraSimConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
         for name in ("latency_s", "noise_std", "exposure_s", "lighting_gain_std"):
             _nonneg(name, getattr(self, name))
         _pos("lighting_time_s", self.lighting_time_s)
+        _seed(self.seed)
         check_finite("dropout_prob", self.dropout_prob)
         if not 0.0 <= self.dropout_prob <= 1.0:
             raise FieldError("dropout_prob", self.dropout_prob, "must be in [0, 1]")
@@ -238,6 +246,7 @@ class WindConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
         for name in ("gust_std_m_s", "quad_drag", "platform_drag"):
             _nonneg(name, getattr(self, name))
         _pos("gust_time_s", self.gust_time_s)
+        _seed(self.seed)
 
 
 class PayloadConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -251,6 +260,8 @@ class PayloadConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     def __post_init__(self) -> None:
         _pos("mass_kg", self.mass_kg)
         check_finite("attach_s", self.attach_s)
+        if self.attach_s < 0:
+            raise FieldError("attach_s", self.attach_s, "must be >= 0 s (from the start, or the take-off in a scenario)")
         check_finite("offset_m", list(self.offset_m))
         if self.detach_s is not None and self.detach_s <= self.attach_s:
             raise FieldError("detach_s", self.detach_s, "must be after attach_s")

@@ -48,6 +48,8 @@ class Fault(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
 
     def __post_init__(self) -> None:
         check_finite("start_s", self.start_s)
+        if self.start_s < 0:
+            raise FieldError("start_s", self.start_s, "must be >= 0 s after take-off")
         if self.end_s is not None and not (math.isfinite(self.end_s) and self.end_s > self.start_s):
             raise FieldError("end_s", self.end_s, "must be after start_s")
         if self.agent < 0:

@@ -53,6 +53,8 @@ class ScriptStep(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
                 raise FieldError(k, v, f"unknown setpoint (known: {', '.join(VALUE_AXES)})")
             if not math.isfinite(v):
                 raise FieldError(k, v, "must be finite")
+        if "theta" in self.set and not 0.0 < self.set["theta"] < 90.0:
+            raise FieldError("set.theta", self.set["theta"], "must be a leg angle in (0, 90) deg")
         if self.event and self.event not in EVENTS:
             raise FieldError("event", self.event, f"unknown event (known: {', '.join(EVENTS)})")
 

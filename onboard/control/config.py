@@ -179,6 +179,8 @@ class BatteryThrust(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     def __post_init__(self) -> None:
         check_finite("a_f", self.a_f)
         check_finite("b_f", self.b_f)
+        if self.a_f <= 0:
+            raise FieldError("a_f", self.a_f, "must be > 0 (more voltage, more thrust)")
 
     def f_max(self, voltage: float) -> float:
         """``f_max(V)`` (C.2), unbounded."""

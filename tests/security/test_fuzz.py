@@ -267,15 +267,8 @@ def _loaders():
 NEGATIVE_OK = ("b_f", ".com.", "offset", "center_m", "target_m", "waypoints", "wind.", "roll.", "pitch.",
                "yaw_constant_deg", "mean_m_s")
 #: not ours to fix (reported to the owners of these files, see docs/security.md)
-KNOWN = {
-    ("config/sitl.yaml", "noise.seed"): "sitl/config.py: a seed -1 (numpy refuses it at run time)",
-    ("config/sitl.yaml", "cameras.seed"): "sitl/config.py",
-    ("config/sitl.yaml", "world.wind.seed"): "sitl/config.py",
-    ("config/gains.yaml", "setpoints.battery.*.a_f"): "onboard/control/config.py: f_max = a_f V + b_f needs a_f > 0",
-    ("scenario", "faults.*.start_s"): "sitl/faults.py",
-    ("scenario", "payloads.*.attach_s"): "sitl/config.py",
-    ("scenario", "ground_station.script.*.set.theta"): "gcs/teleop/script.py: a leg angle setpoint < 0",
-}
+#: fields of other owners' configs that still accept an impossible value (none left)
+KNOWN: dict[tuple[str, str], str] = {}
 
 
 def _leaves(d, path=()):
@@ -346,13 +339,3 @@ def test_config_sweep_no_nan_inf_or_impossible_negative_is_accepted():
 def test_config_mutations_are_refused_with_one_line_unless_the_field_can_take_them(case, bad):
     msg = _mutate_and_load(case, bad)
     assert msg is None or _allowed(case, bad), msg
-
-
-@pytest.mark.xfail(strict=True, reason="not ours to fix: reported to the owners (docs/security.md)")
-@pytest.mark.parametrize("where", sorted(KNOWN), ids=lambda k: f"{k[0]}:{k[1]}")
-def test_known_gaps_in_other_configs(where):
-    f, generic = where
-    hits = [c for c in CASES if (c[0] == f or (f == "scenario" and c[0].startswith("config/scenarios/")))
-            and ".".join("*" if isinstance(p, int) else p for p in c[3]) == generic]
-    assert hits, where
-    assert all(_mutate_and_load(c, -1.0) is None for c in hits)

@@ -409,7 +409,8 @@ def analyse(out: Path, robot: str, n: int, faults: list[Fault], events: list[dic
     t_land_rel = min(starts) if starts else None
     res["landing_start_s"] = t_land_rel
     if t_fault is not None:
-        healthy = [i for i in range(n) if not any(f.target == f"agent{i}" and f.kind in ("kill",) for f in faults)]
+        healthy = [i for i in range(n) if not any(f.target == f"agent{i}" and f.kind in ("kill", "restart", "stop")
+                                                  for f in faults)]
         hs = [agents[i].get("landing_after_fault_s") for i in healthy]
         res["others_landing_after_fault_s"] = max(hs) if hs and None not in hs else None
         res["failsafe_landing"] = any(a.get("land_reason") not in (None, "", "land command") for a in agents.values())

@@ -65,12 +65,14 @@ def row(r: dict[str, Any]) -> dict[str, Any]:
         return {"error": r["error"]}
     agents = r.get("agents", {})
     reasons = sorted({a.get("land_reason") for a in agents.values() if a.get("land_reason")})
+    hit = {f["target"] for f in r.get("faults", []) if f["kind"] in ("kill", "restart", "stop")}
+    others = [a.get("landing_after_fault_s") for i, a in agents.items() if f"agent{i}" not in hit]
     out = {
         "outcome": "landed" if r.get("failsafe_landing") else "flown through",
         "reasons": reasons,
         "tilt_max_deg": r.get("tilt_max_deg"),
         "touchdown_mps": r.get("touchdown_speed_mps"),
-        "landing_after_fault_s": r.get("others_landing_after_fault_s") if r.get("failsafe_landing") else None,
+        "landing_after_fault_s": max(others) if r.get("failsafe_landing") and others and None not in others else None,
         "disarmed_after_fault_s": r.get("all_disarmed_after_fault_s"),
         "split": bool(r.get("split_end")) or r.get("split_in_air_s", 0) >= 0.5,
         "all_disarmed": r.get("all_disarmed"),
@@ -102,7 +104,7 @@ def table(results: dict[str, list[dict[str, Any]]]) -> str:
         ok = [x for x in rows if "error" not in x]
         outcomes = sorted({x["outcome"] for x in ok})
         notes = []
-        if any(x.get("teleop_fresh_during") for x in ok):
+        if key == "cut" and any(x.get("teleop_fresh_during") for x in ok):
             notes.append("teleop fresh during the cut " + "; ".join(
                 ", ".join(f"a{i} {v}" for i, v in x["teleop_fresh_during"].items()) for x in ok))
         rs = [x["restart"] for x in ok if x.get("restart")]
@@ -131,7 +133,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", help=f"comma-separated subset of {','.join(FAULTS)}")
     ap.add_argument("--out", type=Path, help="keep the runs here (default: a temporary folder)")
     ap.add_argument("--json", type=Path, help="write every run's figures here")
+    ap.add_argument("--table", type=Path, metavar="DIR", help="print the table of the runs kept in DIR (--out), run nothing")
     a = ap.parse_args(argv)
+    if a.table:
+        done: dict[str, list[dict[str, Any]]] = {}
+        for key in FAULTS:
+            for f in sorted(a.table.glob(f"{key}-*/faults.json")):
+                done.setdefault(key, []).append(row(json.loads(f.read_text())))
+        print(table(done))
+        return 0
     keys = a.only.split(",") if a.only else list(FAULTS)
     base = a.out or Path(tempfile.mkdtemp(prefix="fpr-faults-"))
     sys.path.insert(0, str(ROOT))

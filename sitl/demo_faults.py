@@ -31,6 +31,7 @@ flying at the end, touchdown below 1 m/s, tilt below 30°.
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import math
@@ -46,7 +47,7 @@ import msgspec
 
 log = logging.getLogger("fpr-sitl.demo")
 
-__all__ = ["Fault", "FaultError", "parse_fault", "Injector", "BlackBox", "analyse", "CHECKS"]
+__all__ = ["CHECKS", "BlackBox", "Fault", "FaultError", "Injector", "analyse", "parse_fault"]
 
 #: the end-state checks of a fault run (issue 16): name -> limit
 CHECKS = {"tilt_max_deg": 30.0, "touchdown_speed_mps": 1.0}
@@ -128,7 +129,7 @@ def parse_fault(text: str, n: int, netns: bool) -> Fault:
 def check_cuts(faults: list[Fault]) -> None:
     """Bus cuts one at a time (isolated bridge ports cannot reach each other)."""
     cuts = sorted((f for f in faults if f.kind == "cut" and f.mavlink is None), key=lambda f: f.at_s)
-    for a, b in zip(cuts, cuts[1:], strict=False):
+    for a, b in itertools.pairwise(cuts):
         if a.for_s is None or a.at_s + a.for_s > b.at_s:
             raise FaultError(f"--fault {b.text!r}: overlaps {a.text!r}: one bus link cut at a time")
 
@@ -216,7 +217,14 @@ class BlackBox:
     def __init__(self, bus: Any, robot: str, directory: Path) -> None:
         from gcs.recorder import Recorder, RecorderConfig
         from onboard.bus import keys
-        from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck, SimTruth, Teleop
+        from onboard.messages import (
+            AgentInfo,
+            AgentTelemetry,
+            Command,
+            CommandAck,
+            SimTruth,
+            Teleop,
+        )
 
         directory.mkdir(parents=True, exist_ok=True)
         self.rec = Recorder(RecorderConfig(directory=str(directory), prefix="fpr-blackbox", flush_interval_s=0.5)).start()

@@ -38,7 +38,7 @@ import sys
 import time
 from typing import IO, Any
 
-__all__ = ["main", "frames", "GAP_S"]
+__all__ = ["GAP_S", "frames", "main"]
 
 #: a pause in the setpoint stream longer than this is logged [s] (the stream runs at 50 Hz)
 GAP_S = 0.1

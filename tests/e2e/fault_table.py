@@ -50,7 +50,7 @@ def run_one(specs: list[str], netns: bool, out: Path) -> dict[str, Any]:
     for s in specs:
         argv += ["--fault", s]
     t = time.monotonic()
-    p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300, check=False)
     res_path = out / "faults.json"
     if not res_path.is_file():
         return {"error": (p.stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1], "wall_s": time.monotonic() - t}
@@ -78,7 +78,7 @@ def row(r: dict[str, Any]) -> dict[str, Any]:
         "all_disarmed": r.get("all_disarmed"),
         "checks_passed": r.get("passed"),
     }
-    for f, during in (r.get("during") or {}).items():
+    for during in (r.get("during") or {}).values():
         out["teleop_fresh_during"] = {i: f"{d['teleop_fresh']}/{d['samples']}" for i, d in during.items()}
         out["detection_hz_during"] = {i: round(d["detection_rate_hz_mean"], 1) for i, d in during.items()}
     for rs in r.get("restarts") or []:

@@ -57,7 +57,7 @@ def run_fault(out: Path, *faults: str, netns: bool = False, timeout_s: float = 2
     argv += ["--netns"] if netns else ["--port-base", str(port_base())]
     for f in faults:
         argv += ["--fault", f]
-    p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout_s)
+    p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout_s, check=False)
     res_path = out / "faults.json"
     assert res_path.is_file(), (p.returncode, p.stdout[-3000:], p.stderr[-2000:])
     return p.returncode, p.stdout, p.stderr, json.loads(res_path.read_text())
@@ -78,7 +78,7 @@ def _show(name: str, r: dict[str, Any]) -> None:
 
 
 def test_agent_killed_for_good_the_robot_lands_as_one(tmp_path: Path) -> None:
-    rc, out, err, r = run_fault(tmp_path / "demo", "kill:agent1@10")
+    _rc, _out, _err, r = run_fault(tmp_path / "demo", "kill:agent1@10")
     _show("kill -9 agent1", r)
     _guarantees(r, "kill")
     assert r["failsafe_landing"]
@@ -142,7 +142,7 @@ def test_one_agent_link_cut_teleop_still_reaches_every_agent(tmp_path: Path) -> 
 @pytest.mark.skipif(not os.environ.get("FPR_FAULTS_ALL"), reason="CI time: FPR_FAULTS_ALL=1 runs it "
                     "(python -m tests.e2e.fault_table gives the figures)")
 def test_agent_stalled_3_s_the_robot_lands_as_one(tmp_path: Path) -> None:
-    rc, out, err, r = run_fault(tmp_path / "demo", "stop:agent1@10+3")
+    _rc, _out, _err, r = run_fault(tmp_path / "demo", "stop:agent1@10+3")
     _show("SIGSTOP agent1 3 s", r)
     _guarantees(r, "stop 3 s")
     assert r["failsafe_landing"]
@@ -153,7 +153,7 @@ def test_agent_stalled_3_s_the_robot_lands_as_one(tmp_path: Path) -> None:
 @pytest.mark.skipif(not os.environ.get("FPR_FAULTS_ALL"), reason="CI time: FPR_FAULTS_ALL=1 runs it "
                     "(python -m tests.e2e.fault_table gives the figures)")
 def test_agent_restarted_no_split(tmp_path: Path) -> None:
-    rc, out, err, r = run_fault(tmp_path / "demo", "restart:agent1@10+0.8")
+    _rc, _out, _err, r = run_fault(tmp_path / "demo", "restart:agent1@10+0.8")
     _show("kill -9 agent1 + restart 0.8 s", r)
     print("restart:", r.get("restarts"))
     _guarantees(r, "restart")

@@ -71,9 +71,9 @@ def test_cutting_one_agent_link_costs_only_that_link(tmp_path: Path) -> None:
         py = [sys.executable, "-m", "tests.e2e.bus_node"]
 
         def start(node: str, *args: str) -> None:
-            log = open(tmp_path / f"{node}.log", "w")
-            procs.append(subprocess.Popen(ns.exec_prefix(node) + py + list(args), cwd=ROOT, stdout=log,
-                                          stderr=subprocess.STDOUT))
+            with open(tmp_path / f"{node}.log", "w") as log:  # the child keeps its own copy of the descriptor
+                procs.append(subprocess.Popen(ns.exec_prefix(node) + py + list(args), cwd=ROOT, stdout=log,
+                                              stderr=subprocess.STDOUT))
 
         start("sim", "sim", "--listen", f"tcp/{hosts.sim}:{ports.sim_bus}", "--insecure", "--n", str(N),
               "--out", str(tmp_path / "sim.jsonl"))

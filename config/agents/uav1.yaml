@@ -35,7 +35,9 @@ bus:
   robot: fpr
   mode: peer
   listen: ["tcp/127.0.0.1:7451"]
-  connect: ["tcp/127.0.0.1:7447", "tcp/127.0.0.1:7452", "tcp/127.0.0.1:7453"]   # GCS + the other agents
+  connect: ["tcp/127.0.0.1:7447"]   # the GCS; uav2, uav3 dial this one (one dialler per link)
+  gossip: false                   # every link listed: gossip on made a dead link deafen a node (docs/failsafes.md, "Bus")
+  connect_retry_s: 0.2            # a lost or restarted peer is dialled again within 0.2 s
   multicast_scouting: false
   lease_ms: 1000                  # a silent peer is gone after 1 s (zenoh default: 10 s)
 battery:                          # f_max = a_f V + b_f (thesis Table C.1, quadrotor 1)

@@ -276,7 +276,9 @@ class AgentCore:
         if self.state in ("ready", "armed", "disarmed"):
             self.touchdown.on_ground(vs)
         elif self.state == "landing":
-            ev = self.touchdown.update(now, vs, all(p.touchdown for p in peers if p is not None))
+            # a stale peer may still be carried down by its autopilot's AUTO.LAND:
+            # it holds the ramp back until ramp_wait_s (landing.py, step 3)
+            ev = self.touchdown.update(now, vs, all(p is not None and p.touchdown for p in peers))
             if ev:
                 self._event(ev, logging.INFO)
         ref, self.teleop_fresh = self.sup.reference(

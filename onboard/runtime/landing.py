@@ -15,9 +15,12 @@ an argument:
    (at least ``min_descent_s`` into the landing, and not higher than
    ``contact_max_height_m`` above the ground when that height is known);
 3. **together**: the agent says so in its ζ_i (``touchdown``) and keeps
-   descending until every fresh peer says so too (a stale peer does not hold
-   the others back; after ``ramp_wait_s`` it goes on alone): no quadrotor cuts
-   its thrust while another still carries the platform;
+   descending until every peer says so too (after ``ramp_wait_s`` it goes on
+   alone): no quadrotor cuts its thrust while another still carries the
+   platform. A lost peer cannot say so, and its autopilot's AUTO.LAND may
+   still hold its leg up (a kill -9 in the real demo: the two live agents
+   ramped at once and the platform fell 0.6 m, 1.29 m/s), so it holds the
+   ramp back for the whole ``ramp_wait_s``;
 4. **thrust ramp** to zero over ``ramp_s`` at a level attitude (own yaw): the
    autopilot's land detector now sees low throttle and no motion;
 5. **disarm** once the autopilot reports ``ON_GROUND`` after the ramp began
@@ -106,7 +109,7 @@ class Touchdown:
 
     def update(self, now: float, vs: VehicleState, peers_down: bool) -> str | None:
         """Detect contact from the vertical speed (step 2); start the ramp when
-        ``peers_down`` (every fresh peer reports touchdown) or after ``ramp_wait_s``
+        ``peers_down`` (every peer, fresh, reports touchdown) or after ``ramp_wait_s``
         (step 3). Returns an event to log, if any."""
         if self.t_start is None or self.t_ramp is not None:
             return None

@@ -357,9 +357,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
         if not use_netns:  # in namespaces of their own the ports are all free
             busy = busy_ports(ports)
             if tapped:
-                from sitl.demo_ports import _port_free
+                from sitl.demo_ports import port_free
 
-                busy += [f"udp/{q}" for pair in tap_ports for q in pair if not _port_free("udp", q)]
+                busy += [f"udp/{q}" for pair in tap_ports for q in pair if not port_free("udp", q)]
             if busy:
                 raise DemoError("ports", f"{', '.join(busy)} already in use (another demo, PX4 or fpr-agent?): "
                                 "try --port-base N")

@@ -45,7 +45,8 @@ class Ports:
         return out + [("udp", self.autopilot_mavlink + i) for i in range(self.n)]
 
 
-def _port_free(kind: str, port: int) -> bool:
+def port_free(kind: str, port: int) -> bool:
+    """Whether ``kind`` (``"tcp"``/``"udp"``) ``port`` on 127.0.0.1 can be bound now."""
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM if kind == "tcp" else socket.SOCK_DGRAM)
     try:
         s.bind(("127.0.0.1", port))
@@ -58,7 +59,7 @@ def _port_free(kind: str, port: int) -> bool:
 
 def busy_ports(ports: Ports) -> list[str]:
     """``["tcp/7447", ...]``: the ports of ``ports`` something else holds."""
-    return [f"{k}/{p}" for k, p in ports.all() if not _port_free(k, p)]
+    return [f"{k}/{p}" for k, p in ports.all() if not port_free(k, p)]
 
 
 def endpoint(port: int) -> str:

@@ -86,7 +86,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import subprocess
 import tarfile
 import tempfile
@@ -96,6 +95,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Self
 
+from sitl.demo_ports import port_free
 from sitl.hil.link import HilError
 
 log = logging.getLogger(__name__)
@@ -342,17 +342,6 @@ def _lock_free(n: int) -> bool:
         os.close(fd)
 
 
-def _udp_free(port: int) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
-
-
 _libc = ctypes.CDLL(None, use_errno=True)
 _PR_SET_PDEATHSIG = 1
 
@@ -471,7 +460,7 @@ class Px4Sitl:
         self.build.airframe(self.model)
         for i in range(self.n):
             port = self.mavlink_local_base + i
-            if not _udp_free(port):
+            if not port_free("udp", port):
                 raise Px4Error(f"PX4 SITL quadrotor {i}: udp 127.0.0.1:{port} is in use (another PX4 or "
                                f"autopilot on the offboard port?)")
         if self.workdir is None:

@@ -11,6 +11,10 @@ from typing import Any
 
 FORMATS = ("table", "csv", "json")
 
+#: column headings of the table format (CSV / JSON keep the field names): ``zeta_n`` is
+#: the wrench margin ζ in newtons (moments divided by r_p), not "ζ for n legs"
+HEADINGS = {"zeta_n": "ζ [N] (moments / r_p)", "zeta_f_n": "ζ_f [N]", "zeta_tau_nm": "ζ_τ [N m]"}
+
 
 def _clean(v: Any) -> Any:
     if isinstance(v, float) and not math.isfinite(v):
@@ -36,7 +40,7 @@ def render(rows: Sequence[dict[str, Any]], fmt: str, title: str = "") -> str:
 
     t = Table(title=title or None)
     for k in keys:
-        t.add_column(Text(k), justify="right")
+        t.add_column(Text(HEADINGS.get(k, k)), justify="right")
     for r in rows:
         t.add_row(*(Text(_fmt(r[k])) for k in keys))  # Text: no rich markup in "[deg]"
     con = Console(file=io.StringIO(), width=200, color_system=None)

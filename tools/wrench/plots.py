@@ -14,6 +14,7 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
 
 from onboard.wrench import LegSweep, OrientationMap  # noqa: E402
+from onboard.wrench.api import MARGIN_NAMES  # noqa: E402
 
 COLORS = ("tab:red", "tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:brown")
 
@@ -75,42 +76,100 @@ def plot_sets(
     plt.close(fig)
 
 
-def plot_sweep(path: Path, sweeps: Sequence[LegSweep], labels: Sequence[str], title: str) -> None:
-    """ζ, ζ_f, ζ_τ against the leg angle (paper Fig. 9, thesis Figs 5.10–5.11); infeasible → 0."""
+#: axis labels of the three margins (paper eqs. 20-22): ζ is the wrench margin with the
+#: moments divided by the platform radius r_p, hence in newtons (not "ζ of n legs")
+MARGIN_LABELS = {"zeta": "ζ wrench margin [N] (moments / r_p)", "zeta_f": "ζ_f force margin [N]",
+                 "zeta_tau": "ζ_τ moment margin [N m]"}
+
+
+def sweep_figure(sweeps: Sequence[LegSweep], labels: Sequence[str], title: str):
+    """ζ, ζ_f, ζ_τ against the leg angle (paper Fig. 9, thesis Figs 5.10–5.11).
+
+    Negative margins (infeasible: gravity cannot be held with that margin) are
+    drawn at their value, as the table prints them, below a line at 0 and on a
+    shaded band; only an empty set (margin −∞) leaves a gap.
+    """
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
-    names = (("zeta", "ζ [N]"), ("zeta_f", "ζ_f [N]"), ("zeta_tau", "ζ_τ [N m]"))
     for sw, lab in zip(sweeps, labels):
-        for ax, (k, yl) in zip(axes, names):
-            m = np.where(sw.feasible, sw.margin(k), 0.0)
+        for ax, k in zip(axes, MARGIN_NAMES):
+            m = np.asarray(sw.margin(k), dtype=float)
+            m = np.where(np.isfinite(m), m, np.nan)
             (line,) = ax.plot(sw.theta_deg, m, label=lab)
+            bad = ~np.asarray(sw.feasible, dtype=bool)
+            if bad.any():
+                ax.plot(sw.theta_deg[bad], m[bad], "x", ms=3, color=line.get_color())
             th, v = sw.optimum(k)
             if np.isfinite(th):
                 ax.plot([th], [v], "o", color=line.get_color())
                 ax.annotate(f"{th:.0f}°, {v:.2f}", (th, v), textcoords="offset points", xytext=(4, 4), fontsize=8)
-            ax.set_xlabel("leg angle θ [deg]")
-            ax.set_ylabel(yl)
-            ax.grid(True, alpha=0.3)
+    for ax, k in zip(axes, MARGIN_NAMES):
+        ax.axhline(0.0, color="k", lw=0.8)
+        lo = ax.get_ylim()[0]
+        if lo < 0:
+            ax.axhspan(lo, 0.0, color="tab:red", alpha=0.08, lw=0, label="infeasible (< 0)")
+            ax.set_ylim(bottom=lo)
+        ax.set_xlabel("leg angle θ [deg]")
+        ax.set_ylabel(MARGIN_LABELS[k])
+        ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
+    return fig
+
+
+def plot_sweep(path: Path, sweeps: Sequence[LegSweep], labels: Sequence[str], title: str) -> None:
+    """:func:`sweep_figure` as a PNG."""
+    fig = sweep_figure(sweeps, labels, title)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def plot_map(path: Path, om: OrientationMap, title: str) -> None:
-    """Optimal leg angle and margin over roll/pitch for ζ_f and ζ_τ (thesis Figs 5.13–5.14)."""
+def cell_edges(centres: np.ndarray) -> np.ndarray:
+    """Edges of the cells around grid ``centres`` (midpoints; the end cells as wide as their neighbour)."""
+    c = np.asarray(centres, dtype=float).ravel()
+    if c.size == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
+
+
+def map_figure(om: OrientationMap, title: str):
+    """Optimal leg angle and margin over roll/pitch for ζ_f and ζ_τ (thesis Figs 5.13–5.14).
+
+    Cells span their grid edges (:func:`cell_edges`), so a value is drawn
+    centred on the roll/pitch it was computed at. Margins use a diverging
+    colormap centred at 0 (red < 0 < blue); orientations with no feasible leg
+    angle (margin −∞) are grey.
+    """
+    from matplotlib.colors import TwoSlopeNorm
+
     fig, axes = plt.subplots(2, 2, figsize=(11, 9))
-    ext = [om.pitch_deg[0], om.pitch_deg[-1], om.roll_deg[0], om.roll_deg[-1]]
-    for col, (k, unit) in enumerate((("zeta_f", "N"), ("zeta_tau", "N m"))):
-        for row, (data, lab) in enumerate(((om.opt_theta_deg[k], "optimal θ [deg]"), (om.opt_margin[k], f"max {k} [{unit}]"))):
+    xe, ye = cell_edges(om.pitch_deg), cell_edges(om.roll_deg)
+    for col, k in enumerate(("zeta_f", "zeta_tau")):
+        for row in range(2):
             ax = axes[row, col]
-            d = np.where(np.isfinite(data), data, np.nan)
-            im = ax.imshow(d, origin="lower", extent=ext, aspect="auto", cmap="viridis")
+            if row == 0:
+                d = np.where(np.isfinite(om.opt_theta_deg[k]), om.opt_theta_deg[k], np.nan)
+                cmap, norm, lab = plt.get_cmap("viridis").with_extremes(bad="0.75"), None, "optimal θ [deg]"
+            else:
+                d = np.where(np.isfinite(om.opt_margin[k]), om.opt_margin[k], np.nan)
+                fin = d[np.isfinite(d)]
+                lo = min(float(fin.min()), -1e-9) if fin.size else -1.0
+                hi = max(float(fin.max()), 1e-9) if fin.size else 1.0
+                cmap, norm = plt.get_cmap("RdBu").with_extremes(bad="0.75"), TwoSlopeNorm(vcenter=0.0, vmin=lo, vmax=hi)
+                lab = "max " + MARGIN_LABELS[k]
+            im = ax.pcolormesh(xe, ye, np.ma.masked_invalid(d), cmap=cmap, norm=norm, shading="flat")
             fig.colorbar(im, ax=ax, label=lab)
             ax.set_xlabel("pitch [deg]")
             ax.set_ylabel("roll [deg]")
-            ax.set_title(f"{k}: {lab}")
+            ax.set_title(f"{MARGIN_LABELS[k].split(' [')[0]}: {lab.split(' [')[0]} (grey: infeasible)")
     fig.suptitle(title)
     fig.tight_layout()
+    return fig
+
+
+def plot_map(path: Path, om: OrientationMap, title: str) -> None:
+    """:func:`map_figure` as a PNG."""
+    fig = map_figure(om, title)
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -7,7 +7,14 @@ import numpy as np
 
 from onboard.wrench import LegSweep, OrientationMap, leg_sweep
 from tools.wrench.output import render
-from tools.wrench.plots import MARGIN_LABELS, cell_edges, map_figure, plot_map, plot_sweep, sweep_figure
+from tools.wrench.plots import (
+    MARGIN_LABELS,
+    cell_edges,
+    map_figure,
+    plot_map,
+    plot_sweep,
+    sweep_figure,
+)
 
 
 def _sweep() -> LegSweep:

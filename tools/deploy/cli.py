@@ -2,6 +2,7 @@
 
     fpr-deploy --config deploy.yaml --dry-run      # print every step
     fpr-deploy --config deploy.yaml --hosts pi1,pi3
+    fpr-deploy px4-params --agents config/agents/ --out DIR   # PX4 parameters for real flight
 
 Builds the wheel, then per Pi over SSH: upload, install into a fresh
 per-release venv, write the agent config (stage, on every Pi); then switch
@@ -34,7 +35,8 @@ from .runner import PreflightError, deploy, preflight
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="fpr-deploy", description=__doc__.split("\n\n")[0].strip("`: \n"),
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="See tools/deploy/deploy.example.yaml for the configuration.")
+                                 epilog="See tools/deploy/deploy.example.yaml for the configuration. "
+                                        "fpr-deploy px4-params --help: PX4 parameters for real flight (docs/bringup.md).")
     ap.add_argument("--config", required=True, type=Path, help="deployment YAML (hosts, ssh, service)")
     ap.add_argument("--hosts", help="comma-separated subset of host names (default: all)")
     ap.add_argument("--wheel", type=Path, help="deploy this wheel instead of building one")
@@ -54,6 +56,11 @@ def _version(root: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["px4-params"]:
+        from .px4params import main as px4_params_main
+
+        return px4_params_main(argv[1:])
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(name)s: %(message)s")

@@ -2,10 +2,13 @@
 
 ::
 
-    fpr-gcs run [--input auto|gamepad|keyboard|script] [--script FILE] [--headless] [--duration S]
+    fpr-gcs run [--input auto|gamepad|keyboard|script] [--script FILE] [--headless] [--duration S] [--log-file F]
     fpr-gcs command arm|offboard|land|disarm|kill [--agents 0,2]
     fpr-gcs record [--duration S]
     fpr-gcs recover FILE.mcap [-o REPAIRED.mcap]
+
+With the terminal UI, logging goes to a file (``--log-file``, default next to
+the recordings) and to the UI's log pane, never to the terminal (:mod:`gcs.uilog`).
 
 Exit codes: 0 success, 1 a command was not accepted by every agent (or the
 recording failed), 2 bad input (config, arguments, unknown agent, no gamepad).
@@ -39,6 +42,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--script", type=Path, help="scripted operator (YAML of timed commands)")
     r.add_argument("--headless", action="store_true", help="no terminal UI (gamepad or script input)")
     r.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    r.add_argument("--log-file", type=Path, default=None,
+                   help="with the terminal UI, the log goes here and to the UI's log pane, never to the terminal "
+                        "(default: next to the recordings, <recorder.directory>/<recorder.prefix>_gcs_<UTC stamp>.log)")
     c = sub.add_parser("command", help="send one fleet command and wait for every ack")
     c.add_argument("action", choices=["arm", "offboard", "land", "disarm", "kill"])
     c.add_argument("--agents", default=None, help="comma-separated agent indices (default: all)")
@@ -97,6 +103,24 @@ def _source(args, cfg):
 
 
 def _run(args, cfg) -> int:
+    if args.headless:
+        return _run_station(args, cfg)
+    import contextlib
+
+    from .uilog import default_log_path, tui_logging
+
+    path = args.log_file or default_log_path(cfg.recorder.directory, cfg.recorder.prefix)
+    with contextlib.ExitStack() as stack:
+        try:
+            pane = stack.enter_context(tui_logging(path))
+        except OSError as exc:
+            raise ConfigError(f"--log-file {path}: {exc.strerror or exc}") from None
+        rc = _run_station(args, cfg, pane)
+    print(f"log: {path}")
+    return rc
+
+
+def _run_station(args, cfg, pane=None) -> int:
     from .station import GroundStation
     from .teleop import ScriptSource
 
@@ -116,7 +140,7 @@ def _run(args, cfg) -> int:
         else:
             from .ui import OperatorApp
 
-            app = OperatorApp(station, quit_after_s=args.duration)
+            app = OperatorApp(station, quit_after_s=args.duration, log_pane=pane)
             app.run()
     finally:
         snap = station.snapshot()
@@ -207,8 +231,9 @@ def _recover(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    from .uilog import LOG_FORMAT
+
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format=LOG_FORMAT)
     try:
         if args.cmd == "recover":
             return _recover(args)

@@ -1,9 +1,13 @@
-"""Per-agent health: link, PX4 mode, armed, battery, f_max, detection, EKF, C/NC, jitter.
+"""Per-agent health: link, PX4 mode, armed, battery, f_max, detection, EKF, C/NC, jitter,
+and what the agent says of itself (its state machine state and its own alerts).
 
 Fed by the bus (telemetry, info, liveliness) with the *receiver's* clock
 (agents' stamps are informative only). :meth:`HealthModel.evaluate` computes
 each agent's row and raises an alert when a value leaves its bounds (and
-clears it when it comes back), so the operator sees each problem once.
+clears it when it comes back), so the operator sees each problem once. The
+agent's own alerts (``AgentTelemetry.alerts``, e.g. "placeholder estimator")
+become operator alerts the same way (raised when the agent starts saying one,
+cleared when it stops), and every change of ``AgentTelemetry.state`` is logged.
 """
 
 from __future__ import annotations
@@ -20,7 +24,16 @@ from onboard.configfile import FieldError, check_finite
 
 from .alerts import Alert, AlertLog, Severity
 
-__all__ = ["HealthBounds", "AgentHealth", "HealthModel"]
+__all__ = ["HealthBounds", "AgentHealth", "HealthModel", "agent_alert_severity"]
+
+#: agent-reported alerts (onboard.runtime.core) the operator must act on at once
+_CRITICAL_PREFIXES = ("PX4 link down", "marker stale", "controller error", "tick errors", "landing:", "refusing",
+                      "no command_key")
+
+
+def agent_alert_severity(text: str) -> Severity:
+    """Severity of an alert the agent reports about itself (its ``telemetry.alerts``)."""
+    return Severity.CRITICAL if text.startswith(_CRITICAL_PREFIXES) else Severity.WARNING
 
 
 class HealthBounds(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -50,11 +63,29 @@ class AgentHealth:
     last_info_s: float = -math.inf
     telemetry: AgentTelemetry | None = None
     info: AgentInfo | None = None
-    problems: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)  # judged by the ground station (bounds, link)
+    age_s: float = math.inf              # telemetry age at the last evaluation (receiver clock)
+    info_age_s: float = math.inf         # ζ_i (AgentInfo) age at the last evaluation
 
     @property
     def ok(self) -> bool:
         return self.link == "up" and not self.problems
+
+    @property
+    def state(self) -> str:
+        """The agent's own state machine state (last telemetry), "" if never heard."""
+        return self.telemetry.state if self.telemetry is not None else ""
+
+    @property
+    def agent_alerts(self) -> list[str]:
+        """What the agent reports about itself (last telemetry's ``alerts``, then ``land_reason``)."""
+        t = self.telemetry
+        if t is None:
+            return []
+        out = list(t.alerts)
+        if t.land_reason and not any(a.startswith("landing: ") for a in out):
+            out.append(f"landing: {t.land_reason}")
+        return out
 
 
 class HealthModel:
@@ -67,6 +98,7 @@ class HealthModel:
         self._agents: dict[int, AgentHealth] = {i: AgentHealth(i) for i in expected}
         self._lock = threading.Lock()
         self._active: dict[tuple[int, str], str] = {}
+        self._states: dict[int, str] = {}  # last state each agent reported (transitions are logged)
 
     def _get(self, i: int) -> AgentHealth:
         a = self._agents.get(i)
@@ -138,6 +170,24 @@ class HealthModel:
             out.append(("bat_scale", "PX4 MC_BAT_SCALE_EN=1: battery compensated twice", Severity.WARNING))
         return out
 
+    def _state_change(self, a: AgentHealth) -> None:
+        t = a.telemetry
+        if t is None:
+            return
+        old = self._states.get(a.agent)
+        if old == t.state:
+            return
+        self._states[a.agent] = t.state
+        text = f"state {old} → {t.state}" if old is not None else f"state {t.state}"
+        sev = Severity.INFO
+        if t.state == "landing":
+            sev = Severity.WARNING
+            if t.land_reason:
+                text += f" ({t.land_reason})"
+        elif t.state == "link_down":
+            sev = Severity.CRITICAL
+        self.alerts.raise_(Alert(sev, f"agent {a.agent}", text))
+
     def evaluate(self, now: float) -> list[AgentHealth]:
         """Rows for every agent; raises/clears alerts as values leave/enter bounds."""
         with self._lock:
@@ -147,6 +197,10 @@ class HealthModel:
                 a = self._agents[i]
                 probs = self._problems(a, now)
                 a.problems = [text for _, text, _ in probs]
+                a.age_s, a.info_age_s = now - a.last_telemetry_s, now - a.last_info_s
+                self._state_change(a)
+                # the agent's own alerts stay active while its last telemetry says them
+                probs += [(f"said:{text}", text, agent_alert_severity(text)) for text in a.agent_alerts]
                 for kind, text, sev in probs:
                     k = (i, kind)
                     seen.add(k)
@@ -156,7 +210,10 @@ class HealthModel:
                 rows.append(AgentHealth(**{f: getattr(a, f) for f in a.__dataclass_fields__}))
             for k in list(self._active):
                 if k not in seen:
-                    del self._active[k]
+                    text = self._active.pop(k)
                     self.alerts.clear(f"health.{k[0]}.{k[1]}")
-                    self.alerts.raise_(Alert(Severity.INFO, f"agent {k[0]}", f"{k[1]} back in bounds"))
+                    if k[1].startswith("said:"):
+                        self.alerts.raise_(Alert(Severity.INFO, f"agent {k[0]}", f"no longer reports: {text}"))
+                    else:
+                        self.alerts.raise_(Alert(Severity.INFO, f"agent {k[0]}", f"{k[1]} back in bounds"))
             return rows

@@ -5,6 +5,7 @@ QGroundControl reads them, and bad agent settings are one-line errors."""
 from __future__ import annotations
 
 import json
+import re
 import lzma
 import tarfile
 from pathlib import Path
@@ -85,6 +86,10 @@ def test_shipped_agents_every_name_type_and_value_is_px4s(tmp_path, px4_meta, ca
             if name in SERIAL_PORT_PARAMS:
                 # generated per board from its serial ports: a SITL build has none of them
                 assert name not in px4_meta, f"{name} is in the SITL metadata: check it there"
+                # ... named as PX4 names them: MAV_<n>_CONFIG of an existing MAVLink instance
+                # (mavlink module.yaml serial_config), SER_<port>_BAUD (TELEM 2 = TEL2, 102)
+                inst = re.fullmatch(r"MAV_(\d)_CONFIG", name)
+                assert (inst and f"MAV_{inst[1]}_MODE" in px4_meta) or name == "SER_TEL2_BAUD", name
                 continue
             assert name in px4_meta, f"{name}: no such parameter in this PX4"
             meta = px4_meta[name]

@@ -1,12 +1,14 @@
 # Example `camera:` section of an agent config (onboard.estimation.config.CameraConfig).
-# Raspberry Pi Camera V2 at 640x480 (thesis 4.4). Replace the intrinsics with your
-# own calibration (e.g. OpenCV calibrateCamera): fx_px, fy_px, cx_px, cy_px, distortion.
+# Raspberry Pi Camera V2 at 640x480 (thesis 4.4), nominal values. Replace them with
+# your camera's calibration: `fpr-calibrate-camera PHOTOS/ --config THIS.yaml` (ChArUco
+# views; writes width_px..distortion) and the mounting with `fpr-calibrate-extrinsics`
+# (writes body_T_camera); both take --dry-run to show the change first.
 source: picamera2          # picamera2 | v4l2 | sim
 device: "0"                # picamera2 camera number, or V4L2 index / path (/dev/video0)
 width_px: 640
 height_px: 480
 fps: 20.0
-fx_px: 530.0               # 62.2 deg horizontal field of view
+fx_px: 530.0               # nominal: 62.2 deg horizontal field of view
 fy_px: 530.0
 cx_px: 320.0
 cy_px: 240.0

@@ -326,7 +326,41 @@ def test_deploy_installs_the_credentials_and_the_agent_comes_up_on_the_field_bus
     for name, (src, m) in want.items():
         assert (creds / name).read_bytes() == (robot_pki / src).read_bytes()
         assert stat.S_IMODE(os.stat(creds / name).st_mode) == m, name
+        assert os.stat(creds / name).st_uid == os.getuid(), name     # owned by the ssh user, who runs the agent
     assert not list(site.rglob("ca.key"))
+
+
+@pytest.mark.parametrize("case", ["other-agents-cert-in-its-file", "cert_name-of-another-agent"])
+def test_wrong_common_name_refused_before_any_pi_is_touched(tmp_path, sshd, site, robot_pki, capsys, case):
+    """A certificate the CA signed but for another agent (CN uav3 where the role table
+    expects uav2 for agent 1) would leave that agent deaf and mute on the field bus:
+    fpr-deploy refuses it against the real sshd before any Pi, this one or the other,
+    gets anything."""
+    pki = tmp_path / "pki"
+    shutil.copytree(robot_pki, pki)
+    (pki / "command.key").chmod(0o600)
+    hosts = []
+    for i in (0, 1):
+        creds = site / f"{case}-{i}-tls"
+        hosts.append({"name": f"pi{i}", "host": "127.0.0.1", "index": i, "remote_dir": str(site / f"{case}-{i}"),
+                      "agent_config": tls_agent_cfg(tmp_path, creds, free_port(), index=i)})
+    if case == "other-agents-cert-in-its-file":
+        for ext in (".pem", ".key"):
+            (pki / f"uav2{ext}").unlink()
+            shutil.copy2(pki / f"uav3{ext}", pki / f"uav2{ext}")
+    else:
+        hosts[1]["cert_name"] = "uav3"
+    for h, creds_dir in zip(hosts, (site / f"{case}-0-tls", site / f"{case}-1-tls")):
+        text = Path(h["agent_config"]).read_text().replace(str(creds_dir), "/etc/fpr/tls")
+        Path(h["agent_config"]).write_text(text)
+    cfg = write_cfg(tmp_path / "deploy.yaml", sshd, site, hosts, base_port(),
+                    credentials={"pki": str(pki), "command_key": True})
+    assert main(["--config", str(cfg), "--release", "t-cn"]) == 2     # refused before the wheel is even built
+    err = capsys.readouterr().err.strip()
+    assert "pi1: credentials: " in err and "common name 'uav3', expected 'uav2'" in err, err
+    assert "lets only 'uav2' publish agent 1's keys" in err and "\n" not in err, err
+    for i in (0, 1):   # neither Pi got a release, a credential or a folder
+        assert not (site / f"{case}-{i}").exists() and not (site / f"{case}-{i}-tls").exists()
 
 
 @pytest.mark.parametrize("case, needle", [

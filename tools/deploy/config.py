@@ -132,7 +132,9 @@ class HostSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     port: int | None = None            # overrides ssh.port
     user: str | None = None            # overrides ssh.user
     remote_dir: str | None = None      # overrides remote_dir
-    cert_name: str | None = None       # its certificate's name in credentials.pki (default uav<index+1>)
+    #: its certificate's file name in credentials.pki (default uav<index+1>); whatever the
+    #: file, its common name must be uav<index+1>, the role table's name for this agent
+    cert_name: str | None = None
 
     def __post_init__(self) -> None:
         if self.index < 0:

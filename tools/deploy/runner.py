@@ -161,14 +161,17 @@ def _agent_bundle(h: HostSpec, p: Path, text: str, data: dict, root: Path) -> Ag
 def _credentials(c: CredentialOptions, h: HostSpec, bundle: AgentBundle) -> list[tuple[Path, str, int]]:
     """The Pi's credential files, checked here first (signed by the CA, key matches,
     not expiring, names the agent config uses)."""
-    from tools.certs.pki import CA_CERT, PkiError, check_node
+    from tools.certs.pki import CA_CERT, PkiError, agent_cn, check_node
 
     pki = Path(c.pki)
-    cn = h.cn
+    cn = h.cn                      # the file name in the PKI folder
+    role = agent_cn(h.index)       # the common name the role table grants agent h.index's keys
     try:
-        check_node(pki / CA_CERT, pki / f"{cn}.pem", pki / f"{cn}.key", cn=cn, min_days_left=c.min_days)
+        check_node(pki / CA_CERT, pki / f"{cn}.pem", pki / f"{cn}.key", cn=role, min_days_left=c.min_days)
     except PkiError as exc:
-        raise PreflightError(f"{h.name}: credentials: {exc}") from None
+        hint = (f" (the role table, config/zenoh/field-tls.json5, lets only {role!r} publish agent "
+                f"{h.index}'s keys)") if "common name" in str(exc) else ""
+        raise PreflightError(f"{h.name}: credentials: {exc}{hint}") from None
     out = [(pki / CA_CERT, c.remote("ca.pem"), 0o644), (pki / f"{cn}.pem", c.remote("node.pem"), 0o644),
            (pki / f"{cn}.key", c.remote("node.key"), 0o600)]
     if c.mavlink_keys:

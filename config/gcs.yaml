@@ -72,6 +72,12 @@ recorder:
   rotate_interval_s: 3600
   queue_size: 200000
   fsync: false               # true also survives power loss (slower)
+  # beside the bus' JSON channels (full rate): the robot in 3D for Foxglove (/fpr/scene
+  # foxglove.SceneUpdate, /tf foxglove.FrameTransforms) and the plot topics
+  # (/fpr/agent/<i>/plot, /fpr/margin), drawn from robot_config above; 0: none
+  scene_hz: 10.0
+  gains_config: config/gains.yaml   # written as metadata (fpr.gains) and attached
+  attach: []                 # more config files attached to every recording
 
 health:
   link_timeout_s: 1.0
@@ -91,3 +97,9 @@ envelope:                    # clamp roll/pitch/leg angle where the capacity mar
 fleet:
   timeout_s: 2.0
   resend_s: 0.25
+
+live:                        # live 3D view: Foxglove WebSocket (docs/foxglove.md)
+  enabled: true
+  host: 127.0.0.1            # loopback: this machine only (read-only, but no authentication)
+  port: 8765                 # Foxglove app: Open connection -> ws://127.0.0.1:8765; 0: any free port
+  scene_hz: 20.0             # 3D scene and plot topics; the bus messages go at full rate

@@ -20,7 +20,7 @@ from .health import HealthBounds
 from .recorder import RecorderConfig
 from .teleop.config import GamepadMapping, KeyboardMapping, TeleopConfig
 
-__all__ = ["EnvelopeSettings", "FleetSettings", "GcsConfig", "load_gcs_config", "follow_robot"]
+__all__ = ["EnvelopeSettings", "FleetSettings", "LiveSettings", "GcsConfig", "load_gcs_config", "follow_robot"]
 
 
 class _S(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -53,6 +53,36 @@ class FleetSettings(_S):
                 raise FieldError(f, v, "must be > 0")
 
 
+class LiveSettings(_S):
+    """The live 3D view: a Foxglove WebSocket server (gcs.live.server; docs/foxglove.md).
+
+    Read-only (clients cannot publish or call services) but unauthenticated: it
+    binds to the loopback by default; another address shows the robot to anyone
+    who can reach it.
+    """
+
+    enabled: bool = True
+    host: str = "127.0.0.1"
+    #: TCP port of ws://host:port (Foxglove's default 8765); 0: any free port (logged)
+    port: int = 8765
+    #: rate of the 3D scene, frames and plot topics [Hz]; the bus messages go at full rate
+    scene_hz: float = 20.0
+
+    def __post_init__(self) -> None:
+        import ipaddress
+
+        if isinstance(self.port, bool) or not 0 <= self.port <= 65535:
+            raise FieldError("port", self.port, "must be a TCP port in 1..65535 (0: any free port)")
+        if self.host != "localhost":
+            try:
+                ipaddress.ip_address(self.host)
+            except ValueError:
+                raise FieldError("host", self.host, "must be an IP address (127.0.0.1: this machine only) or localhost") from None
+        check_finite("scene_hz", self.scene_hz)
+        if not 0.0 < self.scene_hz <= 100.0:
+            raise FieldError("scene_hz", self.scene_hz, "must be in (0, 100] Hz")
+
+
 class GcsConfig(_S):
     #: the robot (geometry, masses, n legs): the fleet size and the envelope's model
     robot_config: str = "config/robot.yaml"
@@ -69,6 +99,8 @@ class GcsConfig(_S):
     health: HealthBounds = HealthBounds()
     envelope: EnvelopeSettings = EnvelopeSettings()
     fleet: FleetSettings = FleetSettings()
+    #: the live 3D view (Foxglove WebSocket), on by default on the loopback
+    live: LiveSettings = LiveSettings()
     #: the robot's command key (``fpr-certs command-key``; the agents' ``command_key``):
     #: commands and teleop are signed with it (onboard.auth). None: they go unsigned,
     #: and every agent refuses them (a warning at start)
@@ -81,6 +113,11 @@ class GcsConfig(_S):
     def __post_init__(self) -> None:
         if len(set(self.agents)) != len(self.agents) or any(a < 0 for a in self.agents):
             raise FieldError("agents", self.agents, "must be distinct indices >= 0")
+        # the recording draws this robot in 3D, ζ coloured against the envelope's threshold
+        rec = self.recorder
+        if rec.robot_config != self.robot_config or rec.zeta_threshold_n != self.envelope.threshold:
+            msgspec.structs.force_setattr(self, "recorder", msgspec.structs.replace(
+                rec, robot_config=self.robot_config, zeta_threshold_n=self.envelope.threshold))
 
 
 def load_gcs_config(path: str | Path) -> GcsConfig:

@@ -45,6 +45,7 @@ class Snapshot:
     last_command: CommandReport | None
     bus_drops: dict[str, int] = field(default_factory=dict)
     input_dropped: int = 0
+    live_url: str = ""  # the Foxglove WebSocket of the live view ("" off)
 
 
 class GroundStation:
@@ -65,9 +66,11 @@ class GroundStation:
     ) -> None:
         self.config, self.clock = config, clock
         self.alerts = AlertLog()
-        self.recorder = Recorder(config.recorder, alerts=self.alerts) if config.record else None
+        self.recorder = (Recorder(config.recorder, alerts=self.alerts, effective={"gcs": config})
+                         if config.record else None)
         self.link = GcsLink(session, config.robot, recorder=self.recorder, wire=config.bus.wire, clock=clock,  # type: ignore[arg-type]
                             command_key=config.command_key)
+        self.live = self._live_view(config, session)
         self.health = HealthModel(config.health, self.alerts, expected=config.agents)
         self.link.on_alive = self.health.set_alive
         self.link.on_telemetry = self.health.update_telemetry
@@ -96,6 +99,25 @@ class GroundStation:
         self._health_thread = threading.Thread(target=self._health_loop, name="health", daemon=True)
         self.last_command: CommandReport | None = None
 
+    def _live_view(self, config: GcsConfig, session: zenoh.Session):
+        """The Foxglove live view (gcs.live.server), or None: off, or it cannot start
+        (a WARNING alert says why; flying does not depend on it)."""
+        if not config.live.enabled:
+            return None
+        try:
+            from onboard.configpaths import resolve
+            from onboard.model import load_robot
+
+            from .live.server import LiveServer
+
+            lv = config.live
+            return LiveServer(session, config.robot, load_robot(resolve(config.robot_config)), host=lv.host,
+                              port=lv.port, scene_hz=lv.scene_hz, threshold_n=config.envelope.threshold,
+                              wire=config.bus.wire)
+        except Exception as exc:  # port taken, SDK missing: the ground station runs without it
+            self.alerts.raise_(Alert(Severity.WARNING, "live", f"live 3D view off: {exc}", key="live.off"))
+            return None
+
     # ------------------------------------------------------------------ control
     def start(self) -> "GroundStation":
         if self.recorder is not None:
@@ -114,6 +136,8 @@ class GroundStation:
             if th.is_alive():
                 th.join(5.0)
         self.link.close()
+        if self.live is not None:
+            self.live.close()
         if self.recorder is not None:
             self.recorder.stop()
 
@@ -176,6 +200,7 @@ class GroundStation:
             last_command=self.last_command,
             bus_drops=dict(self.link.drops),
             input_dropped=st.dropped_nonfinite + int(getattr(self.source, "dropped_nonfinite", 0)),
+            live_url=self.live.url if self.live is not None else "",
         )
 
     @staticmethod

@@ -30,6 +30,7 @@ recorder:
   prefix: fpr-demo
   compression: zstd
   flush_interval_s: 0.5
+  scene_hz: 10.0               # the 3D channels of the recording (0: none)
 envelope:
   enabled: true
   threshold: 6.0               # N, see config/gcs.yaml
@@ -37,3 +38,8 @@ envelope:
 fleet:
   timeout_s: 5.0
   resend_s: 0.25
+live:                          # the live 3D view while the demo flies: Foxglove app ->
+  enabled: true                # Open connection -> ws://127.0.0.1:8765 (docs/foxglove.md)
+  host: 127.0.0.1
+  port: 8765
+  scene_hz: 20.0

@@ -106,9 +106,11 @@ class RecoveryReader:
     arrival order).
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, encodings: tuple[str, ...] | None = None) -> None:
         self.path = Path(path)
         self.report = RecoveryReport(path=str(self.path))
+        #: yield only messages of channels with these message encodings (None: all)
+        self.encodings = encodings
 
     def messages(self) -> Iterator[RecoveredMessage]:
         rep = self.report
@@ -173,7 +175,8 @@ class RecoveryReader:
             ch = rep.channels.get(m.channel_id)
             if ch is None:
                 raise _Damage(f"message on unknown channel {m.channel_id}")
-            yield RecoveredMessage(rep.schemas.get(ch.schema_id), ch, m)
+            if self.encodings is None or ch.message_encoding in self.encodings:
+                yield RecoveredMessage(rep.schemas.get(ch.schema_id), ch, m)
         elif opcode == Opcode.CHUNK and not in_chunk:
             chunk = Chunk.read(stream)
             data = _decompress(chunk)
@@ -201,10 +204,14 @@ class UnreadableRecording(ValueError):
     """The file cannot be read as an MCAP recording at all (one line naming it)."""
 
 
-def open_recording(path: str | Path) -> RecoveryReader:
+def open_recording(path: str | Path, encodings: tuple[str, ...] | None = ("json",)) -> RecoveryReader:
     """A crash-tolerant reader of the MCAP file at ``path``; :class:`UnreadableRecording`
     if it is missing, not a file, unreadable or not MCAP. Every reader of our recordings
-    (``fpr-log``, the thrust calibration) opens them here."""
+    (``fpr-log``, the thrust calibration) opens them here.
+
+    ``encodings``: the message encodings yielded; by default the JSON channels only
+    (the bus messages), not the protobuf 3D channels (``/fpr/scene``, ``/tf``) that
+    are there for Foxglove; None: every message."""
     p = Path(path)
     if not p.exists():
         raise UnreadableRecording(f"{p}: no such file")
@@ -218,7 +225,7 @@ def open_recording(path: str | Path) -> RecoveryReader:
     if head != MAGIC:
         what = "file is empty" if not head else "not an MCAP file (bad magic)"
         raise UnreadableRecording(f"{p}: {what}")
-    return RecoveryReader(p)
+    return RecoveryReader(p, encodings)
 
 
 def recover(path: str | Path) -> tuple[list[RecoveredMessage], RecoveryReport]:

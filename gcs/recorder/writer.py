@@ -7,6 +7,14 @@ the queue is full or recording has stopped. One writer thread owns the file:
 * messages are JSON (``message_encoding="json"``) with a self-contained JSON
   Schema per channel (``schema encoding="jsonschema"``), so Foxglove and
   PlotJuggler open the file;
+* beside them, the robot as Foxglove's well-known 3D schemas (``foxglove.SceneUpdate``
+  on ``/fpr/scene``, ``foxglove.FrameTransforms`` on ``/tf``, protobuf) and the
+  plot topics ``/fpr/agent/<i>/plot`` and ``/fpr/margin`` (JSON), derived from the
+  bus messages by :class:`gcs.live.view.RobotView` at ``scene_hz`` of log time
+  (the JSON channels stay at their full rate);
+* every file starts with metadata records (software version, git revision,
+  robot config, gains) and the configs as attachments
+  (:mod:`gcs.recorder.metadata`);
 * chunks are compressed (zstd by default, lz4 or none);
 * crash safety: the chunk in progress is closed and handed to the OS at
   least every ``flush_interval_s`` (default 0.5 s), so a ``kill -9`` loses at
@@ -38,6 +46,7 @@ from mcap.writer import CompressionType, Writer
 from onboard.configfile import FieldError, check_finite
 
 from ..alerts import Alert, AlertLog, Severity
+from .metadata import RecordingInfo, recording_info
 from .schema import json_schema_for, schema_name
 
 __all__ = ["RecorderConfig", "RecorderStats", "Recorder"]
@@ -61,8 +70,23 @@ class RecorderConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     rotate_interval_s: float = 3600.0  # 0 disables
     queue_size: int = 200_000
     fsync: bool = False
+    #: rate of the 3D channels (/fpr/scene, /tf) and plot topics [Hz of log time]; 0: none
+    scene_hz: float = 10.0
+    #: the robot the 3D channels draw; "" (the default of a bare Recorder): no 3D
+    #: channels. fpr-gcs fills it with its own ``robot_config`` (gcs.config.follow_robot)
+    robot_config: str = ""
+    #: the controller gains written as metadata and attached ("": none)
+    gains_config: str = "config/gains.yaml"
+    #: more config files attached to every recording (fpr-gcs adds its own config file)
+    attach: list[str] = []
+    #: ζ below this is drawn red, below twice it amber [N] (fpr-gcs: envelope.threshold)
+    zeta_threshold_n: float = 6.0
 
     def __post_init__(self) -> None:
+        check_finite("scene_hz", self.scene_hz)
+        if not 0.0 <= self.scene_hz <= 100.0:
+            raise FieldError("scene_hz", self.scene_hz, "must be in [0, 100] Hz (0: no 3D channels)")
+        check_finite("zeta_threshold_n", self.zeta_threshold_n)
         if self.compression not in _COMPRESSION:
             raise FieldError("compression", self.compression, f"must be one of {sorted(_COMPRESSION)}")
         check_finite("flush_interval_s", self.flush_interval_s)
@@ -119,6 +143,8 @@ class Recorder:
         wall clock for log times and rotation (``time.time_ns``).
     opener:
         opens a new file for binary writing (tests inject a failing one).
+    effective:
+        ``{name: config Struct}`` attached as ``effective/<name>.yaml`` to every file.
     """
 
     def __init__(
@@ -127,6 +153,7 @@ class Recorder:
         alerts: AlertLog | None = None,
         clock_ns: Callable[[], int] = time.time_ns,
         opener: Opener = _default_opener,
+        effective: dict[str, msgspec.Struct] | None = None,
     ) -> None:
         self.config = config
         self.alerts = alerts if alerts is not None else AlertLog()
@@ -141,12 +168,16 @@ class Recorder:
         self._file: IO[bytes] | None = None
         self._writer: Writer | None = None
         self._channels: dict[str, int] = {}
-        self._schemas: dict[type | None, int] = {}
+        self._schemas: dict[object, int] = {}
         self._file_index = 0
         self._file_started_ns = 0
         self._dirty = False
         self._last_flush = 0.0
         self._seq: dict[str, int] = {}
+        self._effective = dict(effective or {})
+        self._info: RecordingInfo | None = None
+        self._view: Any = None  # gcs.live.view.RobotView, built on the writer thread
+        self.scene_errors = 0
 
     # ------------------------------------------------------------ producer side
     def record(
@@ -157,6 +188,7 @@ class Recorder:
         log_time_ns: int | None = None,
         publish_time_ns: int | None = None,
         sequence: int | None = None,
+        struct: msgspec.Struct | None = None,
     ) -> bool:
         """Queue one JSON-encoded message on ``topic``; False if it was dropped.
 
@@ -168,7 +200,7 @@ class Recorder:
                 self._stats.dropped_after_failure += 1
             return False
         t = self._clock_ns() if log_time_ns is None else log_time_ns
-        item = (topic, data, schema, t, t if publish_time_ns is None else publish_time_ns, sequence)
+        item = (topic, data, schema, t, t if publish_time_ns is None else publish_time_ns, sequence, struct)
         try:
             self._queue.put_nowait(item)
         except queue.Full:
@@ -181,7 +213,7 @@ class Recorder:
 
     def record_struct(self, topic: str, msg: msgspec.Struct, **kw: Any) -> bool:
         """Queue a typed bus message (encoded to JSON here, schema from its type)."""
-        return self.record(topic, msgspec.json.encode(msg), schema=type(msg), **kw)
+        return self.record(topic, msgspec.json.encode(msg), schema=type(msg), struct=msg, **kw)
 
     def rotate(self) -> None:
         """Finish the current file and start the next one (from any thread)."""
@@ -236,6 +268,9 @@ class Recorder:
     def _run(self) -> None:
         interval = self.config.flush_interval_s
         try:
+            c = self.config
+            self._info = recording_info(c.robot_config, c.gains_config, list(c.attach), self._effective, c)
+            self._make_view()
             self._open_next()
             while True:
                 timeout = max(0.0, self._last_flush + interval - time.monotonic())
@@ -280,7 +315,7 @@ class Recorder:
                 self._stats.written += n
 
     def _write(self, item: tuple[Any, ...]) -> None:
-        topic, data, schema, log_ns, pub_ns, seq = item
+        topic, data, schema, log_ns, pub_ns, seq, struct = item
         w = self._writer
         assert w is not None
         ch = self._channels.get(topic)
@@ -291,6 +326,80 @@ class Recorder:
             self._seq[topic] = seq + 1
         w.add_message(channel_id=ch, log_time=log_ns, publish_time=pub_ns, data=data, sequence=seq & 0xFFFFFFFF)
         self._dirty = True
+        if struct is not None and self._view is not None:
+            self._write_scene(struct, log_ns)
+
+    # ------------------------------------------------------- 3D and plot channels
+    def _make_view(self) -> None:
+        c = self.config
+        if not c.robot_config or c.scene_hz <= 0:
+            return
+        try:
+            from onboard.configpaths import resolve
+            from onboard.model import load_robot
+
+            from ..live.view import RobotView, capacity_margins_fn
+
+            params = load_robot(resolve(c.robot_config))
+            self._view = RobotView(params, scene_hz=c.scene_hz, threshold_n=c.zeta_threshold_n,
+                                   margin_fn=capacity_margins_fn(params))
+        except Exception as exc:  # the 3D channels are an extra: never stop the recording for them
+            _log.warning("recording without 3D channels: %s", exc)
+
+    def _write_scene(self, struct: msgspec.Struct, log_ns: int) -> None:
+        from ..live.foxglove_msgs import encode_frame
+
+        try:
+            frame = self._view.ingest(struct, log_ns)
+            if frame is None:
+                return
+            out = encode_frame(frame)
+        except Exception:
+            self.scene_errors += 1
+            if self.scene_errors == 1:
+                _log.exception("3D channel frame failed (counted, recording goes on)")
+            return
+        w = self._writer
+        assert w is not None
+        for topic, kind, data in out:
+            ch = self._channels.get(topic)
+            if ch is None:
+                ch = self._register_kind(topic, kind)
+            seq = self._seq.get(topic, 0)
+            self._seq[topic] = seq + 1
+            w.add_message(channel_id=ch, log_time=log_ns, publish_time=log_ns, data=data, sequence=seq & 0xFFFFFFFF)
+
+    def _register_kind(self, topic: str, kind: str) -> int:
+        from ..live.foxglove_msgs import json_schema_of
+
+        w = self._writer
+        assert w is not None
+        sid = self._schemas.get(kind)
+        if sid is None:
+            if kind in ("scene", "tf"):
+                from foxglove.messages import FrameTransforms, SceneUpdate
+
+                s = (SceneUpdate if kind == "scene" else FrameTransforms).get_schema()
+                sid = w.register_schema(name=s.name, encoding=s.encoding, data=bytes(s.data))
+            else:
+                name, data = json_schema_of(kind)
+                sid = w.register_schema(name=name, encoding="jsonschema", data=data)
+            self._schemas[kind] = sid
+        enc = "protobuf" if kind in ("scene", "tf") else "json"
+        ch = w.register_channel(topic=topic, message_encoding=enc, schema_id=sid)
+        self._channels[topic] = ch
+        return ch
+
+    def _write_info(self) -> None:
+        w, info = self._writer, self._info
+        assert w is not None
+        if info is None:
+            return
+        now = self._clock_ns()
+        for name, data in info.metadata.items():
+            w.add_metadata(name, data)
+        for a in info.attachments:
+            w.add_attachment(create_time=now, log_time=now, name=a.name, media_type=a.media_type, data=a.data)
 
     def _register(self, topic: str, schema: type | None) -> int:
         w = self._writer
@@ -327,6 +436,7 @@ class Recorder:
         self._writer.start(profile="", library="fpr-gcs")
         self._channels.clear()
         self._schemas.clear()
+        self._write_info()
         self._file_started_ns = self._clock_ns()
         self._dirty = True
         self._flush()

@@ -2,10 +2,20 @@
 
 :class:`MarkerDetector` finds the configured marker (dictionary, id, size)
 with ``cv2.aruco.ArucoDetector``, estimates ``ᶜT_M`` with ``solvePnP``
-(IPPE_SQUARE; both planar solutions are scored and the better one kept) and
-chains it with the fixed transforms of Table D.1 into ``ᵖT_bᵢ`` (4.2).  Each
-detection carries its capture stamp and quality figures: RMS reprojection
-error, marker area in the image and the IPPE ambiguity ratio.
+(IPPE_SQUARE; both planar solutions kept, chosen by the predicted pose when
+there is one: :mod:`onboard.estimation.ippe`) and chains it with the fixed
+transforms of Table D.1 into ``ᵖT_bᵢ`` (4.2).  Each detection carries its
+capture stamp and quality figures: RMS reprojection error, marker area in the
+image and the IPPE ambiguity ratio.
+
+Recall: the full-frame pass uses OpenCV's own adaptive-threshold windows
+(3, 13, 23 px), so every marker OpenCV's default detector finds is found.
+Speed: with a predicted pose the marker is searched first in a crop around
+its predicted image position (all three windows, a fraction of the pixels);
+without one, a two-window full-frame pass (5, 15 px) runs first and the
+OpenCV-window pass only when the marker was not found.  Corners are refined
+by :func:`refine_corners_align` (inverse-compositional alignment of the known
+marker image, ECC's criterion at a fraction of ``findTransformECC``'s cost).
 
 Bad input (no image, empty, wrong dtype/size/channels, non-finite stamp) and
 unusable detections (no marker, other ids only, bad reprojection) return
@@ -25,7 +35,8 @@ from numpy.typing import NDArray
 
 from onboard.estimation.camera import Frame
 from onboard.estimation.config import CameraConfig, MarkerConfig
-from onboard.estimation.transforms import hom, inv, platform_T_body, pose_to_vec
+from onboard.estimation.ippe import choose_ippe
+from onboard.estimation.transforms import cam_T_marker, hom, platform_T_body, pose_to_vec
 
 Array = NDArray[np.float64]
 
@@ -36,13 +47,21 @@ __all__ = [
     "REFINE_METHODS",
     "square_object_points",
     "detector_parameters",
+    "refine_corners_align",
     "refine_corners_ecc",
     "refine_corners_edges",
+    "FAST_WINDOWS",
+    "OPENCV_WINDOWS",
 ]
 
 
-#: Corner refinement methods of :class:`MarkerDetector` (most to least accurate).
-REFINE_METHODS = ("ecc", "edges", "none")
+#: Corner refinement methods of :class:`MarkerDetector` ("align" and "ecc" about equally accurate, then
+#: "edges", then "none"); "align" is the default: about 3x faster than "ecc".
+REFINE_METHODS = ("align", "ecc", "edges", "none")
+
+#: Adaptive-threshold windows (min, max, step) [px]: OpenCV's defaults, and the two-window fast pass.
+OPENCV_WINDOWS = (3, 23, 10)
+FAST_WINDOWS = (5, 15, 10)
 
 
 def square_object_points(size_m: float) -> NDArray[np.float32]:
@@ -51,14 +70,18 @@ def square_object_points(size_m: float) -> NDArray[np.float32]:
     return np.array([[-s, s, 0.0], [s, s, 0.0], [s, -s, 0.0], [-s, -s, 0.0]], np.float32)
 
 
-def detector_parameters(subpixel: bool = True, fast: bool = True) -> cv2.aruco.DetectorParameters:
+def detector_parameters(subpixel: bool = True, fast: bool = False) -> cv2.aruco.DetectorParameters:
     """Detector parameters used on board.
 
     ``subpixel``: cornerSubPix refinement of the detector's corners (the
-    starting point of the ECC/edge refinement).  ``fast``: two
-    adaptive-threshold windows (5 and 15 px) instead of OpenCV's three (3, 13,
-    23): about 1.5x faster.  (The ArUco3 downscaled search is faster still
-    but lost a third of the detections on our blurred/noisy sequences.)
+    starting point of the edge refinement; the template alignments do not
+    need it).  ``fast``: two adaptive-threshold windows (5 and 15 px) instead
+    of OpenCV's three (3, 13, 23): about 1.5x faster, but it misses some small
+    markers OpenCV finds (a 21x16 px one on a real photo), so
+    :class:`MarkerDetector` uses it only as a first pass followed by the
+    OpenCV windows when the marker was not found.  (The ArUco3 downscaled
+    search is faster still but lost a third of the detections on our
+    blurred/noisy sequences.)
     """
     p = cv2.aruco.DetectorParameters()
     if subpixel:
@@ -67,10 +90,8 @@ def detector_parameters(subpixel: bool = True, fast: bool = True) -> cv2.aruco.D
         p.relativeCornerRefinmentWinSize = 0.6
         p.cornerRefinementMinAccuracy = 0.01
         p.cornerRefinementMaxIterations = 30
-    if fast:
-        p.adaptiveThreshWinSizeMin = 5
-        p.adaptiveThreshWinSizeMax = 15
-        p.adaptiveThreshWinSizeStep = 10
+    w = FAST_WINDOWS if fast else OPENCV_WINDOWS
+    p.adaptiveThreshWinSizeMin, p.adaptiveThreshWinSizeMax, p.adaptiveThreshWinSizeStep = w
     return p
 
 
@@ -85,15 +106,27 @@ class MarkerPose:
     area_px: float
     ambiguity: float  #: reprojection error of the best / the other IPPE solution (0 good .. 1 ambiguous)
     T_cam_marker_alt: Array | None = None  #: the other IPPE solution (planar pose ambiguity), if any
+    reproj_err_alt_px: float = math.inf  #: RMS reprojection error of ``T_cam_marker_alt``
 
-    def closest_to(self, R_prior: Array) -> "MarkerPose":
-        """This pose or its IPPE alternative, whichever rotation is closer to ``R_prior``."""
+    def swapped(self) -> "MarkerPose":
+        """The same marker with the IPPE alternative as the pose (``self`` if there is none)."""
         if self.T_cam_marker_alt is None:
             return self
-        if np.trace(R_prior.T @ self.T_cam_marker_alt[:3, :3]) > np.trace(R_prior.T @ self.T_cam_marker[:3, :3]):
-            return MarkerPose(self.marker_id, self.corners_px, self.T_cam_marker_alt, self.reproj_err_px,
-                              self.area_px, 1.0 / max(self.ambiguity, 1e-12), self.T_cam_marker)  # fmt: skip
-        return self
+        amb = self.reproj_err_alt_px / self.reproj_err_px if self.reproj_err_px > 0 else 0.0
+        return MarkerPose(self.marker_id, self.corners_px, self.T_cam_marker_alt, self.reproj_err_alt_px,
+                          self.area_px, amb, self.T_cam_marker, self.reproj_err_px)  # fmt: skip
+
+    def choose(self, R_pred: Array | None, **kw: float) -> "MarkerPose":
+        """This pose or its IPPE alternative, as :func:`~onboard.estimation.ippe.choose_ippe` picks with ``R_pred``."""
+        if self.T_cam_marker_alt is None:
+            return self
+        c = choose_ippe([self.T_cam_marker[:3, :3], self.T_cam_marker_alt[:3, :3]],
+                        [self.reproj_err_px, self.reproj_err_alt_px], R_pred, **kw)  # fmt: skip
+        return self.swapped() if c.index == 1 else self
+
+    def closest_to(self, R_prior: Array) -> "MarkerPose":
+        """This pose or its IPPE alternative, whichever rotation is closer to ``R_prior`` (no tie-break)."""
+        return self.choose(R_prior, tie_rad=0.0, trust_rad=math.pi)
 
 
 @dataclass(frozen=True, slots=True)
@@ -239,14 +272,117 @@ def refine_corners_ecc(
     return out.astype(np.float32)
 
 
+@lru_cache(maxsize=64)
+def _align_template(dictionary: str, marker_id: int, ppb: int) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], Array]:
+    """Corners, zero-mean unit-norm template (inner pixels), the (8, N) Gauss-Newton step matrix and
+    the (8, 8) motion of the corners per parameter (template pixels).
+
+    Inverse compositional (Baker & Matthews): the steepest-descent images of
+    the template under a homography, ``∇T · ∂W/∂p`` at ``p = 0``, and
+    ``(SDᵀSD)⁻¹ SDᵀ`` are computed once per marker id and scale.
+    """
+    tpl, tc = _ecc_template(dictionary, marker_id, ppb)
+    n = tpl.shape[0]
+    gx = cv2.Sobel(tpl, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)[1:-1, 1:-1].ravel().astype(np.float64)
+    gy = cv2.Sobel(tpl, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)[1:-1, 1:-1].ravel().astype(np.float64)
+    ys, xs = np.mgrid[1 : n - 1, 1 : n - 1].astype(np.float64)
+    x, y = xs.ravel(), ys.ravel()
+    t = tpl[1:-1, 1:-1].ravel().astype(np.float64)
+    t -= t.mean()
+    norm = float(np.sqrt(t @ t))
+    gx, gy = gx / norm, gy / norm
+    r = gx * x + gy * y
+    sd = np.stack([gx * x, gy * x, gx * y, gy * y, gx, gy, -r * x, -r * y], 1)
+    cx, cy = tc[:, 0].astype(np.float64), tc[:, 1].astype(np.float64)
+    z, o = np.zeros(4), np.ones(4)
+    jc = np.concatenate([np.stack([cx, z, cy, z, o, z, -cx * cx, -cx * cy], 1),
+                         np.stack([z, cx, z, cy, z, o, -cx * cy, -cy * cy], 1)])  # fmt: skip
+    return tc, (t / norm).astype(np.float32), np.linalg.solve(sd.T @ sd, sd.T).astype(np.float32), jc
+
+
+def refine_corners_align(
+    gray: np.ndarray, corners: NDArray[np.float32], dictionary: str, marker_id: int, iterations: int = 8
+) -> NDArray[np.float32] | None:
+    """Corners (4,2) from a homography aligning the known marker image to ``gray``.
+
+    The same criterion as :func:`refine_corners_ecc` (zero-mean normalised
+    correlation of the marker template with the image, all pixels), solved by
+    inverse-compositional Gauss-Newton with the template's Jacobian computed
+    once per id and scale: about 0.15 ms per marker instead of 0.45 ms for
+    ``findTransformECC``, with the same accuracy on the real photos (board
+    fit 1.5–1.9 mm RMS for both).  Stops when an update moves the corners by
+    less than 0.02 px.  Returns ``None`` if the patch is flat, correlates
+    poorly (< 0.8) or a corner moves by more than 2 px.
+    """
+    c = corners.reshape(4, 2).astype(np.float32)
+    bits = _marker_bits(dictionary)
+    side = math.sqrt(_quad_area(c))
+    ppb = min(max(round(side / bits), 3), 6)
+    tc, t, step, jc = _align_template(dictionary, int(marker_id), ppb)
+    px_per_tpl = side / (bits * ppb)
+    m = (bits + 2) * ppb - 2  # inner template pixels (the Sobel border dropped)
+    h, w_img = gray.shape[:2]
+    pad = 2.0 * side / bits + 4.0
+    (cx0, cy0), (cx1, cy1) = c.min(0).tolist(), c.max(0).tolist()
+    x0, y0 = max(int(cx0 - pad), 0), max(int(cy0 - pad), 0)
+    x1, y1 = min(int(cx1 + pad) + 1, w_img), min(int(cy1 + pad) + 1, h)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    crop = gray[y0:y1, x0:x1].astype(np.float32)  # float: no rounding of the interpolated patch
+    off = np.array([x0, y0], np.float32)
+    H = cv2.getPerspectiveTransform(tc, c - off).astype(np.float64)  # template -> crop
+    w = t
+    for _ in range(iterations):
+        w = cv2.warpPerspective(crop, H @ _SHIFT1, (m, m), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                borderMode=cv2.BORDER_REPLICATE).ravel()  # fmt: skip
+        w -= w.sum() / w.size
+        nw = math.sqrt(float(w @ w))
+        if nw < 1e-6:
+            return None
+        w /= nw
+        dp = step @ (w - t)
+        D = np.array([[dp[0], dp[2], dp[4]], [dp[1], dp[3], dp[5]], [dp[6], dp[7], 0.0]])
+        H = H @ (_EYE3 - D + D @ D)  # W(p) ∘ W(Δp)⁻¹, inverse to second order
+        if float(np.abs(jc @ dp).max()) * px_per_tpl < 0.02:  # corners moved < 0.02 px
+            break
+    prev = _apply_h(H, tc) + off
+    if not np.all(np.isfinite(prev)) or float(w @ t) < 0.8 or np.abs(prev - c).max() > 2.0:
+        return None
+    return prev.astype(np.float32)
+
+
+_EYE3 = np.eye(3)
+_SHIFT1 = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [0.0, 0.0, 1.0]])  # warped pixel (u, v) -> template pixel (u+1, v+1)
+
+
+def _apply_h(H: Array, pts: NDArray[np.float32]) -> Array:
+    """``pts`` (4,2) mapped by the homography ``H``."""
+    q = pts.astype(np.float64) @ H[:, :2].T + H[:, 2]
+    return q[:, :2] / q[:, 2:3]
+
+
+@lru_cache(maxsize=16)
+def _marker_bits(dictionary: str) -> int:
+    """Marker side in bits, black border included."""
+    return int(cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary)).markerSize) + 2
+
+
 def _quad_area(c: NDArray[np.float32]) -> float:
     """Area [px²] of a quadrilateral (4,2) (shoelace)."""
-    x0, y0, x1, y1, x2, y2, x3, y3 = (float(v) for v in c.reshape(8))
+    x0, y0, x1, y1, x2, y2, x3, y3 = c.reshape(8).tolist()
     return 0.5 * abs((x0 * y1 - x1 * y0) + (x1 * y2 - x2 * y1) + (x2 * y3 - x3 * y2) + (x3 * y0 - x0 * y3))
 
 
 class MarkerDetector:
-    """Detect the configured marker and compute ``ᵖT_bᵢ``; stateless apart from counters."""
+    """Detect the configured marker and compute ``ᵖT_bᵢ``; stateless apart from counters.
+
+    ``params`` replaces the full-frame detector's parameters (default: OpenCV's
+    windows, :func:`detector_parameters`); ``fast_first`` runs the two-window
+    pass first when there is no predicted pose (``False``: OpenCV's windows
+    only).  ``roi_margin`` sizes the crop around the predicted marker: the
+    predicted corners' bounding box grown by this fraction of the marker's
+    side (at least ``roi_min_margin_px``).
+    """
 
     def __init__(
         self,
@@ -255,15 +391,20 @@ class MarkerDetector:
         params: cv2.aruco.DetectorParameters | None = None,
         max_reproj_px: float = 3.0,
         min_area_px: float = 64.0,
-        refine: str = "ecc",
-        ambiguity_limit: float = 0.5,
+        refine: str = "align",
+        ambiguity_limit: float = 0.0,
+        fast_first: bool = True,
+        roi_margin: float = 0.75,
+        roi_min_margin_px: float = 24.0,
     ) -> None:
         if refine not in REFINE_METHODS:
             raise ValueError(f"refine = {refine!r}: must be one of {', '.join(REFINE_METHODS)}")
         self.camera = camera
         self.marker = marker
         self._dict = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, marker.dictionary))
-        self._det = cv2.aruco.ArucoDetector(self._dict, params or detector_parameters())
+        subpixel = refine in ("edges", "none")  # the template alignments start from the raw corners
+        self._det = cv2.aruco.ArucoDetector(self._dict, params or detector_parameters(subpixel))
+        self._det_fast = cv2.aruco.ArucoDetector(self._dict, detector_parameters(subpixel, fast=True)) if fast_first else None
         self._obj = square_object_points(marker.size_m)
         self._K = camera.K
         self._dist = camera.dist if camera.dist.size else np.zeros(0)
@@ -273,7 +414,10 @@ class MarkerDetector:
         self._platform_T_marker = marker.platform_T_marker.matrix()
         self.max_reproj_px = max_reproj_px
         self.min_area_px = min_area_px
+        self.roi_margin = roi_margin
+        self.roi_min_margin_px = roi_min_margin_px
         self.drops: Counter[str] = Counter()
+        self.passes: Counter[str] = Counter()  #: detector passes run: "roi", "fast", "full"
         self.refine_fallbacks = 0
         self.prior_choices = 0
         self.ambiguity_limit = ambiguity_limit
@@ -309,21 +453,23 @@ class MarkerDetector:
     def pose_of(
         self, corners: NDArray[np.float32], marker_id: int, size_m: float | None = None, gray: np.ndarray | None = None
     ) -> MarkerPose | None:
-        """``ᶜT_M`` of one marker from its 4 corners (IPPE_SQUARE, best of the two solutions).
+        """``ᶜT_M`` of one marker from its 4 corners (IPPE_SQUARE, both solutions, the better first).
 
-        With ``gray``, the corners are first refined (``refine``: ``ecc`` →
-        :func:`refine_corners_ecc`, falling back to ``edges`` →
-        :func:`refine_corners_edges`, falling back to the detector's corners)
-        and undistorted, so PnP runs on ideal pinhole points; ``none`` uses
-        the detector's corners with the camera's distortion.
+        With ``gray``, the corners are first refined (``refine``: ``align`` →
+        :func:`refine_corners_align` or ``ecc`` → :func:`refine_corners_ecc`,
+        falling back to ``edges`` → :func:`refine_corners_edges`, falling back
+        to the detector's corners) and undistorted, so PnP runs on ideal
+        pinhole points; ``none`` uses the detector's corners with the
+        camera's distortion.
         """
         obj = self._obj if size_m is None else square_object_points(size_m)
         c = corners.reshape(4, 2)
         dist = self._dist
         if gray is not None and self.refine != "none":
             rc = None
-            if self.refine == "ecc":
-                rc = refine_corners_ecc(gray, c, self.marker.dictionary, marker_id)
+            if self.refine in ("align", "ecc"):
+                fn = refine_corners_align if self.refine == "align" else refine_corners_ecc
+                rc = fn(gray, c, self.marker.dictionary, marker_id)
                 if rc is not None and self._dist.size:
                     rc = cv2.undistortPoints(rc.reshape(-1, 1, 2).astype(np.float64), self._K, self._dist, P=self._K)
                     rc = rc.reshape(4, 2).astype(np.float32)
@@ -349,35 +495,119 @@ class MarkerDetector:
         T = hom(R, np.asarray(tvecs[k], float).ravel())
         if not np.all(np.isfinite(T)) or T[2, 3] <= 0:
             return None
-        T_alt = None
+        T_alt, e_alt = None, math.inf
         if n > 1:
             R2, _ = cv2.Rodrigues(rvecs[1 - k])
             T_alt = hom(R2, np.asarray(tvecs[1 - k], float).ravel())
-            if not np.all(np.isfinite(T_alt)):
-                T_alt = None
-        return MarkerPose(int(marker_id), corners.reshape(4, 2), T, float(e[k]), _quad_area(corners.reshape(4, 2)), amb, T_alt)
+            e_alt = float(e[1 - k])
+            if not np.all(np.isfinite(T_alt)) or T_alt[2, 3] <= 0:
+                T_alt, e_alt = None, math.inf
+        c4 = corners.reshape(4, 2)
+        return MarkerPose(int(marker_id), c4, T, float(e[k]), _quad_area(c4), amb, T_alt, e_alt)
 
-    def detect_all(self, image: np.ndarray, size_m: float | None = None) -> list[MarkerPose]:
-        """Poses of every marker of the dictionary in ``image`` (all of the same size)."""
+    # -- detection passes ------------------------------------------------------------
+    def _find(self, det: cv2.aruco.ArucoDetector, gray: np.ndarray, x0: int = 0, y0: int = 0) -> tuple[list, list[int]]:
+        """Corners (list of (1,4,2), full-image pixels) and ids found by ``det`` in ``gray``."""
+        corners, ids, _ = det.detectMarkers(gray)
+        if ids is None or len(ids) == 0:
+            return [], []
+        if x0 or y0:
+            off = np.float32([x0, y0])
+            corners = [c + off for c in corners]
+        return list(corners), [int(i) for i in ids.ravel()]
+
+    def predicted_roi(self, prior_T_platform_body: Array) -> tuple[int, int, int, int] | None:
+        """Crop ``(x0, y0, x1, y1)`` around the marker as seen from the predicted ``ᵖT_bᵢ``, or ``None``.
+
+        ``None`` when the marker is predicted behind the camera, out of the
+        image, or so large that a crop would not save time.
+        """
+        T_cm = cam_T_marker(np.asarray(prior_T_platform_body, float), self._body_T_cam, self._platform_T_marker)
+        if not np.all(np.isfinite(T_cm)) or T_cm[2, 3] <= 1e-3:
+            return None
+        rvec, _ = cv2.Rodrigues(T_cm[:3, :3])
+        try:
+            pts, _ = cv2.projectPoints(self._obj, rvec, T_cm[:3, 3], self._K, self._dist if self._dist.size else None)
+        except cv2.error:
+            return None
+        pts = pts.reshape(4, 2)
+        if not np.all(np.isfinite(pts)) or np.abs(pts).max() > 1e5:
+            return None
+        side = math.sqrt(max(_quad_area(pts.astype(np.float32)), 1.0))
+        m = max(self.roi_margin * side, self.roi_min_margin_px)
+        h, w = self.camera.shape
+        x0, y0 = (int(max(math.floor(v - m), 0)) for v in pts.min(0))
+        x1, y1 = int(min(math.ceil(pts[:, 0].max() + m), w)), int(min(math.ceil(pts[:, 1].max() + m), h))
+        if x1 - x0 < 24 or y1 - y0 < 24 or (x1 - x0) * (y1 - y0) > 0.5 * w * h:
+            return None
+        return x0, y0, x1, y1
+
+    def detect_all(self, image: np.ndarray, size_m: float | None = None, expected: int | None = None) -> list[MarkerPose]:
+        """Poses of every marker of the dictionary in ``image`` (all of the same size).
+
+        Every marker OpenCV's default detector finds is found.  With
+        ``expected`` (how many markers should be visible, e.g. a board's), the
+        two-window pass runs first and the OpenCV-window pass only if it found
+        fewer; the union is returned.
+        """
         gray = self._gray(image)
         if gray is None:
             return []
-        corners, ids, _ = self._det.detectMarkers(gray)
+        found: dict[int, list] = {}
+        if expected is not None and self._det_fast is not None:
+            self.passes["fast"] += 1
+            for c, i in zip(*self._find(self._det_fast, gray)):
+                found.setdefault(i, []).append(c)
+        if expected is None or self._det_fast is None or sum(map(len, found.values())) < expected:
+            self.passes["full"] += 1
+            full: dict[int, list] = {}
+            for c, i in zip(*self._find(self._det, gray)):
+                full.setdefault(i, []).append(c)
+            found = {**found, **full}
         out = []
-        if ids is not None:
-            for c, i in zip(corners, ids.ravel()):
-                p = self.pose_of(c, int(i), size_m, gray)
+        for i, cs in found.items():
+            for c in cs:
+                p = self.pose_of(c, i, size_m, gray)
                 if p is not None:
                     out.append(p)
         return out
 
+    def _locate(self, gray: np.ndarray, prior_T_platform_body: Array | None) -> tuple[list, list[int]]:
+        """Corners of the configured marker and all ids seen, from the cheapest pass that finds it."""
+        mine_id = self.marker.id
+        seen: list[int] = []
+        roi = self.predicted_roi(prior_T_platform_body) if prior_T_platform_body is not None else None
+        if roi is not None:
+            x0, y0, x1, y1 = roi
+            self.passes["roi"] += 1
+            cs, ids = self._find(self._det, gray[y0:y1, x0:x1], x0, y0)
+            mine = [c for c, i in zip(cs, ids) if i == mine_id]
+            if mine:
+                return mine, ids
+            seen += ids
+        elif self._det_fast is not None:
+            self.passes["fast"] += 1
+            cs, ids = self._find(self._det_fast, gray)
+            mine = [c for c, i in zip(cs, ids) if i == mine_id]
+            if mine:
+                return mine, ids
+            seen += ids
+        self.passes["full"] += 1
+        cs, ids = self._find(self._det, gray)
+        return [c for c, i in zip(cs, ids) if i == mine_id], seen + ids
+
     def detect(self, frame: Frame, prior_T_platform_body: Array | None = None) -> MarkerDetection | None:
         """The configured marker in ``frame`` as ``ᵖT_bᵢ``, or ``None`` (reason counted).
 
-        ``prior_T_platform_body`` (e.g. the EKF's prediction) resolves the
-        planar IPPE ambiguity: when the two solutions' reprojection errors are
-        within ``ambiguity_limit`` of each other, the one whose rotation is
-        closer to the prior is used (counted in ``prior_choices``).
+        ``prior_T_platform_body`` (the EKF's prediction, or the previous pose)
+        is used twice: the marker is first searched in a crop around its
+        predicted image position (:meth:`predicted_roi`; the full frame if it
+        is not there), and it resolves the planar IPPE ambiguity
+        (:func:`~onboard.estimation.ippe.choose_ippe`: the solution whose
+        rotation is closer to the prediction, reprojection error as the
+        tie-break), when the two solutions' reprojection-error ratio is at
+        least ``ambiguity_limit`` (default 0: always).  Choices that overrule
+        the reprojection error are counted in ``prior_choices``.
         """
         self.frames += 1
         if not isinstance(frame, Frame):
@@ -389,13 +619,14 @@ class MarkerDetector:
         gray = self._gray(frame.image)
         if gray is None:
             return None
-        corners, ids, _ = self._det.detectMarkers(gray)
-        if ids is None or len(ids) == 0:
-            self.drops["no_marker"] += 1
-            return None
-        mine = [c for c, i in zip(corners, ids.ravel()) if int(i) == self.marker.id]
+        if prior_T_platform_body is not None:
+            prior_T_platform_body = np.asarray(prior_T_platform_body, float)
+            if prior_T_platform_body.shape != (4, 4) or not np.all(np.isfinite(prior_T_platform_body)):
+                self.drops["bad_prior"] += 1  # counted; detected without it
+                prior_T_platform_body = None
+        mine, ids = self._locate(gray, prior_T_platform_body)
         if not mine:
-            self.drops["wrong_id"] += 1
+            self.drops["wrong_id" if ids else "no_marker"] += 1
             return None
         if len(mine) > 1:
             self.drops["duplicate_id"] += 1  # counted; the largest one is used
@@ -411,9 +642,12 @@ class MarkerDetector:
         if pose.reproj_err_px > self.max_reproj_px:
             self.drops["bad_reprojection"] += 1
             return None
-        if prior_T_platform_body is not None and pose.ambiguity > self.ambiguity_limit:
-            R_prior = (inv(self._body_T_cam) @ inv(prior_T_platform_body) @ self._platform_T_marker)[:3, :3]
-            chosen = pose.closest_to(R_prior)
+        if prior_T_platform_body is not None and pose.ambiguity >= self.ambiguity_limit:
+            if pose.reproj_err_alt_px > self.max_reproj_px:
+                pose = MarkerPose(pose.marker_id, pose.corners_px, pose.T_cam_marker, pose.reproj_err_px, pose.area_px,
+                                  pose.ambiguity)  # fmt: skip
+            R_pred = cam_T_marker(prior_T_platform_body, self._body_T_cam, self._platform_T_marker)[:3, :3]
+            chosen = pose.choose(R_pred)
             if chosen is not pose:
                 self.prior_choices += 1
                 pose = chosen

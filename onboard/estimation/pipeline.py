@@ -48,9 +48,26 @@ class AgentEstimator:
         """EKF prediction with the body rate ``ᵇⁱωᵢ`` [rad/s] (4.10–4.13)."""
         return self.ekf.predict(t_s, gyro_rad_s)
 
+    def prediction(self, stamp_s: float) -> Array | None:
+        """The EKF's predicted ``ᵖT_bᵢ`` (4.15) for a frame captured at ``stamp_s``, or ``None``.
+
+        ``None`` before initialisation and when the filter is stale (its
+        prediction is then no guide: the detector searches the whole frame and
+        takes the IPPE solution of smaller reprojection error).
+        """
+        out = self.ekf.output(stamp_s)
+        return out.T if out.initialized and not out.stale else None
+
     def on_frame(self, frame: Frame) -> str:
-        """Detect, chain (4.2) and correct the EKF; returns what happened (counted in ``results``)."""
-        prior = self.ekf.output().T if self.ekf.initialized else None
+        """Detect, chain (4.2) and correct the EKF; returns what happened (counted in ``results``).
+
+        The EKF's prediction is passed to the detector: it is searched for
+        around the predicted marker position first and the planar IPPE
+        ambiguity is resolved by rotation distance to the prediction
+        (:func:`onboard.estimation.ippe.choose_ippe`).
+        """
+        stamp = frame.stamp_s if isinstance(frame, Frame) and isinstance(frame.stamp_s, (int, float)) else None
+        prior = self.prediction(stamp) if stamp is not None and np.isfinite(stamp) else None
         det = self.detector.detect(frame, prior)
         if det is None:
             self.results["no_detection"] += 1

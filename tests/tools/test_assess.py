@@ -151,3 +151,24 @@ def test_bad_script_or_options_are_one_line(good_flight, script, tmp_path, capsy
     assert err == f"fpr-log: {p}: no step with event 'land' (a flight needs arm, offboard, land)"
     assert main([str(good_flight), "--assessment", str(tmp_path / "x.json")]) == 2
     assert "--assessment needs --assess SCRIPT" in capsys.readouterr().err
+
+
+def test_report_tables_follow_the_script_phases(good_flight, script, tmp_path, capsys):
+    """The report's tracking table has one row per script phase, on the flight clock (origin: offboard)."""
+    from tools.logs import extract_flight
+    from tools.logs.segments import script_segments
+
+    rec = read_recording(good_flight)
+    segs = script_segments(rec, extract_flight(rec), load_phases(script))
+    names = [s.name for s in segs]
+    assert names == ["take-off", "hold", "set roll 5°", "set roll 0°", "move vx 0.6", "landing"]
+    hold = segs[1]
+    assert (hold.t0, hold.t1) == pytest.approx((7.0, 10.0))      # script 5+2 .. 10 s; recording starts at script 0
+    assert main([str(good_flight), "--script", str(script), "--out", str(tmp_path / "r")]) == 0
+    text = capsys.readouterr().out
+    table = text.split("Tracking RMSE")[1].split("\n\n")[0]
+    for n in names[:-1]:
+        assert f"\n{n} " in table
+    assert "phases of the GCS script" in text
+    html = (tmp_path / "r" / "report.html").read_text()
+    assert "<td>set roll 5°</td>" in html

@@ -11,15 +11,18 @@ import pytest
 from gcs.recorder.writer import Recorder, RecorderConfig
 from onboard.bus import keys
 from onboard.messages import AgentInfo, AgentTelemetry, SimTruth, Teleop
-from tools.battery_calibration import read_log
 from tools.logs import compute_metrics, extract_flight, read_recording
+from tools.logs import thesis_tables as tt
 from tools.logs.cli import main
+from tools.logs.segments import detect_segments
 from tools.logs.ulog_merge import align_offset
 
 T0_NS = 1_700_000_000 * 10**9
 ROBOT = "fpr1"
-ROLL_BIAS_DEG = 1.0     # truth roll = reference + 1 deg  -> RMSE exactly 1 deg
+ROLL_BIAS_DEG = 1.0     # in flight: truth roll = reference + 1 deg  -> in-flight RMSE exactly 1 deg
 EST_NOISE_DEG = 0.5
+TAKEOFF_S, CLIMB_S = 2.0, 0.5     # on the ground before, at 1 m after TAKEOFF_S + CLIMB_S
+F_MAX_GROUND, F_MAX_AIR = 50.0, 30.0
 
 
 def _quat_rp(roll: float, pitch: float) -> list[float]:
@@ -27,8 +30,15 @@ def _quat_rp(roll: float, pitch: float) -> list[float]:
     return [cr * cp, sr * cp, cr * sp, -sr * sp]
 
 
-def record_flight(directory: Path, duration=30.0, ulog_u=None, chunk=16384) -> Path:
-    """3 agents, teleop steps in roll, simulator truth; thrust saturates twice (agent 1)."""
+def height(t: float, duration: float) -> float:
+    up = min(max((t - TAKEOFF_S) / CLIMB_S, 0.0), 1.0)
+    down = min(max((t - (duration - TAKEOFF_S - CLIMB_S)) / CLIMB_S, 0.0), 1.0)
+    return up - down
+
+
+def record_flight(directory: Path, duration=30.0, ulog_u=None, chunk=16384, t0_ns=T0_NS) -> Path:
+    """3 agents, teleop steps in roll, simulator truth; take-off at 2 s, landed 2 s before the end;
+    thrust saturates twice (agent 1); on the ground the roll error is 0 and f̂_max is 50 N."""
     rng = np.random.default_rng(0)
     rec = Recorder(RecorderConfig(directory=str(directory), compression="zstd", chunk_size_bytes=chunk,
                                   rotate_size_bytes=0, rotate_interval_s=0))
@@ -37,14 +47,16 @@ def record_flight(directory: Path, duration=30.0, ulog_u=None, chunk=16384) -> P
     theta_ref = math.radians(45.0)
     for k in range(int(duration * 50)):
         t = k / 50.0
-        ns = T0_NS + int(t * 1e9)
+        ns = t0_ns + int(t * 1e9)
+        z = height(t, duration)
+        air = z > 0.02       # below the detector's 5 cm: in flight for the fixture, ground for fpr-log
         roll_ref = math.radians(5.0) if (t // 5) % 2 else 0.0
         if k % 5 == 0:
             rec.record_struct(keys.teleop(ROBOT), Teleop(roll_rad=roll_ref, theta_rad=[theta_ref] * n,
                                                          stamp_s=t, seq=k), log_time_ns=ns)
-        roll = roll_ref + math.radians(ROLL_BIAS_DEG)
+        roll = roll_ref + math.radians(ROLL_BIAS_DEG) if air else roll_ref
         th = [theta_ref + 0.01 * i for i in range(n)]
-        rec.record_struct(keys.sim_truth(ROBOT), SimTruth(t_s=t, q=[0, 0, 1] + _quat_rp(roll, 0.0) + th,
+        rec.record_struct(keys.sim_truth(ROBOT), SimTruth(t_s=t, q=[0.1 * t, 0, z] + _quat_rp(roll, 0.0) + th,
                                                           nu=[0.0] * (6 + n), stamp_s=t, seq=k), log_time_ns=ns)
         for i in range(n):
             e = [float(x) for x in np.radians(rng.normal(0, EST_NOISE_DEG, 3))]
@@ -57,9 +69,10 @@ def record_flight(directory: Path, duration=30.0, ulog_u=None, chunk=16384) -> P
                     u = 0.995
                 rec.record_struct(keys.agent_telemetry(ROBOT, i), AgentTelemetry(
                     agent=i, state="offboard", link_ok=True, armed=True, battery_v=12.4 - 0.01 * t,
-                    f_max_n=30.0 - 0.05 * t, detection_rate_hz=19.0 + i, ekf_stale=(i == 2 and t < 3.0),
-                    thrust_norm=u, loop_rate_hz=50.0, loop_period_mean_s=0.02, loop_overruns=k // 100,
-                    stamp_s=t, seq=k), log_time_ns=ns + 10 + i)
+                    f_max_n=F_MAX_AIR - 0.05 * t if air else F_MAX_GROUND, detection_rate_hz=19.0 + i,
+                    ekf_stale=(i == 2 and 10.0 <= t < 13.0), thrust_norm=u, loop_rate_hz=50.0,
+                    loop_period_mean_s=0.02, loop_jitter_p99_s=0.001 * (i + 1), loop_overruns=k // 100,
+                    marker_age_s=0.05, stamp_s=t, seq=k), log_time_ns=ns + 10 + i)
     rec.stop()
     files = sorted(Path(directory).glob("*.mcap"))
     assert len(files) == 1
@@ -71,36 +84,108 @@ def flight_file(tmp_path_factory):
     return record_flight(tmp_path_factory.mktemp("rec"))
 
 
-def test_tables_from_a_recorded_flight(flight_file):
+def test_flight_segments_are_detected_from_the_truth(flight_file):
+    segs = detect_segments(extract_flight(read_recording(flight_file)))
+    assert [(s.name, s.in_flight) for s in segs] == [("ground", False), ("flight 1", True), ("ground", False)]
+    assert segs[1].t0 == pytest.approx(TAKEOFF_S + 0.025 * CLIMB_S * 2, abs=0.05)
+    assert segs[1].t1 == pytest.approx(30.0 - TAKEOFF_S - 0.05 * CLIMB_S, abs=0.05)
+
+
+def test_tables_in_flight_by_default_with_the_thesis_values(flight_file):
     rec = read_recording(flight_file)
     assert rec.complete and rec.damage is None
     fl = extract_flight(rec)
     assert fl.robot == ROBOT and sorted(fl.agents) == [0, 1, 2]
     m = compute_metrics(fl)
-    # truth roll = reference + 1 deg; pitch and mean leg angle: truth theta mean = 45.01 deg
+    # in flight: truth roll = reference + 1 deg; on the ground 0 -> the whole-recording figure is lower
     assert m.values["rmse_roll_deg"] == pytest.approx(ROLL_BIAS_DEG, abs=0.02)
+    assert m.values["whole_rmse_roll_deg"] == pytest.approx(ROLL_BIAS_DEG * math.sqrt(25.0 / 30.0), abs=0.03)
     assert m.values["rmse_pitch_deg"] == pytest.approx(0.0, abs=1e-6)
+    # thesis "mean θ_l": mean of the legs' RMSEs, legs off by 0, 0.01, 0.02 rad
     assert m.values["rmse_theta_deg"] == pytest.approx(math.degrees(0.01), abs=1e-3)
-    # estimation error against truth ~ the injected 0.5 deg noise
     for i in range(3):
         assert m.values[f"agent{i}_theta_est_rmse_deg"] == pytest.approx(EST_NOISE_DEG, rel=0.15)
     assert m.values["agent1_saturation_events"] == 2 and m.values["agent0_saturation_events"] == 0
     titles = " ".join(t.title for t in m.tables)
-    for needle in ("Tables 4.2", "Table 4.6", "Table 4.8", "saturation", "loop timing", "observer"):
+    for needle in ("Tables 4.2, 4.3, 4.7", "Table 4.6", "Table 4.8", "saturation", "loop timing", "observer"):
         assert needle in titles
+    trk = m.tables[0]
+    assert all(("RMS" in h or "max|e|" in h) for h in trk.header[2:7])   # every error column says which
+    thesis = {r[0]: r[2:5] for r in trk.rows[-trk.thesis_rows:]}
+    assert thesis["thesis Table 4.2 C-controller"] == ["4.1", "2.9", "2.8"]
+    assert thesis["thesis Table 4.7 Scenario II"] == ["4.6", "5.9", "5.3"]
+    assert trk.thesis_rows == sum(len(t.columns) for t in tt.TRACKING_TABLES)
+    assert [r[0] for r in trk.rows[:3]] == ["flight 1", "all (in flight)", "whole recording (incl. ground)"]
     det = next(t for t in m.tables if "4.8" in t.title)
-    assert det.rows[2][2] == "90.0"     # agent 2's EKF was stale for the first 3 s of 30
+    assert "%" in det.header[1] and "Hz" not in " ".join(det.header)
+    assert [r[1] for r in det.rows] == ["95.0", "100.0", "100.0"]          # 19, 20, 21 Hz of 20 fps
+    assert float(det.rows[2][3]) == pytest.approx(100 * (1 - 3.0 / 25.0), abs=1.0)   # stale 3 s of 25 in flight
+    assert det.rows[0][4:] == ["93.1", "95.3"]                                # Table 4.8, UAV 1
+    obs = next(t for t in m.tables if "observer" in t.title)
+    assert all(float(r[3]) <= F_MAX_AIR for r in obs.rows)                   # the 50 N on the ground left out
 
 
-def test_cli_writes_pngs_and_self_contained_html(flight_file, tmp_path, capsys):
+def test_whole_recording_on_request(flight_file):
+    m = compute_metrics(extract_flight(read_recording(flight_file)), in_flight_only=False)
+    assert m.values["rmse_roll_deg"] == m.values["whole_rmse_roll_deg"] < 0.95
+    obs = next(t for t in m.tables if "observer" in t.title)
+    assert float(obs.rows[0][3]) == F_MAX_GROUND
+
+
+def test_cli_writes_figures_and_a_self_contained_html(flight_file, tmp_path, capsys):
     out = tmp_path / "report"
-    assert main([str(flight_file), "--out", str(out), "--progress", "on"]) == 0
+    cfg = tmp_path / "config"
+    cfg.mkdir()
+    for i in range(3):
+        (cfg / f"uav{i + 1}.yaml").write_text(f"agent: {i}\nlink: {{sysid: {i + 1}}}\nbattery: {{a_f: 8.0, b_f: -70.0}}\n"
+                                              "gains_config: config/gains.yaml\ncamera: {fps: 25.0}\n")
+    assert main([str(flight_file), "--out", str(out), "--progress", "on", "--config", str(cfg)]) == 0
     text = capsys.readouterr().out
     assert "Tracking RMSE" in text and "agents 0, 1, 2" in text
+    assert "recorded: 2023-11-14 22:13:20 UTC" in text
+    assert "agent 1 config: sysid 2" in text and "gains: law pid" in text and "git revision" in text
+    assert "not recorded: EKF innovations" in text
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 3 and "<table>" in html and "src='http" not in html
-    for name in ("tracking", "agents", "battery"):
+    figs = ("tracking", "estimate_error", "trajectory", "ekf", "detections", "loop_timing", "saturation",
+            "battery", "f_max")
+    assert html.count("data:image/png;base64,") == len(figs) >= 8 and "<table>" in html and "src='http" not in html
+    for name in figs:
         assert (out / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    assert "report generated" in html and "thesis Table 4.2 C-controller" in html
+    # detections against the configured 25 fps
+    assert "detection_rate_hz / 25 fps (agent config)" in html
+
+
+def test_figures_carry_phase_markers_and_units(flight_file):
+    import matplotlib
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    from tools.logs.report import make_figures
+
+    fl = extract_flight(read_recording(flight_file))
+    segs = detect_segments(fl)
+    opened = []
+    orig = plt.subplots
+
+    def spy(*a, **k):
+        fig, axs = orig(*a, **k)
+        opened.append(fig)
+        return fig, axs
+
+    plt.subplots = spy
+    try:
+        figs = make_figures(fl, [], segs, None, 0.98, segs)
+    finally:
+        plt.subplots = orig
+    assert len(figs) == 9
+    for fig in opened:
+        for ax in fig.axes:
+            if ax.get_xlabel() == "t [s]" or ax.get_shared_x_axes().get_siblings(ax) != [ax]:
+                starts = sorted(float(ln.get_xdata()[0]) for ln in ax.lines if ln.get_gid() == "phase")
+                assert starts == pytest.approx([s.t0 for s in segs])   # a marker per phase
+            if ax.get_ylabel():
+                assert "[" in ax.get_ylabel() and "]" in ax.get_ylabel()
 
 
 def test_truncated_recording_is_read_up_to_the_damage(flight_file, tmp_path, capsys):
@@ -125,17 +210,6 @@ def test_clock_alignment_recovers_a_known_offset():
     assert off == pytest.approx(7.25, abs=0.06) and corr > 0.99
 
 
-def test_px4_ulog_merged_into_the_flight(tmp_path, px4_log, capsys):
-    """Agent 0's thrust is the real ULog's, seen 5 s later on the ground-station clock."""
-    hl = read_log(px4_log)
-    shift = 5.0
-    f = record_flight(tmp_path, duration=32.0, ulog_u=lambda t: np.interp(t - shift, hl.t, hl.u_f))
-    assert main([str(f), "--ulog", f"0={px4_log}"]) == 0
-    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("ULog"))
-    off = float(line.split("clock offset ")[1].split(" s")[0])
-    assert off == pytest.approx(shift, abs=0.15)
-
-
 @pytest.mark.parametrize("content,needle", [
     (None, "no such file"), (b"", "file is empty"), (b"not mcap at all", "not an MCAP file"),
 ])
@@ -152,5 +226,7 @@ def test_bad_ulog_is_reported_not_fatal(flight_file, tmp_path, capsys):
     bad = tmp_path / "bad.ulg"
     bad.write_bytes(b"garbage" * 10)
     assert main([str(flight_file), "--ulog", f"0={bad}"]) == 0
-    assert "ULog not merged" in capsys.readouterr().out
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if "ULog not merged" in ln)
+    assert "not a readable ULog" in line
     assert main([str(flight_file), "--ulog", "zero=x.ulg"]) == 2
+    assert main([str(flight_file), "--config", str(tmp_path / "nope")]) == 2

@@ -6,4 +6,4 @@ from .flight import Flight, extract_flight
 from .metrics import compute_metrics
 from .recording import LogReadError, Recording, read_recording
 
-__all__ = ["Flight", "extract_flight", "compute_metrics", "LogReadError", "Recording", "read_recording"]
+__all__ = ["Flight", "LogReadError", "Recording", "compute_metrics", "extract_flight", "read_recording"]

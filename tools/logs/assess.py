@@ -32,7 +32,7 @@ from gcs.teleop.phases import Phases
 from .flight import Flight, extract_flight
 from .recording import Recording
 
-__all__ = ["Check", "Assessment", "assess", "HOLD_RMSE_DEG", "SET_TOL_DEG"]
+__all__ = ["HOLD_RMSE_DEG", "SET_TOL_DEG", "Assessment", "Check", "assess"]
 
 #: roll / pitch / mean-leg-angle RMSE bounds of the hold phase [deg]: thesis Table 4.2,
 #: decentralized C, real flights (what the SITL must at least match)

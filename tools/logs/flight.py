@@ -10,7 +10,10 @@ from onboard.model.rotations import quat_to_euler_zyx
 
 from .recording import Recording
 
-__all__ = ["AgentSeries", "Flight", "extract_flight"]
+__all__ = ["INNOVATION_FIELDS", "AgentSeries", "Flight", "extract_flight"]
+
+#: telemetry fields that may carry the EKF innovation's Mahalanobis² yᵀS⁻¹y (none today)
+INNOVATION_FIELDS = ("ekf_innovation_d2", "ekf_nis", "innovation_d2")
 
 
 @dataclass
@@ -30,6 +33,13 @@ class AgentSeries:
     loop_period_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     overruns: np.ndarray = field(default_factory=lambda: np.zeros(0))
     armed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    state: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype="<U12"))   # telemetry state
+    loop_jitter_s: np.ndarray = field(default_factory=lambda: np.zeros(0))          # p99 jitter
+    marker_age_s: np.ndarray = field(default_factory=lambda: np.zeros(0))           # -1: never
+    p_enu_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))           # PX4 EKF position
+    #: Mahalanobis² of the EKF innovation (eq. 4.16 gate), if the telemetry carries it
+    innovation_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    innovation_d2: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass
@@ -47,6 +57,12 @@ class Flight:
     truth_pitch: np.ndarray
     truth_theta: np.ndarray                     # (N, n)
     skipped: dict[str, int] = field(default_factory=dict)   # malformed messages, by topic kind
+
+    @property
+    def duration(self) -> float:
+        ts = [x[-1] for x in (self.ref_t, self.truth_t) if x.size]
+        ts += [x[-1] for a in self.agents.values() for x in (a.info_t, a.tel_t) if x.size]
+        return max(ts, default=0.0)
 
 
 def _roll_pitch(q: np.ndarray) -> tuple[float, float]:
@@ -73,6 +89,8 @@ def extract_flight(rec: Recording) -> Flight:
     ref: list = []
     truth: list = []
     skipped: dict[str, int] = {}
+    states: dict[int, list[tuple[float, str]]] = {}
+    innov: dict[int, list[tuple[float, float]]] = {}
 
     def skip(kind: str) -> None:
         skipped[kind] = skipped.get(kind, 0) + 1
@@ -96,7 +114,13 @@ def extract_flight(rec: Recording) -> Flight:
                             float(d.get("battery_v", np.nan)), float(d.get("detection_rate_hz", np.nan)),
                             bool(d.get("ekf_stale", True)), float(d.get("loop_rate_hz", np.nan)),
                             float(d.get("loop_period_mean_s", np.nan)), float(d.get("loop_overruns", 0)),
-                            bool(d.get("armed", False))))
+                            bool(d.get("armed", False)), float(d.get("loop_jitter_p99_s", np.nan)),
+                            float(d.get("marker_age_s", np.nan)),
+                            *(float(x) for x in (list(d.get("p_enu_m", ())) + [np.nan] * 3)[:3])))
+                        states.setdefault(i, []).append((t - t0, str(d.get("state", "?"))))
+                        d2 = next((d[k] for k in INNOVATION_FIELDS if k in d), None)
+                        if d2 is not None:
+                            innov.setdefault(i, []).append((t - t0, float(d2)))
                 except (KeyError, TypeError, ValueError, IndexError):
                     skip(leaf)
             continue
@@ -131,6 +155,13 @@ def extract_flight(rec: Recording) -> Flight:
             s.ekf_stale = arr[:, 5] > 0.5
             s.loop_hz, s.loop_period_s, s.overruns = arr[:, 6], arr[:, 7], arr[:, 8]
             s.armed = arr[:, 9] > 0.5
+            s.loop_jitter_s, s.marker_age_s, s.p_enu_m = arr[:, 10], arr[:, 11], arr[:, 12:15]
+            st = sorted(states.get(i, []), key=lambda x: x[0])
+            if len(st) == arr.shape[0]:
+                s.state = np.array([x[1] for x in st])
+        if innov.get(i):
+            arr = np.array(sorted(innov[i]), dtype=float)
+            s.innovation_t, s.innovation_d2 = arr[:, 0], arr[:, 1]
         series[i] = s
     ref.sort(key=lambda r: r[0])
     truth.sort(key=lambda r: r[0])

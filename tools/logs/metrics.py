@@ -1,4 +1,12 @@
-"""Thesis-style numbers from a flight (Tables 4.2, 4.3, 4.6, 4.7, 4.8 and more)."""
+"""Thesis-style numbers from a flight, per phase, with the thesis' own values beside ours.
+
+Tables 4.2 / 4.3 / 4.7 (tracking RMSE), 4.6 (estimation error), 4.8
+(successful detections in %), the max-thrust observer (App. C, eq. C.2),
+saturation and loop timing.  Every error column says whether it is an RMS,
+a mean or a max.  By default only in-flight samples count
+(:func:`.segments.detect_segments`): the robot standing on the ground tracks
+nothing, and its near-zero error would flatter the RMSE.
+"""
 
 from __future__ import annotations
 
@@ -6,9 +14,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import thesis_tables as tt
 from .flight import Flight
+from .runinfo import RunInfo
+from .segments import Segment, detect_segments, in_flight_mask
 
-__all__ = ["Table", "Metrics", "compute_metrics", "zoh"]
+__all__ = ["DEFAULT_CAMERA_FPS", "Metrics", "Scope", "Table", "compute_metrics", "zoh"]
+
+#: camera rate assumed for the detection percentage when no agent config says (CameraConfig default)
+DEFAULT_CAMERA_FPS = 20.0
 
 
 @dataclass
@@ -17,12 +31,16 @@ class Table:
     header: list[str]
     rows: list[list[str]]
     note: str = ""
+    thesis_rows: int = 0       # the last rows are the thesis' values (drawn apart in HTML)
 
     def text(self) -> str:
         cols = [self.header] + self.rows
         w = [max(len(str(r[i])) for r in cols) for i in range(len(self.header))]
-        line = lambda r: "  ".join(str(c).ljust(w[i]) for i, c in enumerate(r))  # noqa: E731
-        out = [self.title, line(self.header), line(["-" * x for x in w])] + [line(r) for r in self.rows]
+        line = lambda r: "  ".join(str(c).ljust(w[i]) for i, c in enumerate(r))
+        rows = [line(r) for r in self.rows]
+        if self.thesis_rows:
+            rows.insert(len(rows) - self.thesis_rows, line(["·" * x for x in w]))
+        out = [self.title, line(self.header), line(["-" * x for x in w])] + rows
         if self.note:
             out.append(f"({self.note})")
         return "\n".join(out)
@@ -35,6 +53,29 @@ class Metrics:
     notes: list[str] = field(default_factory=list)
 
 
+@dataclass
+class Scope:
+    """Which samples count: the analysis window, in flight only (default), the phases."""
+
+    t_from: float = -np.inf
+    t_to: float = np.inf
+    in_flight_only: bool = True
+    flights: list[Segment] = field(default_factory=list)    # detected flight / ground segments
+    phases: list[Segment] = field(default_factory=list)     # script phases (or the detected segments)
+
+    def mask(self, t: np.ndarray, phase: Segment | None = None, in_flight: bool | None = None) -> np.ndarray:
+        m = (t >= self.t_from) & (t <= self.t_to)
+        if self.in_flight_only if in_flight is None else in_flight:
+            m &= in_flight_mask(self.flights, t)
+        if phase is not None:
+            m &= phase.mask(t)
+        return m
+
+    @property
+    def label(self) -> str:
+        return "in flight" if self.in_flight_only else "whole recording"
+
+
 def zoh(t_src: np.ndarray, x_src: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order hold of x_src at t; returns (values, valid mask: t after the first sample)."""
     idx = np.searchsorted(t_src, t, side="right") - 1
@@ -45,6 +86,16 @@ def zoh(t_src: np.ndarray, x_src: np.ndarray, t: np.ndarray) -> tuple[np.ndarray
 def _rms(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
     return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
+
+
+def _maxabs(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.max(np.abs(x))) if x.size else float("nan")
+
+
+def _mean(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.mean(x)) if x.size else float("nan")
 
 
 def _f(x: float, nd: int = 2) -> str:
@@ -62,107 +113,199 @@ def _runs(mask: np.ndarray, t: np.ndarray) -> tuple[int, float]:
     return len(starts), dur
 
 
-def compute_metrics(fl: Flight, t_from: float | None = None, t_to: float | None = None,
-                    saturation: float = 0.98) -> Metrics:
-    m = Metrics()
-    lo = -np.inf if t_from is None else t_from
-    hi = np.inf if t_to is None else t_to
-    deg = np.degrees
-    have_ref = fl.ref_t.size > 0
-    have_truth = fl.truth_t.size > 0
+@dataclass
+class TrackingErrors:
+    """Errors to the reference at the stamps ``t`` [deg]: roll, pitch, each leg (N, n)."""
 
-    # --- tracking (Tables 4.2, 4.3, 4.7): platform roll/pitch, mean leg angle vs the reference
-    if have_ref:
+    t: np.ndarray
+    roll: np.ndarray
+    pitch: np.ndarray
+    legs: np.ndarray
+    source: str
+
+    def rmse(self, m: np.ndarray) -> tuple[float, float, float]:
+        """(roll, pitch, mean over legs of each leg's RMSE) — the thesis' "mean θ_l" (Table 4.2 note)."""
+        legs = [_rms(self.legs[m, k]) for k in range(self.legs.shape[1])] if self.legs.size else []
+        legs = [x for x in legs if np.isfinite(x)]
+        return _rms(self.roll[m]), _rms(self.pitch[m]), float(np.mean(legs)) if legs else float("nan")
+
+
+def tracking_errors(fl: Flight) -> TrackingErrors | None:
+    """Errors to the teleop reference χ^d (held between messages): truth if recorded, else agent 0's estimate."""
+    if fl.ref_t.size == 0:
+        return None
+    deg = np.degrees
+    if fl.truth_t.size:
+        t, roll, pitch, legs, src = fl.truth_t, fl.truth_roll, fl.truth_pitch, fl.truth_theta, "simulator truth"
+    else:
+        a = next((a for a in fl.agents.values() if a.info_t.size), None)
+        if a is None:
+            return None
+        t, roll, pitch = a.info_t, a.platform_rp[:, 0], a.platform_rp[:, 1]
+        cols = []
+        for b in fl.agents.values():
+            v, ok = zoh(b.info_t, b.theta, t) if b.info_t.size else (np.full(t.size, np.nan), np.zeros(t.size, bool))
+            cols.append(np.where(ok, v, np.nan))
+        legs, src = np.column_stack(cols), f"agent {a.index}'s estimate (no ground truth recorded)"
+    r, ok = zoh(fl.ref_t, fl.ref_roll, t)
+    p, _ = zoh(fl.ref_t, fl.ref_pitch, t)
+    ref_th = fl.ref_theta if fl.ref_theta.size else np.full((fl.ref_t.size, 1), np.nan)
+    th_ref, _ = zoh(fl.ref_t, ref_th, t)
+    n = min(legs.shape[1], th_ref.shape[1]) if legs.ndim == 2 else 0
+    e_legs = deg(legs[:, :n] - th_ref[:, :n]) if n else np.zeros((t.size, 0))
+    e_legs[~ok] = np.nan
+    return TrackingErrors(t, np.where(ok, deg(roll - r), np.nan), np.where(ok, deg(pitch - p), np.nan), e_legs, src)
+
+
+def _thesis_tracking_rows(ncols: int, first: int) -> list[list[str]]:
+    """Rows 'Table 4.x <column>' with roll / pitch / mean θ_l at ``first``.. and '—' elsewhere."""
+    rows = []
+    for tab in tt.TRACKING_TABLES:
+        for k, col in enumerate(tab.columns):
+            r = ["—"] * ncols
+            r[0] = f"thesis {tab.label(col)}"
+            for j, key in enumerate(("roll", "pitch", "theta")):
+                r[first + j] = f"{tab.values[key][k]:.1f}"
+            rows.append(r)
+    return rows
+
+
+def compute_metrics(fl: Flight, t_from: float | None = None, t_to: float | None = None,
+                    saturation: float = 0.98, phases: list[Segment] | None = None,
+                    in_flight_only: bool = True, run: RunInfo | None = None) -> Metrics:
+    """The report's tables. ``phases``: script phases on the flight clock (default: detected segments)."""
+    m = Metrics()
+    flights = detect_segments(fl)
+    scope = Scope(-np.inf if t_from is None else t_from, np.inf if t_to is None else t_to, in_flight_only,
+                  flights, phases if phases else flights)
+    if not any(s.in_flight for s in flights):
+        m.notes.append("no flight detected (platform never above its ground height, or never armed in "
+                       "offboard): 'in flight' means the whole recording")
+    deg = np.degrees
+    run = run or RunInfo()
+
+    # --- tracking (Tables 4.2, 4.3, 4.7): per phase, then in flight, then the whole recording
+    te = tracking_errors(fl)
+    if te is not None:
+        header = ["phase", "t [s]", "roll RMS [deg]", "pitch RMS [deg]", "mean_l θ_l RMS [deg]",
+                  "roll max|e| [deg]", "pitch max|e| [deg]", "samples"]
         rows = []
-        if have_truth:
-            t = fl.truth_t
-            sel = (t >= lo) & (t <= hi)
-            r, ok = zoh(fl.ref_t, fl.ref_roll, t)
-            p, _ = zoh(fl.ref_t, fl.ref_pitch, t)
-            th_ref, _ = zoh(fl.ref_t, np.nanmean(fl.ref_theta, axis=1) if fl.ref_theta.size else np.full(fl.ref_t.size, np.nan), t)
-            sel &= ok
-            th = np.nanmean(fl.truth_theta, axis=1) if fl.truth_theta.size else np.full(t.size, np.nan)
-            e = [deg(fl.truth_roll - r)[sel], deg(fl.truth_pitch - p)[sel], deg(th - th_ref)[sel]]
-            rows.append(["simulator truth"] + [_f(_rms(x)) for x in e] + [str(int(sel.sum()))])
-            m.values.update(rmse_roll_deg=_rms(e[0]), rmse_pitch_deg=_rms(e[1]), rmse_theta_deg=_rms(e[2]))
-        for i, a in fl.agents.items():
-            if a.info_t.size == 0:
+
+        def row(name: str, span: str, mask: np.ndarray) -> tuple[float, float, float]:
+            r = te.rmse(mask)
+            rows.append([name, span, *(_f(x) for x in r), _f(_maxabs(te.roll[mask])), _f(_maxabs(te.pitch[mask])),
+                         str(int(mask.sum()))])
+            return r
+
+        for ph in scope.phases:
+            if scope.in_flight_only and not ph.in_flight:
                 continue
-            t = a.info_t
-            r, ok = zoh(fl.ref_t, fl.ref_roll, t)
-            p, _ = zoh(fl.ref_t, fl.ref_pitch, t)
-            sel = ok & (t >= lo) & (t <= hi)
-            # mean leg angle: every agent's latest θ at this agent's stamps
-            ths = []
-            for b in fl.agents.values():
-                if b.info_t.size:
-                    v, okb = zoh(b.info_t, b.theta, t)
-                    ths.append(np.where(okb, v, np.nan))
-            th = np.nanmean(np.array(ths), axis=0)
-            th_ref, _ = zoh(fl.ref_t, np.nanmean(fl.ref_theta, axis=1) if fl.ref_theta.size else np.full(fl.ref_t.size, np.nan), t)
-            e = [deg(a.platform_rp[:, 0] - r)[sel], deg(a.platform_rp[:, 1] - p)[sel], deg(th - th_ref)[sel]]
-            rows.append([f"agent {i} estimate"] + [_f(_rms(x)) for x in e] + [str(int(sel.sum()))])
-            if not have_truth and "rmse_roll_deg" not in m.values:
-                m.values.update(rmse_roll_deg=_rms(e[0]), rmse_pitch_deg=_rms(e[1]), rmse_theta_deg=_rms(e[2]))
-        m.tables.append(Table("Tracking RMSE against the reference (cf. thesis Tables 4.2, 4.3, 4.7)",
-                              ["source", "roll [deg]", "pitch [deg]", "mean θ [deg]", "samples"], rows,
-                              "reference: teleop χ^d held between messages"))
+            mk = scope.mask(te.t, ph)
+            if mk.any():
+                row(ph.name, f"{ph.t0:.1f}–{ph.t1:.1f}", mk)
+        fl_r = row(f"all ({scope.label})", "", scope.mask(te.t))
+        wh_r = row("whole recording (incl. ground)", "", scope.mask(te.t, in_flight=False)) \
+            if scope.in_flight_only else fl_r
+        m.values.update(rmse_roll_deg=fl_r[0], rmse_pitch_deg=fl_r[1], rmse_theta_deg=fl_r[2],
+                        whole_rmse_roll_deg=wh_r[0], whole_rmse_pitch_deg=wh_r[1], whole_rmse_theta_deg=wh_r[2])
+        thesis = _thesis_tracking_rows(len(header), 2)
+        m.tables.append(Table(
+            f"Tracking RMSE against the reference, per phase ({te.source}, {scope.label}), thesis Tables 4.2, 4.3, 4.7",
+            header, rows + thesis,
+            "RMS = root mean square over the samples, max|e| = largest absolute error; mean_l θ_l RMS = mean over the "
+            "legs of each leg's RMSE (the thesis' 'mean θ_l'). Reference: the teleop χ^d held between messages. "
+            "Thesis rows: real flights with MOCAP — 4.2 orientation/leg steps, 4.3 precise positioning, "
+            "4.7 onboard vision (I pick-up, II contact)", thesis_rows=len(thesis)))
     else:
         m.notes.append("no teleop reference in the recording: tracking RMSE not computed")
 
-    # --- estimation error against ground truth (cf. Table 4.6)
+    # --- agents' own estimate vs truth (cf. Table 4.6)
+    have_truth = fl.truth_t.size > 0
     if have_truth and fl.agents:
         rows = []
         for i, a in fl.agents.items():
             if a.info_t.size == 0 or fl.truth_theta.shape[1] <= i:
                 continue
             t = a.info_t
-            sel = (t >= lo) & (t <= hi)
             th, ok = zoh(fl.truth_t, fl.truth_theta[:, i], t)
             r, _ = zoh(fl.truth_t, fl.truth_roll, t)
             p, _ = zoh(fl.truth_t, fl.truth_pitch, t)
-            sel &= ok
+            sel = ok & scope.mask(t)
             e = [deg(a.theta - th)[sel], deg(a.platform_rp[:, 0] - r)[sel], deg(a.platform_rp[:, 1] - p)[sel]]
-            rows.append([f"agent {i}"] + [_f(_rms(x)) for x in e])
+            rows.append([f"agent {i}", *(_f(_rms(x)) for x in e), *(_f(_maxabs(x)) for x in e), str(int(sel.sum()))])
             m.values[f"agent{i}_theta_est_rmse_deg"] = _rms(e[0])
-        m.tables.append(Table("Onboard estimate error against simulator truth (cf. Table 4.6)",
-                              ["agent", "θ_i [deg]", "roll [deg]", "pitch [deg]"], rows,
-                              "EKF-based estimates as published in ζ_i; raw detections are not on the bus"))
+            m.values[f"agent{i}_roll_est_rmse_deg"] = _rms(e[1])
+        header = ["agent", "θ_i RMS [deg]", "roll RMS [deg]", "pitch RMS [deg]", "θ_i max|e| [deg]",
+                  "roll max|e| [deg]", "pitch max|e| [deg]", "samples"]
+        thesis = []
+        for u in ("1", "2", "3"):
+            v = tt.TABLE_4_6.values[f"{u} EKF"]
+            thesis.append([f"thesis Table 4.6 UAV {u} EKF", "—", f"{v[3]:.2f}", f"{v[4]:.2f}", "—", "—", "—", "—"])
+        m.tables.append(Table(f"Onboard estimate − simulator truth ({scope.label}), cf. thesis Table 4.6", header,
+                              rows + thesis,
+                              "ours: θ_i and the platform roll/pitch the agent reconstructs from its EKF (published in "
+                              "ζ_i); thesis: EKF relative orientation ᵖq_i of UAV i vs MOCAP — the closest published "
+                              "figure, not the same quantity. Raw ArUco detections are not on the bus",
+                              thesis_rows=len(thesis)))
     elif not have_truth:
         m.notes.append("no ground truth (fpr/<robot>/sim/truth) in the recording: estimation error not computed")
 
     # --- detections (Table 4.8), observer, saturation, loop timing
     rows_det, rows_obs, rows_sat, rows_loop = [], [], [], []
+    fps_src = set()
     for i, a in fl.agents.items():
         if a.tel_t.size == 0:
             continue
-        sel = (a.tel_t >= lo) & (a.tel_t <= hi)
+        sel = scope.mask(a.tel_t)
         if not sel.any():
             continue
         t = a.tel_t[sel]
-        rows_det.append([f"agent {i}", _f(float(np.nanmean(a.detection_hz[sel])), 1),
-                         _f(100.0 * float(np.mean(~a.ekf_stale[sel])), 1)])
-        fm = a.f_max[sel]
-        rows_obs.append([f"agent {i}", _f(float(np.nanmean(fm))), _f(float(np.nanmin(fm))),
-                         _f(float(np.nanmax(fm))), _f(float(np.nanmin(a.battery_v[sel]))),
-                         _f(float(np.nanmax(a.battery_v[sel])))])
+        cfg = run.agents.get(i)
+        fps = cfg.camera_fps if cfg is not None and cfg.camera_fps else DEFAULT_CAMERA_FPS
+        fps_src.add(f"{fps:g} fps ({'agent config' if cfg is not None and cfg.camera_fps else 'default'})")
+        pct = 100.0 * np.clip(a.detection_hz[sel] / fps, 0.0, 1.0)
+        th48 = tt.TABLE_4_8.values.get(str(i + 1))
+        rows_det.append([f"agent {i}", _f(_mean(pct), 1), _f(float(np.nanmin(pct)), 1),
+                         _f(100.0 * float(np.mean(~a.ekf_stale[sel])), 1),
+                         f"{th48[0]:.1f}" if th48 else "—", f"{th48[1]:.1f}" if th48 else "—"])
+        m.values[f"agent{i}_detection_pct"] = _mean(pct)
+        fm, v = a.f_max[sel], a.battery_v[sel]
+        if cfg is not None and cfg.a_f is not None:
+            lin = cfg.a_f * v + cfg.b_f                                   # eq. (C.2)
+            cfg_cols = [_f(_mean(lin)), _f(_rms(fm - lin))]
+        else:
+            cfg_cols = ["n/a", "n/a"]
+        rows_obs.append([f"agent {i}", _f(_mean(fm)), _f(float(np.nanmin(fm))), _f(float(np.nanmax(fm))), *cfg_cols,
+                         _f(float(np.nanmin(v))), _f(float(np.nanmax(v)))])
+        m.values[f"agent{i}_f_max_mean_n"] = _mean(fm)
         n_ev, dur = _runs(a.thrust_norm[sel] >= saturation, t)
-        rows_sat.append([f"agent {i}", str(n_ev), _f(dur), _f(float(np.nanmax(a.thrust_norm[sel])), 3)])
+        rows_sat.append([f"agent {i}", str(n_ev), _f(dur), _f(float(np.nanmax(a.thrust_norm[sel])), 3),
+                         _f(_mean(a.thrust_norm[sel]), 3)])
         m.values[f"agent{i}_saturation_events"] = float(n_ev)
         ov = a.overruns[sel]
-        rows_loop.append([f"agent {i}", _f(float(np.nanmean(a.loop_hz[sel])), 1),
-                          _f(float(np.nanmin(a.loop_hz[sel])), 1),
-                          _f(1e3 * float(np.nanmean(a.loop_period_s[sel])), 2),
+        jit = a.loop_jitter_s[sel] if a.loop_jitter_s.size == a.tel_t.size else np.full(sel.sum(), np.nan)
+        rows_loop.append([f"agent {i}", _f(_mean(a.loop_hz[sel]), 1), _f(float(np.nanmin(a.loop_hz[sel])), 1),
+                          _f(1e3 * _mean(a.loop_period_s[sel]), 2),
+                          _f(1e3 * float(np.nanmax(jit)) if np.isfinite(jit).any() else float("nan"), 2),
                           str(int(np.nanmax(ov) - np.nanmin(ov))) if ov.size else "0"])
     if rows_det:
-        m.tables.append(Table("Detections (cf. Table 4.8)", ["agent", "mean rate [Hz]", "EKF fresh [% of time]"],
-                              rows_det))
-        m.tables.append(Table("Max-thrust observer (App. C) and battery", ["agent", "mean f̂_max [N]",
-                              "min", "max", "V min", "V max"], rows_obs))
-        m.tables.append(Table(f"Thrust saturation (u_f >= {saturation:g})",
-                              ["agent", "events", "duration [s]", "max u_f"], rows_sat))
-        m.tables.append(Table("Control loop timing", ["agent", "mean rate [Hz]", "min rate [Hz]",
-                              "mean period [ms]", "overruns"], rows_loop))
+        m.tables.append(Table(
+            f"Successful detections ({scope.label}), thesis Table 4.8",
+            ["agent", "detections mean [% of frames]", "min [%]", "EKF fresh [% of time]",
+             "thesis 4.8 Sc. I [%]", "thesis 4.8 Sc. II [%]"], rows_det,
+            f"ours: accepted ArUco detections per camera frame, detection_rate_hz / {', '.join(sorted(fps_src))}; "
+            "mean and min of the 1 s rate in telemetry. Thesis: detections within 10 cm / 10° of MOCAP, UAV i+1"))
+        m.tables.append(Table(
+            f"Max-thrust observer f̂_max (App. C) and battery ({scope.label}: on-ground values excluded)",
+            ["agent", "f̂_max mean [N]", "f̂_max min [N]", "f̂_max max [N]", "a_f V + b_f mean [N]",
+             "f̂_max − (a_f V + b_f) RMS [N]", "V min [V]", "V max [V]"], rows_obs,
+            "a_f, b_f: the agent's configured battery calibration (eq. C.2); n/a without its config"))
+        m.tables.append(Table(f"Thrust saturation (u_f >= {saturation:g}, {scope.label})",
+                              ["agent", "events", "duration [s]", "max u_f", "mean u_f"], rows_sat))
+        m.tables.append(Table(f"Control loop timing ({scope.label})",
+                              ["agent", "mean rate [Hz]", "min rate [Hz]", "mean period [ms]",
+                               "max p99 jitter [ms]", "overruns"], rows_loop,
+                              "telemetry: the agent's own loop statistics (1 s windows, its clock)"))
     else:
         m.notes.append("no agent telemetry in the recording")
     if fl.skipped:

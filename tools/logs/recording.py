@@ -9,9 +9,10 @@ truncated file is analysed up to the damage and the report says so.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from gcs.recorder.recovery import UnreadableRecording, open_recording
 

@@ -5,8 +5,8 @@ QGroundControl reads them, and bad agent settings are one-line errors."""
 from __future__ import annotations
 
 import json
-import re
 import lzma
+import re
 import tarfile
 from pathlib import Path
 

@@ -32,8 +32,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-__all__ = ["Param", "FlightOptions", "flight_params", "format_qgc", "parse_qgc", "checklist", "stream_budget",
-           "SERIAL_PORT_PARAMS", "main"]
+__all__ = [
+    "SERIAL_PORT_PARAMS",
+    "FlightOptions",
+    "Param",
+    "checklist",
+    "flight_params",
+    "format_qgc",
+    "main",
+    "parse_qgc",
+    "stream_budget",
+]
 
 log = logging.getLogger(__name__)
 
@@ -330,7 +339,6 @@ def main(argv: list[str] | None = None) -> int:
     from onboard.runtime.config import load_agent_config
     from sitl.config import load_sitl_config
     from sitl.hil.params import px4_params
-
     from tools.certs.pki import agent_cn
 
     try:

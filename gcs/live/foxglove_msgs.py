@@ -54,12 +54,22 @@ def _ts(t_ns: int) -> Timestamp:
     return Timestamp(int(t_ns // 1_000_000_000), int(t_ns % 1_000_000_000))
 
 
+#: positions and quaternion components are rounded to multiples of 2^-16 (15 µm,
+#: 1.5e-5): the low mantissa bits of the doubles become zeros, which zstd packs —
+#: the 3D channels of a recording shrink by a third (docs/performance.md)
+_QUANT = float(2**16)
+
+
+def _r(x: float) -> float:
+    return round(float(x) * _QUANT) / _QUANT
+
+
 def _v(p: np.ndarray) -> Vector3:
-    return Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+    return Vector3(x=_r(p[0]), y=_r(p[1]), z=_r(p[2]))
 
 
 def _q(q: np.ndarray) -> Quaternion:  # ours w first, Foxglove's x, y, z, w
-    return Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0]))
+    return Quaternion(x=_r(q[1]), y=_r(q[2]), z=_r(q[3]), w=_r(q[0]))
 
 
 def _pose(p: np.ndarray, q: np.ndarray) -> Pose:
@@ -127,12 +137,13 @@ def scene_update(frame: ViewFrame) -> SceneUpdate:
 
 
 def frame_transforms(frame: ViewFrame) -> FrameTransforms:
-    """Every frame of every robot of the frame (world → platform → legs, marker; world → quads → cameras)."""
+    """Every frame of every robot of the frame (world → platform → legs, marker; world → quads → cameras);
+    the fixed ones (marker, cameras: Table D.1) only when ``frame.with_fixed``."""
     ts = _ts(frame.t_ns)
     return FrameTransforms(transforms=[
         FrameTransform(timestamp=ts, parent_frame_id=t.parent, child_frame_id=t.child,
                        translation=_v(t.translation), rotation=_q(t.quat))
-        for sc in frame.scenes for t in sc.transforms])
+        for sc in frame.scenes for t in sc.transforms if frame.with_fixed or not t.fixed])
 
 
 def encode_frame(frame: ViewFrame) -> list[tuple[str, str, bytes]]:
@@ -143,10 +154,16 @@ def encode_frame(frame: ViewFrame) -> list[tuple[str, str, bytes]]:
         out.append((SCENE_TOPIC, "scene", scene_update(frame).encode()))
         out.append((TF_TOPIC, "tf", frame_transforms(frame).encode()))
     for a in frame.agents:
-        out.append((agent_topic(a.agent), "agent", msgspec.json.encode(a)))
+        out.append((agent_topic(a.agent), "agent", msgspec.json.encode(_rounded(a))))
     if frame.margin is not None:
         out.append((MARGIN_TOPIC, "margin", msgspec.json.encode(frame.margin)))
     return out
+
+
+def _rounded(a: AgentPlot) -> AgentPlot:
+    """Plot values to 4 decimals (1e-4 deg, mN, µs): shorter JSON, and it packs better."""
+    fields = {f: round(v, 4) for f in a.__struct_fields__ if isinstance(v := getattr(a, f), float) and math.isfinite(v)}
+    return msgspec.structs.replace(a, **fields)
 
 
 def json_schema_of(kind: str) -> tuple[str, bytes]:

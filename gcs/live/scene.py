@@ -54,6 +54,7 @@ class Transform:
     child: str
     translation: Array  #: (3,)
     quat: Array  #: (4,) w, x, y, z
+    fixed: bool = False  #: a calibrated mounting (Table D.1) that never moves in its parent
 
 
 @dataclass(frozen=True)
@@ -122,8 +123,8 @@ def table_d1_transforms() -> tuple[Array, Array]:
     return CameraConfig().body_T_camera.matrix(), MarkerConfig().platform_T_marker.matrix()
 
 
-def _tf(parent: str, child: str, p: ArrayLike, quat: ArrayLike) -> Transform:
-    return Transform(parent, child, np.asarray(p, float).copy(), np.asarray(quat, float).copy())
+def _tf(parent: str, child: str, p: ArrayLike, quat: ArrayLike, fixed: bool = False) -> Transform:
+    return Transform(parent, child, np.asarray(p, float).copy(), np.asarray(quat, float).copy(), fixed)
 
 
 def robot_scene(
@@ -172,12 +173,12 @@ def robot_scene(
         platform_T_marker = d_pm if platform_T_marker is None else platform_T_marker
     plat = f"{name}/platform"
     tfs = [_tf(WORLD, plat, p_p, quat_p),
-           _tf(plat, f"{name}/marker", platform_T_marker[:3, 3], rot_to_quat(platform_T_marker[:3, :3]))]
+           _tf(plat, f"{name}/marker", platform_T_marker[:3, 3], rot_to_quat(platform_T_marker[:3, :3]), True)]
     cam_q = rot_to_quat(body_T_camera[:3, :3])
     for i in range(n):
         tfs.append(_tf(plat, f"{name}/leg{i}", fr.r_pa[i], rot_to_quat(fr.R_l[i])))  # F_li at A_i (2.8)
         tfs.append(_tf(WORLD, f"{name}/quad{i}", qpos[i], qquat[i]))
-        tfs.append(_tf(f"{name}/quad{i}", f"{name}/camera{i}", body_T_camera[:3, 3], cam_q))
+        tfs.append(_tf(f"{name}/quad{i}", f"{name}/camera{i}", body_T_camera[:3, 3], cam_q, True))
     return RobotScene(
         name=name, transforms=tfs, platform_pos=p_p.copy(), platform_quat=quat_p, platform_radius=params.r,
         joints=joints, tips=tips, quad_pos=qpos, quad_quat=qquat, thrust_n=thrust, thrust_dir=dirs,

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import msgspec
 import numpy as np
@@ -98,6 +98,8 @@ class ViewFrame:
     scenes: list[RobotScene]
     agents: list[AgentPlot]
     margin: MarginPlot | None
+    #: carry the fixed frames (marker, cameras) too: the first frame and one a second
+    with_fixed: bool = True
 
 
 def capacity_margins_fn(params: RobotParams) -> MarginFn:
@@ -144,6 +146,7 @@ class RobotView:
         self.margin_fn = margin_fn
         self._seen = _Seen()
         self._last_ns: int | None = None
+        self._fixed_ns: int | None = None
         self._lock = threading.Lock()
         self.frames = 0
         self.misfits = 0  # messages that do not fit this robot (agent index, q length): ignored, counted
@@ -159,7 +162,11 @@ class RobotView:
                 return None
             self._last_ns = t_ns
             self.frames += 1
-            return self.frame(t_ns)
+            f = self.frame(t_ns)
+            if self._fixed_ns is not None and 0 <= t_ns - self._fixed_ns < 1_000_000_000:
+                return replace(f, with_fixed=False)
+            self._fixed_ns = t_ns
+            return f
 
     def _take(self, msg: BusMessage) -> bool:
         s, n = self._seen, self.params.n
@@ -268,8 +275,6 @@ class RobotView:
 
 
 def _with_zeta(sc: RobotScene, zeta: float, threshold: float) -> RobotScene:
-    from dataclasses import replace
-
     from .scene import zeta_color
 
     return replace(sc, zeta_n=float(zeta), color=zeta_color(float(zeta), threshold))

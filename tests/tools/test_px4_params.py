@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import lzma
 import re
+import time
 import tarfile
 from pathlib import Path
 
@@ -164,3 +165,41 @@ def test_parse_qgc_refuses_what_qgc_refuses():
         parse_qgc("1\t1\tMAV_SYS_ID\t1\n")
     with pytest.raises(ValueError, match="vehicle id 2, earlier lines 1"):
         parse_qgc("1\t1\tA\t1\t6\n2\t1\tB\t1\t6\n")
+
+
+def test_real_px4_boots_with_them_and_uses_each(tmp_path, capsys):
+    """Real PX4 SITL booted with the generated uav2.params (all but the board's serial
+    ones): `param show` reports every value as set, and each as used by a module of this
+    build (PX4's "x": a parameter nothing reads would do nothing)."""
+    from sitl.hil.px4_sitl import Px4Build, Px4Error, Px4Sitl, default_build_spec
+    from tests.ports import port_free, random_base
+
+    spec = default_build_spec()
+    if spec is None:
+        pytest.skip("no PX4 SITL build (FPR_PX4 or ../shared/px4/px4_sitl.tar.gz)")
+    assert _run(tmp_path, "--agents", str(AGENTS)) == 0
+    _, params = parse_qgc((tmp_path / "out" / "uav2.params").read_text())
+    want = {k: v for k, (v, _) in params.items() if k not in SERIAL_PORT_PARAMS}
+    for _ in range(50):
+        tcp, udp = random_base(4, step=4), random_base(8, step=8)
+        if port_free(tcp) and all(port_free(udp + i) for i in range(8)):
+            break
+    got: dict[str, str] = {}
+    with Px4Build.resolve(spec) as build:
+        px4 = Px4Sitl(build, 1, params=[want], workdir=tmp_path / "px4", tcp_port_base=tcp,
+                      mavlink_local_base=udp, mavlink_remote_base=udp + 4)
+        with px4:
+            px4.start()
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline and len(got) < len(want):
+                for k in want:
+                    try:
+                        out = px4.command(0, "param", "show", k)
+                    except Px4Error:
+                        break
+                    m = re.search(rf"^(x?)\s*\*?\s*{k} \[\d+,\d+\] : (\S+)$", out, re.M)
+                    if m and float(m[2]) == pytest.approx(want[k], rel=1e-6):
+                        got[k] = m[1]
+                time.sleep(0.2)
+    assert set(got) == set(want), f"not set in PX4: {sorted(set(want) - set(got))}"
+    assert all(used == "x" for used in got.values()), f"unused in PX4: {[k for k, u in got.items() if u != 'x']}"

@@ -25,7 +25,6 @@ its reason; the checklist prints them. See docs/bringup.md.
 from __future__ import annotations
 
 import argparse
-import logging
 import math
 import sys
 from dataclasses import dataclass
@@ -43,8 +42,6 @@ __all__ = [
     "parse_qgc",
     "stream_budget",
 ]
-
-log = logging.getLogger(__name__)
 
 #: parameters PX4 generates per board from its serial ports (``MAV_<n>_CONFIG`` from
 #: the mavlink module's ``serial_config``, ``SER_<port>_BAUD`` from the board's ports):

@@ -1,4 +1,6 @@
 # fpr-deploy configuration: one entry per Raspberry Pi (agent).
+# Bring-up of a real robot, in order: docs/bringup.md. Each quadrotor's PX4 parameters
+# for these agent configs: fpr-deploy px4-params --agents <their files> --out px4-params/
 robot: fpr1
 remote_dir: ~/fpr                 # releases/<id>/{venv,agent.yaml}, current -> releases/<id>
 python: python3                   # >= 3.11 on the Pi

@@ -228,6 +228,10 @@ def merge_ulog(fl: Flight, agent: int, path: str | Path, identity: AgentIdentity
     t_a, x_a = _agent_flight(fl, agent)
     if t_a.size < 2:
         raise MergeError(f"{path}: agent {agent} has no thrust in its telemetry to align with")
+    flight_s, ulog_s = float(t_a[-1] - t_a[0]), float(u.t[-1] - u.t[0])
+    if ulog_s < MIN_COVERAGE * flight_s:
+        raise MergeError(f"{path}: not agent {agent}'s log of this flight: the ULog spans {ulog_s:.1f} s, the agent "
+                         f"flew {flight_s:.1f} s (it must cover >= {100 * MIN_COVERAGE:.0f} %)")
     window = None
     if u.utc_start_s is not None and rec_utc_t0 is not None:
         off_utc = u.utc_start_s - rec_utc_t0          # flight time of the ULog's t = 0 by UTC

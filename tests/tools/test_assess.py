@@ -17,7 +17,14 @@ import pytest
 from gcs.recorder.writer import Recorder, RecorderConfig
 from gcs.teleop.phases import load_phases
 from onboard.bus import keys
-from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck, SimTruth, Teleop
+from onboard.messages import (
+    AgentInfo,
+    AgentTelemetry,
+    Command,
+    CommandAck,
+    SimTruth,
+    Teleop,
+)
 from tools.logs.assess import assess
 from tools.logs.cli import main
 from tools.logs.recording import read_recording

@@ -230,3 +230,20 @@ def test_bad_ulog_is_reported_not_fatal(flight_file, tmp_path, capsys):
     assert "not a readable ULog" in line
     assert main([str(flight_file), "--ulog", "zero=x.ulg"]) == 2
     assert main([str(flight_file), "--config", str(tmp_path / "nope")]) == 2
+
+
+def test_flight_segments_without_truth_from_armed_offboard_agents():
+    from tools.logs.flight import AgentSeries, Flight
+
+    t = np.arange(0.0, 20.0, 0.1)
+    state = np.where(t < 3, "ready", np.where(t < 15, "offboard", np.where(t < 17, "landing", "disarmed")))
+    agents = {}
+    for i in range(2):
+        a = AgentSeries(i)
+        a.tel_t, a.state, a.armed = t, state, (t >= 2.0 + i) & (t < 17.0)     # agent 1 arms a second later
+        agents[i] = a
+    e = np.zeros(0)
+    fl = Flight("r", 0.0, agents, e, e, e, np.zeros((0, 0)), e, np.zeros((0, 3)), e, e, np.zeros((0, 0)))
+    segs = detect_segments(fl)
+    assert [(s.name, s.in_flight) for s in segs] == [("ground", False), ("flight 1", True), ("ground", False)]
+    assert segs[1].t0 == pytest.approx(3.0) and segs[1].t1 == pytest.approx(16.9)

@@ -166,25 +166,22 @@ def make_figures(fl: Flight, tracks: list[UlogTrack], phases: list[Segment] | No
     if fl.truth_t.size:
         P, src = fl.truth_position, "platform P (simulator truth, world frame)"
     if P is not None and P.size:
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.8), constrained_layout=True)
-        a1.plot(P[:, 0], P[:, 1], lw=1)
-        a1.plot(P[0, 0], P[0, 1], "go", label="start")
-        a1.plot(P[-1, 0], P[-1, 1], "rs", label="end")
-        a1.set_xlabel("x [m]")
-        a1.set_ylabel("y [m]")
+        fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(13, 4.6), constrained_layout=True)
+        for ax, (i, j), title in ((a1, (0, 1), "top view"), (a2, (0, 2), "side view (x–z)"),
+                                  (a3, (1, 2), "side view (y–z)")):
+            ax.plot(P[:, i], P[:, j], lw=1)
+            ax.plot(P[0, i], P[0, j], "go", label="start")
+            ax.plot(P[-1, i], P[-1, j], "rs", label="end")
+            if j == 2:
+                for s in phases:
+                    if s.in_flight:
+                        k = min(int(np.searchsorted(fl.truth_t, s.t0)), P.shape[0] - 1)
+                        ax.plot(P[k, i], P[k, j], ".", color="0.3")
+                        ax.annotate(s.name, (P[k, i], P[k, j]), fontsize=6, color="0.3")
+            ax.set_xlabel("xyz"[i] + " [m]")
+            ax.set_ylabel("xyz"[j] + " [m]")
+            ax.set_title(title + (", phase starts marked" if j == 2 and phases else ""), fontsize=9)
         a1.set_aspect("equal", adjustable="datalim")
-        a1.set_title("top view")
-        a2.plot(P[:, 0], P[:, 2], lw=1)
-        a2.plot(P[0, 0], P[0, 2], "go", label="start")
-        a2.plot(P[-1, 0], P[-1, 2], "rs", label="end")
-        for s in phases:
-            if s.in_flight:
-                k = min(int(np.searchsorted(fl.truth_t, s.t0)), P.shape[0] - 1)
-                a2.annotate(s.name, (P[k, 0], P[k, 2]), fontsize=6, color="0.3")
-                a2.plot(P[k, 0], P[k, 2], ".", color="0.3")
-        a2.set_xlabel("x [m]")
-        a2.set_ylabel("z [m]")
-        a2.set_title("side view (phase starts marked)")
         a1.legend(fontsize=7)
         fig.suptitle(src, fontsize=9)
         save("trajectory", fig)

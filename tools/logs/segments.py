@@ -56,7 +56,7 @@ def detect_segments(fl: Flight) -> list[Segment]:
         t = np.unique(np.concatenate([a.tel_t for a in tel]))
         air = np.ones(t.size, dtype=bool)
         for a in tel:
-            flying = a.armed & (a.state == "offboard") if a.state.size == a.tel_t.size else a.armed
+            flying = a.armed & np.isin(a.state, ("offboard", "landing")) if a.state.size == a.tel_t.size else a.armed
             idx = np.searchsorted(a.tel_t, t, side="right") - 1
             air &= (idx >= 0) & flying[np.clip(idx, 0, None)]
     out: list[Segment] = []

@@ -145,7 +145,7 @@ class RobotView:
         self.threshold_n = float(threshold_n)
         self.margin_fn = margin_fn
         self._seen = _Seen()
-        self._last_ns: int | None = None
+        self._next_ns: int | None = None
         self._fixed_ns: int | None = None
         self._lock = threading.Lock()
         self.frames = 0
@@ -158,9 +158,11 @@ class RobotView:
                 return None
             if self.period_ns <= 0:
                 return None
-            if self._last_ns is not None and 0 <= t_ns - self._last_ns < self.period_ns:
-                return None
-            self._last_ns = t_ns
+            if self._next_ns is not None and 0 < self._next_ns - t_ns <= 10 * self.period_ns:
+                return None  # not due (a clock jump of 10 periods restarts the grid)
+            # frames on a grid of the period (not period after the last one): 20 Hz on 50 Hz input
+            due = t_ns if self._next_ns is None else self._next_ns
+            self._next_ns = due + self.period_ns if t_ns - due < self.period_ns else t_ns + self.period_ns
             self.frames += 1
             f = self.frame(t_ns)
             if self._fixed_ns is not None and 0 <= t_ns - self._fixed_ns < 1_000_000_000:

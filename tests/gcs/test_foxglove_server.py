@@ -224,6 +224,14 @@ def test_a_foxglove_client_subscribes_and_decodes_the_scene_and_the_plots(rig):
 
 
 def test_bad_payloads_are_dropped_and_counted(rig):
+    t_end = time.monotonic() + 10.0
+    while rig.server.stats.received == 0:  # the two sessions are linked
+        assert time.monotonic() < t_end, "the live server never heard the bus"
+        rig.publish_round()
+        time.sleep(0.05)
+    time.sleep(0.2)
+    before = rig.server.stats.dropped
+    assert before == 0
     rig.pub.put(keys.agent_info("t", 0), b"\x00garbage")
     rig.pub.put(keys.sim_truth("t"), msgspec.json.encode({"msg": "fpr.SimTruth", "t_s": 0.0, "q": [0.0], "nu": []}))
     t_end = time.monotonic() + 5.0
@@ -231,7 +239,7 @@ def test_bad_payloads_are_dropped_and_counted(rig):
         assert time.monotonic() < t_end, rig.server.stats
         time.sleep(0.02)
     assert sum(rig.server.drops.values()) == 2
-    assert rig.server.stats.frames == 0 and rig.server.stats.errors == 0
+    assert rig.server.stats.errors == 0
 
 
 def test_a_taken_port_is_one_line():

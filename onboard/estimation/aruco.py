@@ -11,9 +11,9 @@ image and the IPPE ambiguity ratio.
 Recall: the full-frame pass uses OpenCV's own adaptive-threshold windows
 (3, 13, 23 px), so every marker OpenCV's default detector finds is found.
 Speed: with a predicted pose the marker is searched first in a crop around
-its predicted image position (all three windows, a fraction of the pixels);
-without one, a two-window full-frame pass (5, 15 px) runs first and the
-OpenCV-window pass only when the marker was not found.  Corners are refined
+its predicted image position (two windows, then three; a fraction of the
+pixels); without one, a two-window full-frame pass (5, 15 px) runs first;
+the OpenCV-window full-frame pass runs only when the marker was not found.  Corners are refined
 by :func:`refine_corners_align` (inverse-compositional alignment of the known
 marker image, ECC's criterion at a fraction of ``findTransformECC``'s cost).
 
@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Collection
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -36,22 +37,27 @@ from numpy.typing import NDArray
 from onboard.estimation.camera import Frame
 from onboard.estimation.config import CameraConfig, MarkerConfig
 from onboard.estimation.ippe import choose_ippe
-from onboard.estimation.transforms import cam_T_marker, hom, platform_T_body, pose_to_vec
+from onboard.estimation.transforms import (
+    cam_T_marker,
+    hom,
+    platform_T_body,
+    pose_to_vec,
+)
 
 Array = NDArray[np.float64]
 
 __all__ = [
+    "FAST_WINDOWS",
+    "OPENCV_WINDOWS",
+    "REFINE_METHODS",
     "MarkerDetection",
     "MarkerDetector",
     "MarkerPose",
-    "REFINE_METHODS",
-    "square_object_points",
     "detector_parameters",
     "refine_corners_align",
     "refine_corners_ecc",
     "refine_corners_edges",
-    "FAST_WINDOWS",
-    "OPENCV_WINDOWS",
+    "square_object_points",
 ]
 
 
@@ -108,7 +114,7 @@ class MarkerPose:
     T_cam_marker_alt: Array | None = None  #: the other IPPE solution (planar pose ambiguity), if any
     reproj_err_alt_px: float = math.inf  #: RMS reprojection error of ``T_cam_marker_alt``
 
-    def swapped(self) -> "MarkerPose":
+    def swapped(self) -> MarkerPose:
         """The same marker with the IPPE alternative as the pose (``self`` if there is none)."""
         if self.T_cam_marker_alt is None:
             return self
@@ -116,7 +122,7 @@ class MarkerPose:
         return MarkerPose(self.marker_id, self.corners_px, self.T_cam_marker_alt, self.reproj_err_alt_px,
                           self.area_px, amb, self.T_cam_marker, self.reproj_err_px)  # fmt: skip
 
-    def choose(self, R_pred: Array | None, **kw: float) -> "MarkerPose":
+    def choose(self, R_pred: Array | None, **kw: float) -> MarkerPose:
         """This pose or its IPPE alternative, as :func:`~onboard.estimation.ippe.choose_ippe` picks with ``R_pred``."""
         if self.T_cam_marker_alt is None:
             return self
@@ -124,7 +130,7 @@ class MarkerPose:
                         [self.reproj_err_px, self.reproj_err_alt_px], R_pred, **kw)  # fmt: skip
         return self.swapped() if c.index == 1 else self
 
-    def closest_to(self, R_prior: Array) -> "MarkerPose":
+    def closest_to(self, R_prior: Array) -> MarkerPose:
         """This pose or its IPPE alternative, whichever rotation is closer to ``R_prior`` (no tie-break)."""
         return self.choose(R_prior, tie_rad=0.0, trust_rad=math.pi)
 
@@ -417,7 +423,7 @@ class MarkerDetector:
         self.roi_margin = roi_margin
         self.roi_min_margin_px = roi_min_margin_px
         self.drops: Counter[str] = Counter()
-        self.passes: Counter[str] = Counter()  #: detector passes run: "roi", "fast", "full"
+        self.passes: Counter[str] = Counter()  #: detector passes run: "roi_fast", "roi", "fast", "full"
         self.refine_fallbacks = 0
         self.prior_choices = 0
         self.ambiguity_limit = ambiguity_limit
@@ -516,9 +522,11 @@ class MarkerDetector:
             corners = [c + off for c in corners]
         return list(corners), [int(i) for i in ids.ravel()]
 
-    def predicted_roi(self, prior_T_platform_body: Array) -> tuple[int, int, int, int] | None:
+    def predicted_roi(self, prior_T_platform_body: Array, grow: float = 1.0) -> tuple[int, int, int, int] | None:
         """Crop ``(x0, y0, x1, y1)`` around the marker as seen from the predicted ``ᵖT_bᵢ``, or ``None``.
 
+        The margin around the predicted corners is ``grow`` times
+        ``roi_margin`` marker sides (at least ``grow · roi_min_margin_px``).
         ``None`` when the marker is predicted behind the camera, out of the
         image, or so large that a crop would not save time.
         """
@@ -534,7 +542,7 @@ class MarkerDetector:
         if not np.all(np.isfinite(pts)) or np.abs(pts).max() > 1e5:
             return None
         side = math.sqrt(max(_quad_area(pts.astype(np.float32)), 1.0))
-        m = max(self.roi_margin * side, self.roi_min_margin_px)
+        m = grow * max(self.roi_margin * side, self.roi_min_margin_px)
         h, w = self.camera.shape
         x0, y0 = (int(max(math.floor(v - m), 0)) for v in pts.min(0))
         x1, y1 = int(min(math.ceil(pts[:, 0].max() + m), w)), int(min(math.ceil(pts[:, 1].max() + m), h))
@@ -542,13 +550,15 @@ class MarkerDetector:
             return None
         return x0, y0, x1, y1
 
-    def detect_all(self, image: np.ndarray, size_m: float | None = None, expected: int | None = None) -> list[MarkerPose]:
+    def detect_all(
+        self, image: np.ndarray, size_m: float | None = None, expected: Collection[int] | None = None
+    ) -> list[MarkerPose]:
         """Poses of every marker of the dictionary in ``image`` (all of the same size).
 
         Every marker OpenCV's default detector finds is found.  With
-        ``expected`` (how many markers should be visible, e.g. a board's), the
-        two-window pass runs first and the OpenCV-window pass only if it found
-        fewer; the union is returned.
+        ``expected`` (the ids that should be visible, e.g. a board's), the
+        two-window pass runs first and the OpenCV-window pass only if it
+        missed one of them; the union is returned.
         """
         gray = self._gray(image)
         if gray is None:
@@ -558,7 +568,7 @@ class MarkerDetector:
             self.passes["fast"] += 1
             for c, i in zip(*self._find(self._det_fast, gray)):
                 found.setdefault(i, []).append(c)
-        if expected is None or self._det_fast is None or sum(map(len, found.values())) < expected:
+        if expected is None or self._det_fast is None or not set(expected) <= found.keys():
             self.passes["full"] += 1
             full: dict[int, list] = {}
             for c, i in zip(*self._find(self._det, gray)):
@@ -573,28 +583,39 @@ class MarkerDetector:
         return out
 
     def _locate(self, gray: np.ndarray, prior_T_platform_body: Array | None) -> tuple[list, list[int]]:
-        """Corners of the configured marker and all ids seen, from the cheapest pass that finds it."""
-        mine_id = self.marker.id
-        seen: list[int] = []
+        """Corners of the configured marker and all ids seen, from the cheapest pass that finds it.
+
+        Passes, until the marker is found: with a prediction, the two-window
+        pass in the crop around the predicted marker, then OpenCV's windows in
+        a crop twice as wide (a different crop also changes which contours
+        OpenCV sees closed: the white paper around the marker, cut by the
+        crop, can hide the marker's own border from it); without a
+        prediction, the two-window pass on the full frame; last, OpenCV's
+        windows on the full frame (so the marker is found whenever OpenCV's
+        default detector finds it).  Each pass run is counted in
+        :attr:`passes`.
+        """
+        passes: list[tuple[str, cv2.aruco.ArucoDetector, int, int, int, int]] = []
+        h, w = gray.shape
         roi = self.predicted_roi(prior_T_platform_body) if prior_T_platform_body is not None else None
         if roi is not None:
-            x0, y0, x1, y1 = roi
-            self.passes["roi"] += 1
-            cs, ids = self._find(self._det, gray[y0:y1, x0:x1], x0, y0)
-            mine = [c for c, i in zip(cs, ids) if i == mine_id]
-            if mine:
-                return mine, ids
-            seen += ids
+            if self._det_fast is not None:
+                passes.append(("roi_fast", self._det_fast, *roi))
+            roi2 = self.predicted_roi(prior_T_platform_body, grow=2.0) if prior_T_platform_body is not None else None
+            if roi2 is not None:
+                passes.append(("roi", self._det, *roi2))
         elif self._det_fast is not None:
-            self.passes["fast"] += 1
-            cs, ids = self._find(self._det_fast, gray)
-            mine = [c for c, i in zip(cs, ids) if i == mine_id]
-            if mine:
-                return mine, ids
+            passes.append(("fast", self._det_fast, 0, 0, w, h))
+        passes.append(("full", self._det, 0, 0, w, h))
+        seen: list[int] = []
+        for name, det, x0, y0, x1, y1 in passes:
+            self.passes[name] += 1
+            cs, ids = self._find(det, gray[y0:y1, x0:x1] if (x0, y0, x1, y1) != (0, 0, w, h) else gray, x0, y0)
+            mine = [c for c, i in zip(cs, ids) if i == self.marker.id]
             seen += ids
-        self.passes["full"] += 1
-        cs, ids = self._find(self._det, gray)
-        return [c for c, i in zip(cs, ids) if i == mine_id], seen + ids
+            if mine:
+                return mine, seen
+        return [], seen
 
     def detect(self, frame: Frame, prior_T_platform_body: Array | None = None) -> MarkerDetection | None:
         """The configured marker in ``frame`` as ``ᵖT_bᵢ``, or ``None`` (reason counted).
@@ -620,7 +641,10 @@ class MarkerDetector:
         if gray is None:
             return None
         if prior_T_platform_body is not None:
-            prior_T_platform_body = np.asarray(prior_T_platform_body, float)
+            try:
+                prior_T_platform_body = np.asarray(prior_T_platform_body, float)
+            except (TypeError, ValueError):
+                prior_T_platform_body = np.full(1, np.nan)
             if prior_T_platform_body.shape != (4, 4) or not np.all(np.isfinite(prior_T_platform_body)):
                 self.drops["bad_prior"] += 1  # counted; detected without it
                 prior_T_platform_body = None

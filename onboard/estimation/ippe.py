@@ -24,7 +24,7 @@ from onboard.estimation.transforms import rot_angle
 
 Array = NDArray[np.float64]
 
-__all__ = ["IppeChoice", "choose_ippe", "TIE_RAD", "TRUST_RAD"]
+__all__ = ["TIE_RAD", "TRUST_RAD", "IppeChoice", "choose_ippe"]
 
 #: Rotation-distance difference [rad] below which the prediction does not discriminate.
 TIE_RAD = math.radians(1.0)

@@ -14,8 +14,14 @@ from hypothesis.extra import numpy as hnp
 from onboard.estimation.aruco import MarkerDetector
 from onboard.estimation.camera import Frame
 from onboard.estimation.config import CameraConfig, EstimationConfig, MarkerConfig
-from onboard.estimation.reconstruct import leg_angle, platform_roll_pitch, flat_rotation
-from onboard.estimation.render import Decoy, Effects, look_at, marker_corners_px, render_marker
+from onboard.estimation.reconstruct import flat_rotation, leg_angle, platform_roll_pitch
+from onboard.estimation.render import (
+    Decoy,
+    Effects,
+    look_at,
+    marker_corners_px,
+    render_marker,
+)
 from onboard.estimation.synthetic import hover_truth
 from onboard.estimation.transforms import cam_T_marker, inv, platform_T_body, rot_angle
 from onboard.model import load_robot
@@ -32,7 +38,7 @@ DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "aruco"
 def test_fixed_transforms_follow_table_d1() -> None:
     T = BODY_T_CAM
     assert np.allclose(T[:3, 3], [0.0845, -0.0935, 0.0079])
-    Rz = lambda a: np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])  # noqa: E731
+    Rz = lambda a: np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
     # static-axes composition of Table D.1's ZXZ angles (see FixedTransform)
     assert np.allclose(T[:3, :3], Rz(0.829) @ rot_x(0.708) @ Rz(1.561))
     assert np.allclose(PLAT_T_MARKER[:3, 3], [-0.0083, 0.0026, -0.0247])
@@ -92,10 +98,10 @@ def test_detection_quality_and_stamp() -> None:
 
 
 def test_refinement_methods_ranked() -> None:
-    """ECC is more accurate than edge fitting, which beats the detector's cornerSubPix."""
+    """Template alignment (ours, and OpenCV's ECC) beats edge fitting, which beats the detector's cornerSubPix."""
     tr = hover_truth(PARAMS, BODY_T_CAM, duration_s=2.0, rate_hz=5.0, seed=3)
     errs = {}
-    for method in ("ecc", "edges", "none"):
+    for method in ("align", "ecc", "edges", "none"):
         det = MarkerDetector(CAM, MARKER, refine=method)
         e = []
         for k in range(len(tr.t)):
@@ -105,7 +111,8 @@ def test_refinement_methods_ranked() -> None:
                 assert d is not None
                 e.append(rot_angle(d.T_platform_body[:3, :3], tr.T_pb[k, i][:3, :3]))
         errs[method] = float(np.sqrt(np.mean(np.square(e))))
-    assert errs["ecc"] < errs["edges"] < errs["none"], errs
+    assert max(errs["align"], errs["ecc"]) < errs["edges"] < errs["none"], errs
+    assert errs["align"] < 1.5 * errs["ecc"], errs
     with pytest.raises(ValueError, match="refine"):
         MarkerDetector(CAM, MARKER, refine="magic")
 
@@ -166,31 +173,47 @@ def test_wrong_id_dropped_and_colour_accepted() -> None:
     assert det.detect(Frame(bgr, 0.0, 1)) is not None
 
 
-def _photo_camera() -> CameraConfig:
+def _photo_camera(scale: float = 1.0, offset_px: tuple[int, int] = (0, 0)) -> CameraConfig:
+    """The photos' intrinsics; for an image resized by ``scale`` and pasted at ``offset_px``."""
     fs = cv2.FileStorage(str(DATA / "tutorial_camera_charuco.yml"), cv2.FILE_STORAGE_READ)
     K = fs.getNode("camera_matrix").mat()
     D = fs.getNode("distortion_coefficients").mat().ravel()
     fs.release()
-    return CameraConfig(fx_px=K[0, 0], fy_px=K[1, 1], cx_px=K[0, 2], cy_px=K[1, 2], distortion=tuple(float(x) for x in D))
+    ox, oy = offset_px
+    # pixel centres: x' = s (x + 0.5) - 0.5 + ox; the distortion acts on normalised coordinates: unchanged
+    return CameraConfig(fx_px=K[0, 0] * scale, fy_px=K[1, 1] * scale, cx_px=scale * (K[0, 2] + 0.5) - 0.5 + ox,
+                        cy_px=scale * (K[1, 2] + 0.5) - 0.5 + oy, distortion=tuple(float(x) for x in D))  # fmt: skip
 
 
-@pytest.mark.skipif(not DATA.is_dir(), reason="shared test photos not available")
-@pytest.mark.parametrize("name", ["img_00.jpg", "img_01.jpg"])
-def test_real_charuco_photos(name: str) -> None:
-    """Real photos (opencv_contrib aruco tutorial, Apache-2.0; see shared/data/README.md).
+def photo(name: str, scale: float = 1.0) -> tuple[np.ndarray, CameraConfig]:
+    """A shared board photo, optionally shrunk by ``scale`` and centred on a 640x480 canvas of its median gray.
 
-    ChArUco board 5x7, squares 0.04 m, markers 0.02 m, DICT_6X6_250, ids 0–16.
-    Measured with ECC refinement: all 17 found; marker centres fit the board
-    layout (rigid 3D fit) to <= 2.9 mm (1.5–1.8 mm RMS); marker orientations
-    agree with the board's to <= 3.9° (1.2–1.6° RMS) once the planar IPPE
-    ambiguity of these small markers is resolved with the board's rotation.
-    Tolerances asserted: 4 mm max / 2.5 mm RMS, 5° max / 2° RMS.
+    Shrunk to 0.6, the photo reproduces the failure of the public set's third
+    photo: markers of about 20x17 px, one of which only OpenCV's three
+    threshold windows find (id 8 of img_00).
     """
-    det = MarkerDetector(_photo_camera(), MarkerConfig(dictionary="DICT_6X6_250", size_m=0.02))
-    img = cv2.imread(str(DATA / name))
-    assert img is not None and img.shape[:2] == (480, 640)
-    poses = det.detect_all(img)
-    assert sorted(p.marker_id for p in poses) == list(range(17))
+    img = cv2.imread(str(DATA / name), cv2.IMREAD_GRAYSCALE)
+    assert img is not None and img.shape == (480, 640)
+    if scale == 1.0:
+        return img, _photo_camera()
+    small = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    out = np.full_like(img, int(np.median(small)))
+    oy, ox = (img.shape[0] - small.shape[0]) // 2, (img.shape[1] - small.shape[1]) // 2
+    out[oy : oy + small.shape[0], ox : ox + small.shape[1]] = small
+    return out, _photo_camera(scale, (ox, oy))
+
+
+PHOTO_MARKER = MarkerConfig(dictionary="DICT_6X6_250", size_m=0.02)
+
+
+def opencv_ids(img: np.ndarray) -> set[int]:
+    """Ids OpenCV's default ``ArucoDetector`` finds (the recall reference)."""
+    _, ids, _ = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_6X6_250)).detectMarkers(img)
+    return set() if ids is None else {int(i) for i in ids.ravel()}
+
+
+def board_fit(poses: list) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals [m] of the marker centres after a rigid fit to the board layout, and the fitted rotation."""
     board = cv2.aruco.CharucoBoard((5, 7), 0.04, 0.02, cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_6X6_250))
     ideal = {int(i): np.asarray(o).reshape(4, 3).mean(0) for i, o in zip(board.getIds().ravel(), board.getObjPoints())}
     A = np.array([ideal[p.marker_id] for p in poses])
@@ -198,14 +221,43 @@ def test_real_charuco_photos(name: str) -> None:
     ca, cb = A.mean(0), B.mean(0)
     U, _, Vt = np.linalg.svd((A - ca).T @ (B - cb))
     R = Vt.T @ np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))]) @ U.T
-    res = np.linalg.norm(B - (A - ca) @ R.T - cb, axis=1)
-    assert res.max() < 0.004 and np.sqrt(np.mean(res**2)) < 0.0025, res
+    return np.linalg.norm(B - (A - ca) @ R.T - cb, axis=1), R
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason="shared test photos not available")
+@pytest.mark.parametrize("name,scale", [("img_00.jpg", 1.0), ("img_01.jpg", 1.0), ("img_00.jpg", 0.6), ("img_01.jpg", 0.6)])
+def test_real_charuco_photos(name: str, scale: float) -> None:
+    """Real photos (opencv_contrib aruco tutorial, Apache-2.0; see shared/data/README.md), full size and shrunk.
+
+    ChArUco board 5x7, squares 0.04 m, markers 0.02 m, DICT_6X6_250, ids 0–16.
+    Every marker OpenCV's default detector finds is found (all 17 at full
+    size; 16 at 0.6, markers down to about 20x17 px; the former two-window
+    detector missed id 8 of img_00 there).  Measured with the template
+    alignment: marker centres fit the board layout (rigid 3D fit) to
+    1.6–1.9 mm RMS (max 2.8–3.2 mm full size, 3.5–3.9 mm shrunk);
+    orientations agree with the board's to 1.2–1.6° RMS (max 3.9° full size,
+    4.1° shrunk) once the planar IPPE ambiguity is resolved with the board's
+    rotation.  Tolerances asserted: 2.5 mm RMS everywhere, 4 mm max (5 mm
+    shrunk); 5° max / 2° RMS (8° / 3° shrunk).
+    """
+    img, cam = photo(name, scale)
+    det = MarkerDetector(cam, PHOTO_MARKER)
+    poses = det.detect_all(img)
+    found = sorted(p.marker_id for p in poses)
+    assert len(found) == len(set(found))
+    assert opencv_ids(img) <= set(found), f"missed {opencv_ids(img) - set(found)}"
+    if scale == 1.0:
+        assert found == list(range(17))
+    res, R = board_fit(poses)
+    assert np.sqrt(np.mean(res**2)) < 0.0025 and res.max() < (0.004 if scale == 1.0 else 0.005), res
+    B = np.array([p.T_cam_marker[:3, 3] for p in poses])
     # nearest-neighbour spacing on the 0.04 m grid: diagonal neighbours are 0.04·√2 apart
     dmin = [min(np.linalg.norm(B[j] - B[k]) for k in range(len(B)) if k != j) for j in range(len(B))]
     assert np.allclose(dmin, 0.04 * np.sqrt(2), atol=0.004), dmin
     R_marker = R @ rot_x(np.pi)  # CharucoBoard object points: y down, z into the board
     ang = np.degrees([rot_angle(p.closest_to(R_marker).T_cam_marker[:3, :3], R_marker) for p in poses])
-    assert ang.max() < 5.0 and np.sqrt(np.mean(ang**2)) < 2.0, ang
+    lim_max, lim_rms = (5.0, 2.0) if scale == 1.0 else (8.0, 3.0)
+    assert ang.max() < lim_max and np.sqrt(np.mean(ang**2)) < lim_rms, ang
 
 
 @settings(max_examples=30, deadline=None)

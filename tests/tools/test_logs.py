@@ -247,3 +247,29 @@ def test_flight_segments_without_truth_from_armed_offboard_agents():
     segs = detect_segments(fl)
     assert [(s.name, s.in_flight) for s in segs] == [("ground", False), ("flight 1", True), ("ground", False)]
     assert segs[1].t0 == pytest.approx(3.0) and segs[1].t1 == pytest.approx(16.9)
+
+
+def test_header_reads_mcap_metadata_and_attachments(tmp_path, capsys):
+    """Metadata records and a gains attachment (written by the mcap library) reach the header."""
+    import json
+
+    from mcap.writer import Writer
+
+    p = tmp_path / "meta.mcap"
+    with p.open("wb") as fh:
+        w = Writer(fh)
+        w.start()
+        w.add_metadata("fpr.software", {"version": "9.9.9", "git_revision": "abc123def456"})
+        gains = (Path(__file__).resolve().parents[2] / "config" / "gains.yaml").read_bytes()
+        w.add_attachment(create_time=T0_NS, log_time=T0_NS, name="config/gains.yaml", media_type="application/yaml",
+                         data=gains)
+        ch = w.register_channel(topic=keys.teleop(ROBOT), message_encoding="json", schema_id=0)
+        for k in range(10):
+            w.add_message(channel_id=ch, log_time=T0_NS + k * 10**8, publish_time=T0_NS + k * 10**8,
+                          data=json.dumps({"roll_rad": 0.0, "theta_rad": [0.7] * 3}).encode())
+        w.finish()
+    assert main([str(p), "--out", str(tmp_path / "r")]) == 0
+    text = capsys.readouterr().out
+    assert "git_revision: abc123def456 (MCAP metadata 'fpr.software')" in text
+    assert "gains: law pid" in text and "(MCAP attachment config/gains.yaml)" in text
+    assert "<b>MCAP attachments</b></td><td>config/gains.yaml" in (tmp_path / "r" / "report.html").read_text()

@@ -169,6 +169,16 @@ def gather_run_info(recording: str | Path, utc_t0: float | None, config_dir: Pat
                 info.gains, info.gains_source = _gains(a.gains_config), a.gains_config
             except (ConfigError, OSError) as exc:
                 info.notes.append(f"gains not read: {str(exc)[:160]}")
+    gains_att = next((n for n in att if n.endswith("gains.yaml")), None)
+    if not info.gains and gains_att is not None:
+        import tempfile
+        with tempfile.TemporaryDirectory() as tmp:
+            f = Path(tmp) / "gains.yaml"
+            f.write_bytes(att[gains_att])
+            try:
+                info.gains, info.gains_source = _gains(str(f)), f"MCAP attachment {gains_att}"
+            except (ConfigError, OSError) as exc:
+                info.notes.append(f"gains attachment not read: {str(exc)[:160]}")
     try:
         from importlib.metadata import version
         info.software.setdefault("fpr-ground-station (analysing tool)", version("fpr-ground-station"))

@@ -96,7 +96,7 @@ def test_bench_ws_demo_rates() -> None:
 @pytest.mark.parametrize("scene_hz", [0.0, 10.0, 20.0])
 def test_bench_mcap_size(tmp_path: Path, scene_hz: float) -> None:
     src = Path(os.environ["FPR_BENCH_MCAP"])
-    msgs = [rm for rm in RecoveryReader(src).messages()]
+    msgs = [rm for rm in RecoveryReader(src, encodings=("json",)).messages() if rm.topic.startswith("fpr/")]
     t_first, t_last = msgs[0].message.log_time, msgs[-1].message.log_time
     cfg = RecorderConfig(directory=str(tmp_path), robot_config="config/robot.yaml", scene_hz=scene_hz)
     rec = Recorder(cfg).start()

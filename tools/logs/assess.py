@@ -31,6 +31,7 @@ from gcs.teleop.phases import Phases
 
 from .flight import Flight, extract_flight
 from .recording import Recording
+from .segments import script_origin
 
 __all__ = ["HOLD_RMSE_DEG", "SET_TOL_DEG", "Assessment", "Check", "assess"]
 
@@ -97,16 +98,6 @@ class Assessment:
         return d
 
 
-def _script_origin(rec: Recording, pre: str, ph: Phases) -> float:
-    """Log time [s] of script time 0: the first offboard command (else arm) was sent at its script time."""
-    cmds = rec.topics.get(pre + "command", [])
-    for action, t_script in (("offboard", ph.offboard), ("arm", ph.arm)):
-        sent = [t for t, m in cmds if m.get("action") == action]
-        if sent:
-            return sent[0] - t_script
-    return rec.t0
-
-
 def _legs(fl: Flight) -> int:
     """n: one θ^d per leg in the teleop reference, else the agents heard from."""
     if fl.ref_theta.ndim == 2 and fl.ref_theta.shape[1]:
@@ -125,7 +116,7 @@ def assess(rec: Recording, phases: Phases, n: int | None = None) -> Assessment:
     missing = [pre + leaf for leaf in EXPECTED_LEAVES if pre + leaf not in rec.topics]
     missing += [f"{pre}agent/{i}/{leaf}" for i in range(n) for leaf in EXPECTED_AGENT_LEAVES
                 if f"{pre}agent/{i}/{leaf}" not in rec.topics]
-    shift = fl.t0 - _script_origin(rec, pre, ph)   # flight time + shift = script time
+    shift = fl.t0 - script_origin(rec, robot, ph)   # flight time + shift = script time
     T = fl.truth_t + shift
     P = fl.truth_position
     RP = np.degrees(np.column_stack([fl.truth_roll, fl.truth_pitch])) if T.size else np.zeros((0, 2))

@@ -249,3 +249,41 @@ def test_a_taken_port_is_one_line():
             LiveServer(None, "t", r.params, port=r.server.port)
     finally:
         r.close()
+
+
+def test_the_ground_station_serves_the_view_and_flies_without_it_when_the_port_is_taken(tmp_path):
+    """gcs.station wires the live view from the config (live.port 0: a free port,
+    shown in the snapshot); a taken port is a WARNING alert, not a failure."""
+    from onboard.bus.session import BusConfig
+
+    from gcs.config import GcsConfig
+    from gcs.station import GroundStation
+    from gcs.teleop import KeyboardSource
+
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    session = zenoh.open(loopback_config(listen=[ep]))
+    base = GcsConfig()
+    cfg = msgspec.structs.replace(base, bus=BusConfig(robot="t", listen=[ep]), record=False,
+                                  live=msgspec.structs.replace(base.live, port=0))
+    first = GroundStation(cfg, session, KeyboardSource())
+    try:
+        url = first.snapshot().live_url
+        assert url.startswith("ws://127.0.0.1:") and first.live is not None
+        with FoxgloveClient(url) as client:
+            client.pump(0.3)
+            assert client.server_info is not None and client.server_info["name"] == "fpr-gcs t"
+        taken = msgspec.structs.replace(cfg, live=msgspec.structs.replace(cfg.live, port=first.live.port))
+        second = GroundStation(taken, session, KeyboardSource())
+        try:
+            assert second.live is None and second.snapshot().live_url == ""
+            alert = next(a for a in second.alerts.active() if a.key == "live.off")
+            assert alert.severity.name == "WARNING" and f":{first.live.port}" in alert.text
+        finally:
+            second.stop()
+        off = GroundStation(msgspec.structs.replace(cfg, live=msgspec.structs.replace(cfg.live, enabled=False)),
+                            session, KeyboardSource())
+        assert off.live is None and not [a for a in off.alerts.active() if a.key == "live.off"]
+        off.stop()
+    finally:
+        first.stop()
+        session.close()

@@ -141,7 +141,7 @@ def map_figure(om: OrientationMap, title: str):
     colormap centred at 0 (red < 0 < blue); orientations with no feasible leg
     angle (margin −∞) are grey.
     """
-    from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.colors import CenteredNorm
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 9))
     xe, ye = cell_edges(om.pitch_deg), cell_edges(om.roll_deg)
@@ -154,15 +154,15 @@ def map_figure(om: OrientationMap, title: str):
             else:
                 d = np.where(np.isfinite(om.opt_margin[k]), om.opt_margin[k], np.nan)
                 fin = d[np.isfinite(d)]
-                lo = min(float(fin.min()), -1e-9) if fin.size else -1.0
-                hi = max(float(fin.max()), 1e-9) if fin.size else 1.0
-                cmap, norm = plt.get_cmap("RdBu").with_extremes(bad="0.75"), TwoSlopeNorm(vcenter=0.0, vmin=lo, vmax=hi)
+                half = float(np.max(np.abs(fin))) if fin.size and np.max(np.abs(fin)) > 0 else 1.0
+                cmap, norm = plt.get_cmap("RdBu").with_extremes(bad="0.75"), CenteredNorm(0.0, half)
                 lab = "max " + MARGIN_LABELS[k]
             im = ax.pcolormesh(xe, ye, np.ma.masked_invalid(d), cmap=cmap, norm=norm, shading="flat")
             fig.colorbar(im, ax=ax, label=lab)
             ax.set_xlabel("pitch [deg]")
             ax.set_ylabel("roll [deg]")
-            ax.set_title(f"{MARGIN_LABELS[k].split(' [')[0]}: {lab.split(' [')[0]} (grey: infeasible)")
+            what = "optimal equal leg angle" if row == 0 else "margin at that angle"
+            ax.set_title(f"{MARGIN_LABELS[k].split(' [')[0]}: {what} (grey: infeasible)")
     fig.suptitle(title)
     fig.tight_layout()
     return fig

@@ -55,6 +55,7 @@ __all__ = [
     "MarkerPose",
     "detector_parameters",
     "refine_corners_align",
+    "refine_corners_align_many",
     "refine_corners_ecc",
     "refine_corners_edges",
     "square_object_points",
@@ -357,6 +358,67 @@ def refine_corners_align(
     return prev.astype(np.float32)
 
 
+def refine_corners_align_many(
+    gray: np.ndarray, corners: list[NDArray[np.float32]], dictionary: str, marker_ids: list[int], iterations: int = 5
+) -> list[NDArray[np.float32] | None]:
+    """:func:`refine_corners_align` of many markers at once (vectorised over markers of the same scale).
+
+    One ``cv2.remap`` per iteration samples every marker's patch; the
+    Gauss-Newton steps are batched.  Iterates until every marker's update
+    moves its corners by less than 0.02 px (a marker that converged earlier
+    keeps refining, by less than that), at most ``iterations`` times (the
+    one-marker function needs 3.7 on average on the board photos).  Same
+    corners as the one-marker function to about 0.01 px.
+    """
+    out: list[NDArray[np.float32] | None] = [None] * len(corners)
+    bits = _marker_bits(dictionary)
+    groups: dict[int, list[int]] = {}
+    cs = [c.reshape(4, 2).astype(np.float32) for c in corners]
+    sides = [math.sqrt(_quad_area(c)) for c in cs]
+    for k, side in enumerate(sides):
+        groups.setdefault(min(max(round(side / bits), 3), 6), []).append(k)
+    for ppb, idx in groups.items():
+        tpl = [_align_template(dictionary, int(marker_ids[k]), ppb) for k in idx]
+        tc, jc = tpl[0][0], tpl[0][3]
+        t = np.stack([x[1] for x in tpl])  # (K, N)
+        step = np.stack([x[2] for x in tpl])  # (K, 8, N)
+        grid = _template_grid(bits, ppb)  # (3, N) homogeneous template pixels
+        H = np.stack([cv2.getPerspectiveTransform(tc, cs[k]) for k in idx]).astype(np.float64)  # (K, 3, 3)
+        px_per_tpl = np.array([sides[k] for k in idx]) / (bits * ppb)
+        w = t
+        K = len(idx)
+        for _ in range(iterations):
+            P = (H.reshape(3 * K, 3).astype(np.float32) @ grid).reshape(K, 3, -1)  # one GEMM for all markers
+            iz = 1.0 / P[:, 2]
+            w = cv2.remap(gray, P[:, 0] * iz, P[:, 1] * iz, cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE).astype(np.float32)  # fmt: skip
+            w -= w.mean(1, keepdims=True)
+            nw = np.sqrt(np.einsum("kn,kn->k", w, w))
+            w /= np.maximum(nw, 1e-6)[:, None]
+            dp = np.matmul(step, (w - t)[:, :, None])[:, :, 0].astype(np.float64)  # (K, 8)
+            D = np.zeros((K, 3, 3))
+            D[:, 0, 0], D[:, 1, 0], D[:, 0, 1], D[:, 1, 1], D[:, 0, 2], D[:, 1, 2], D[:, 2, 0], D[:, 2, 1] = dp.T
+            H = H @ (_EYE3 - D + D @ D)  # W(p) ∘ W(Δp)⁻¹, inverse to second order
+            if float((np.abs(dp @ jc.T).max(1) * px_per_tpl).max()) < 0.02:
+                break
+        q = np.concatenate([tc.astype(np.float64), np.ones((4, 1))], 1) @ H.transpose(0, 2, 1)  # (K, 4, 3)
+        res = q[..., :2] / q[..., 2:3]
+        rho = np.einsum("kn,kn->k", w, t)
+        for j, k in enumerate(idx):
+            r = res[j]
+            if nw[j] > 1e-6 and rho[j] >= 0.8 and np.all(np.isfinite(r)) and np.abs(r - cs[k]).max() <= 2.0:
+                out[k] = r.astype(np.float32)
+    return out
+
+
+@lru_cache(maxsize=16)
+def _template_grid(bits: int, ppb: int) -> NDArray[np.float32]:
+    """Homogeneous coordinates (3, N) of the inner template pixels (the Sobel border dropped)."""
+    n = (bits + 2) * ppb
+    ys, xs = np.mgrid[1 : n - 1, 1 : n - 1].astype(np.float64)
+    return np.stack([xs.ravel(), ys.ravel(), np.ones(xs.size)]).astype(np.float32)
+
+
 _EYE3 = np.eye(3)
 _SHIFT1 = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [0.0, 0.0, 1.0]])  # warped pixel (u, v) -> template pixel (u+1, v+1)
 
@@ -457,7 +519,12 @@ class MarkerDetector:
 
     # -- pose ------------------------------------------------------------------------
     def pose_of(
-        self, corners: NDArray[np.float32], marker_id: int, size_m: float | None = None, gray: np.ndarray | None = None
+        self,
+        corners: NDArray[np.float32],
+        marker_id: int,
+        size_m: float | None = None,
+        gray: np.ndarray | None = None,
+        aligned: NDArray[np.float32] | None = None,
     ) -> MarkerPose | None:
         """``ᶜT_M`` of one marker from its 4 corners (IPPE_SQUARE, both solutions, the better first).
 
@@ -466,7 +533,9 @@ class MarkerDetector:
         falling back to ``edges`` → :func:`refine_corners_edges`, falling back
         to the detector's corners) and undistorted, so PnP runs on ideal
         pinhole points; ``none`` uses the detector's corners with the
-        camera's distortion.
+        camera's distortion.  ``aligned``: corners already refined by the
+        template alignment (distorted pixels), e.g. by
+        :func:`refine_corners_align_many`.
         """
         obj = self._obj if size_m is None else square_object_points(size_m)
         c = corners.reshape(4, 2)
@@ -475,7 +544,7 @@ class MarkerDetector:
             rc = None
             if self.refine in ("align", "ecc"):
                 fn = refine_corners_align if self.refine == "align" else refine_corners_ecc
-                rc = fn(gray, c, self.marker.dictionary, marker_id)
+                rc = aligned if aligned is not None else fn(gray, c, self.marker.dictionary, marker_id)
                 if rc is not None and self._dist.size:
                     rc = cv2.undistortPoints(rc.reshape(-1, 1, 2).astype(np.float64), self._K, self._dist, P=self._K)
                     rc = rc.reshape(4, 2).astype(np.float32)
@@ -574,12 +643,15 @@ class MarkerDetector:
             for c, i in zip(*self._find(self._det, gray)):
                 full.setdefault(i, []).append(c)
             found = {**found, **full}
+        items = [(c, i) for i, cs in found.items() for c in cs]
+        aligned: list[NDArray[np.float32] | None] = [None] * len(items)
+        if self.refine == "align" and items:
+            aligned = refine_corners_align_many(gray, [c for c, _ in items], self.marker.dictionary, [i for _, i in items])
         out = []
-        for i, cs in found.items():
-            for c in cs:
-                p = self.pose_of(c, i, size_m, gray)
-                if p is not None:
-                    out.append(p)
+        for (c, i), a in zip(items, aligned):
+            p = self.pose_of(c, i, size_m, gray, a)
+            if p is not None:
+                out.append(p)
         return out
 
     def _locate(self, gray: np.ndarray, prior_T_platform_body: Array | None) -> tuple[list, list[int]]:

@@ -32,7 +32,7 @@ def frame() -> Frame:
     return Frame(img, 0.0, 0)
 
 
-@pytest.mark.parametrize("refine", ["ecc", "edges", "none"])
+@pytest.mark.parametrize("refine", ["align", "ecc", "edges", "none"])
 def test_bench_detect_and_pose(benchmark, frame: Frame, refine: str) -> None:
     """ArucoDetector + corner refinement + IPPE_SQUARE + chain (4.2) on one frame."""
     det = MarkerDetector(CFG.camera, CFG.marker, refine=refine)
@@ -41,7 +41,7 @@ def test_bench_detect_and_pose(benchmark, frame: Frame, refine: str) -> None:
 
 
 def test_bench_opencv_detect_markers_only(benchmark, frame: Frame) -> None:
-    """Reference: OpenCV's own detectMarkers (sub-pixel corners) on the same frame."""
+    """Reference: OpenCV's own detectMarkers with the detector's full-frame parameters (OpenCV's windows)."""
     det = MarkerDetector(CFG.camera, CFG.marker)
     corners, ids, _ = benchmark(det._det.detectMarkers, frame.image)
     assert ids is not None

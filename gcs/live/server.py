@@ -98,6 +98,7 @@ class LiveServer:
         self.drops = DropCounter()
         self.stats = LiveStats()
         self._lock = threading.Lock()
+        self._create = threading.Lock()
         self.context = foxglove.Context()
         try:
             self.server = foxglove.start_server(name=f"fpr-gcs {robot}", host=host, port=port,
@@ -160,22 +161,26 @@ class LiveServer:
         if ch is None:
             if kind in ("scene", "tf"):  # the well-known schemas, protobuf (the SDK's own descriptors)
                 typ = SceneUpdate if kind == "scene" else FrameTransforms
-                ch = foxglove.Channel(topic, schema=typ.get_schema(), message_encoding="protobuf",
-                                      context=self.context)
+                ch = self._get_or_create(topic, typ.get_schema(), "protobuf")
             else:
                 name, schema = json_schema_of(kind)
-                ch = foxglove.Channel(topic, schema=foxglove.Schema(name=name, encoding="jsonschema", data=schema),
-                                      message_encoding="json", context=self.context)
-            self._json[topic] = ch
+                ch = self._get_or_create(topic, foxglove.Schema(name=name, encoding="jsonschema", data=schema), "json")
         ch.log(data, log_time=t_ns)
 
     def _channel(self, key: str, typ: type) -> foxglove.Channel:
         ch = self._json.get(key)
         if ch is None:
             schema = foxglove.Schema(name=schema_name(typ), encoding="jsonschema", data=json_schema_for(typ))
-            ch = foxglove.Channel(key, schema=schema, message_encoding="json", context=self.context)
-            self._json[key] = ch
+            ch = self._get_or_create(key, schema, "json")
         return ch
+
+    def _get_or_create(self, topic: str, schema: foxglove.Schema, encoding: str) -> foxglove.Channel:
+        with self._create:  # zenoh calls back on several threads: one channel per topic
+            ch = self._json.get(topic)
+            if ch is None:
+                ch = self._json[topic] = foxglove.Channel(topic, schema=schema, message_encoding=encoding,
+                                                          context=self.context)
+            return ch
 
     def close(self) -> None:
         """Stop listening and serving (safe twice)."""

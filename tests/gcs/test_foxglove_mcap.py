@@ -130,3 +130,26 @@ def test_gcs_config_live_port_is_validated(tmp_path):
     p.write_text("live: {enabled: false, port: 9000}\n")
     cfg = load_gcs_config(p)
     assert cfg.live.enabled is False and cfg.live.port == 9000
+
+
+def test_a_cut_recording_keeps_its_3d_channels_through_repair(tmp_path):
+    """A recording cut short (no footer, as after kill -9): the tools read its JSON
+    up to the damage, and ``repair`` keeps the 3D channels with their protobuf schemas."""
+    from gcs.recorder import repair
+
+    path, _ = _record(tmp_path / "rec", seconds=4.0)
+    cut = tmp_path / "cut.mcap"
+    data = path.read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.7)])
+    reader = open_recording(cut)
+    topics = {rm.topic for rm in reader.messages()}
+    assert not reader.report.complete and "fpr/fpr/agent/0/info" in topics and "/fpr/scene" not in topics
+    fixed = tmp_path / "fixed.mcap"
+    rep = repair(cut, fixed)
+    assert rep.messages > 0
+    with open(fixed, "rb") as f:
+        summary = make_reader(f).get_summary()
+    names = {s.name: s.encoding for s in summary.schemas.values()}
+    assert names["foxglove.SceneUpdate"] == "protobuf" and names["foxglove.FrameTransforms"] == "protobuf"
+    scene_id = next(cid for cid, c in summary.channels.items() if c.topic == "/fpr/scene")
+    assert summary.statistics.channel_message_counts[scene_id] > 0

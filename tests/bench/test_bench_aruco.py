@@ -15,7 +15,11 @@ import cv2
 import numpy as np
 import pytest
 
-from onboard.estimation.aruco import MarkerDetector, detector_parameters, square_object_points
+from onboard.estimation.aruco import (
+    MarkerDetector,
+    detector_parameters,
+    square_object_points,
+)
 from onboard.estimation.camera import Frame
 from onboard.estimation.config import CameraConfig, EstimationConfig, MarkerConfig
 from onboard.estimation.render import Effects, render_marker

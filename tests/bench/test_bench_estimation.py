@@ -43,7 +43,7 @@ def test_bench_detect_and_pose(benchmark, frame: Frame, refine: str) -> None:
 def test_bench_opencv_detect_markers_only(benchmark, frame: Frame) -> None:
     """Reference: OpenCV's own detectMarkers with the detector's full-frame parameters (OpenCV's windows)."""
     det = MarkerDetector(CFG.camera, CFG.marker)
-    corners, ids, _ = benchmark(det._det.detectMarkers, frame.image)
+    _corners, ids, _ = benchmark(det._det.detectMarkers, frame.image)
     assert ids is not None
 
 

@@ -65,8 +65,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--legacy", action="store_true", help="board made by OpenCV < 4.6 (even number of rows)")
     b.add_argument("--print-board", type=Path, metavar="PNG", help="write the board image to print and exit")
     m = ap.add_argument_group("model")
-    m.add_argument("--distortion", choices=DISTORTION_MODELS, default="k1k2pk3",
-                   help="distortion terms to estimate (default k1k2pk3: OpenCV's 5; 'none' writes distortion: [])")
+    m.add_argument("--distortion", choices=DISTORTION_MODELS, default="k1k2p",
+                   help="distortion terms to estimate (default k1k2p: k1, k2, p1, p2 with k3 = 0, right for the Pi "
+                        "camera's mild lens; k1k2pk3 for wide-angle lenses, with views reaching the image corners; "
+                        "'none' writes distortion: [])")
     m.add_argument("--principal-point", metavar="CX,CY", help="fix the principal point here (px) instead of "
                    "estimating it ('centre' for the image centre); for few views")
     m.add_argument("--fix-aspect", action="store_true", help="estimate one focal length (fx = fy)")

@@ -41,12 +41,17 @@ class CalibrationError(ValueError):
 class CalibrationOptions:
     """What is estimated and how outliers are judged.
 
+    ``distortion``: default ``k1k2p`` (k3 = 0): on rendered views with a mild
+    lens (62° field of view, like the Pi Camera V2) an estimated k3
+    extrapolated to 4–10 px of error in the image corners the views did not
+    reach, against 0.6–2.5 px without it (docs/performance.md); use
+    ``k1k2pk3`` for wide-angle lenses, with views reaching the corners.
     ``principal_point``: fix (cx, cy) there instead of estimating it (few
     views); ``fix_aspect``: fx = fy; ``min_views``: fewest views kept after
     outlier rejection (OpenCV's guide: 10 or more).
     """
 
-    distortion: str = "k1k2pk3"
+    distortion: str = "k1k2p"
     principal_point: tuple[float, float] | None = None
     fix_aspect: bool = False
     min_views: int = 10

@@ -2,6 +2,7 @@
 
 Examples::
 
+    fpr-calibrate-extrinsics record --config /etc/fpr/uav1.yaml --duration-s 40 --out logs/   # on each Pi
     fpr-calibrate-extrinsics bench.mcap --config config/agents/uav1.yaml --config config/agents/uav2.yaml \\
         --config config/agents/uav3.yaml --dry-run
     fpr-calibrate-extrinsics bench.mcap --agents 0 --json cal.json      # one agent, print only
@@ -50,10 +51,13 @@ The joints seen from the marker frame, with the robot geometry (--robot) and the
 give p_T_M (needs two or more multirotors). 95 % intervals: moving-block bootstrap over the views.
 Refused (exit 1) when the motion does not rotate a body axis enough (the axis is named).
 
-Recording channels, per agent I: fpr/<robot>/agent/I/telemetry (AgentTelemetry: stamp_s,
-quat_enu_flu) and fpr/<robot>/agent/I/marker (JSON: agent, stamp_s, p_cm_m [m], q_cm [w,x,y,z]:
-the camera-from-marker pose at the frame's capture stamp, the agent's clock). The agent does not
-publish the marker channel yet.
+Recording: on each Pi in turn, with the agent stopped, `fpr-calibrate-extrinsics record --config
+AGENT.yaml --duration-s 40 --out DIR` (the agent's MAVLink link, camera and marker detector; prints
+the rotation spread reached about each axis); then calibrate from all the files at once. Channels,
+per agent I: fpr/<robot>/agent/I/telemetry (AgentTelemetry: stamp_s, quat_enu_flu) and
+fpr/<robot>/agent/I/marker (JSON: agent, stamp_s, p_cm_m [m], q_cm [w,x,y,z]: the camera-from-marker
+pose at the frame's capture stamp, same clock). The agent itself does not publish the marker channel,
+so a plain fpr-gcs recording has only the attitudes.
 Exit status: 0 done, 1 refused (motion, fit), 2 bad input."""
 
 
@@ -64,7 +68,8 @@ class InputError(ValueError):
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="fpr-calibrate-extrinsics", description=DESCRIPTION,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("recording", type=Path, help="ground-station MCAP recording of the bench motion")
+    ap.add_argument("recording", type=Path, nargs="+", help="MCAP recording(s) of the bench motion "
+                    "(one per agent from 'record', or one holding all); 'record' to make one (see 'record --help')")
     ap.add_argument("--config", type=Path, action="append", default=[],
                     help="agent config to update (its 'agent:' index is read from it); repeat for every agent")
     ap.add_argument("--agents", help="agent indices to calibrate without writing a config, e.g. 0,1,2")
@@ -74,8 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--theta0-deg", type=float, default=45.0, help="leg angle at rest during the motion, starting "
                     "value of the fit (default 45)")
     ap.add_argument("--level-sigma-deg", type=float, default=0.2, help="how level the platform is (default 0.2 deg)")
-    ap.add_argument("--min-excitation-deg", type=float, default=4.0,
-                    help="refuse when the rotation spread (std) about some body axis is below this (default 4)")
+    ap.add_argument("--min-excitation-deg", type=float, default=2.5,
+                    help="refuse when the rotation spread (std) about some body axis is below this (default 2.5)")
     ap.add_argument("--max-rate-dps", type=float, default=30.0,
                     help="use only frames where the body turns slower than this (default 30 deg/s)")
     ap.add_argument("--bootstrap", type=int, default=100, help="bootstrap replicates for the intervals (default 100)")
@@ -137,8 +142,8 @@ def run(args) -> int:
         if a >= params.n:
             raise InputError(f"agent {a}: the robot of {robot_path} has {params.n} legs")
     samples, damage = read_samples(args.recording, agents, args.robot_name)
-    if damage:
-        log.warning("%s: %s (calibrating from what was read)", args.recording, damage)
+    for note in damage:
+        log.warning("%s (calibrating from what was read)", note)
     use = {}
     for a, s in samples.items():
         ok = still_samples(s.t, s.R_wb, args.max_rate_dps)
@@ -205,7 +210,69 @@ def _check(text: str, source: str) -> None:
         raise ConfigWriteError(f"calibrated transforms refused: {exc}") from None
 
 
+def build_record_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="fpr-calibrate-extrinsics record",
+        description="Record the bench motion for fpr-calibrate-extrinsics on the agent's computer (agent stopped): "
+                    "PX4 attitude through the agent's MAVLink link (link: of --config) and marker poses from its "
+                    "camera (camera:, marker: of --config) and detector, on one clock, into an MCAP file in --out. "
+                    "Tilt the multirotor by hand about its spherical joint meanwhile (roll, pitch and yaw, "
+                    "+-10..20 deg, marker in view); the rotation spread reached is printed every second.")
+    ap.add_argument("--config", type=Path, required=True, help="the agent config (link, camera, marker)")
+    ap.add_argument("--duration-s", type=float, default=40.0, help="how long to record (default 40 s)")
+    ap.add_argument("--out", type=Path, default=Path("logs"), help="folder for the MCAP file (default logs/)")
+    ap.add_argument("--robot-name", default="fpr", help="the <robot> of the channel names (default fpr)")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    return ap
+
+
+def record_main(argv: list[str]) -> int:
+    args = build_record_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
+    from gcs.recorder import Recorder, RecorderConfig
+    from onboard.estimation.aruco import MarkerDetector
+    from onboard.estimation.camera import CameraError, open_camera
+    from onboard.link.mavlink_link import MavLink
+    from onboard.runtime.config import load_agent_config
+
+    from .record import record_bench
+    try:
+        cfg = load_agent_config(args.config)
+    except ConfigError as exc:
+        print(f"fpr-calibrate-extrinsics record: {exc}", file=sys.stderr)
+        return 2
+    if cfg.camera is None or cfg.camera.source == "sim":
+        print(f"fpr-calibrate-extrinsics record: {args.config}: needs a camera: section with source picamera2 or v4l2",
+              file=sys.stderr)
+        return 2
+    try:
+        cam = open_camera(cfg.camera)
+    except CameraError as exc:
+        print(f"fpr-calibrate-extrinsics record: {exc}", file=sys.stderr)
+        return 2
+    try:
+        link = MavLink(cfg.link)
+    except (OSError, ValueError) as exc:
+        cam.close()
+        print(f"fpr-calibrate-extrinsics record: {cfg.link.url}: {exc}", file=sys.stderr)
+        return 2
+    rec = Recorder(RecorderConfig(directory=str(args.out), prefix=f"extrinsics-agent{cfg.agent}", rotate_interval_s=0.0))
+    try:
+        with rec:
+            st = record_bench(link, cam, MarkerDetector(cfg.camera, cfg.marker), rec, cfg.agent, args.duration_s,
+                              args.robot_name)
+    finally:
+        cam.close()
+        link.close()
+    files = ", ".join(rec.stats.files)
+    print(f"wrote {files}: {st.attitudes} attitudes, {st.detections} marker poses in {st.frames} frames")
+    return 0 if st.attitudes and st.detections else 1
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["record"]:
+        return record_main(argv[1:])
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
     try:

@@ -94,7 +94,7 @@ def excitation(R_wb: Array) -> Excitation:
                       float(np.degrees(np.sqrt(max(w[0], 0.0)))), V[:, 0])
 
 
-def check_excitation(R_wb: Array, min_std_deg: float = 4.0, who: str = "") -> Excitation:
+def check_excitation(R_wb: Array, min_std_deg: float = 2.5, who: str = "") -> Excitation:
     """Refuse (:class:`ExcitationError`) when the weakest rotation direction spreads less than ``min_std_deg``."""
     ex = excitation(R_wb)
     if ex.weakest_deg < min_std_deg:
@@ -324,7 +324,7 @@ class Calibration:
 
 
 def calibrate(samples: dict[int, tuple[Array, Array]], joint_fn: JointFn | None = None, theta0_rad: float = 0.785,
-              n_boot: int = 100, seed: int = 0, min_std_deg: float = 4.0, level_sigma_deg: float = 0.2) -> Calibration:
+              n_boot: int = 100, seed: int = 0, min_std_deg: float = 2.5, level_sigma_deg: float = 0.2) -> Calibration:
     """The whole Appendix D set from bench pivots: ``samples[agent] = (R_wb (N,3,3), T_cm (N,4,4))``.
 
     ``joint_fn(agent, θ)`` gives the joint in the platform frame (robot

@@ -9,8 +9,8 @@ What is read, per agent ``i`` of robot ``r``:
   ``ᶜT_M`` at the frame's capture stamp, same clock).  **The agent does not
   publish this channel yet** (only the EKF's result reaches the bus, and
   ``ζ_i``/telemetry do not carry the raw detection); until it does, a
-  calibration recording is made by any program that publishes or writes
-  these two channels (the test writes them with the real recorder).
+  calibration recording is made on the Pi by ``fpr-calibrate-extrinsics
+  record`` (:mod:`.record`: the agent's link, camera and detector).
 
 The attitude is interpolated (slerp) at each marker stamp; marker poses
 outside the attitude series are dropped.
@@ -74,18 +74,28 @@ def _quat_to_R(q: Array) -> Array:
     return Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
 
 
-def read_samples(path: str | Path, agents: list[int], robot: str = "fpr") -> tuple[dict[int, AgentSamples], str | None]:
-    """Samples per agent, and the recording's damage note (None when complete)."""
-    rec = read_recording(path)
+def read_samples(paths: str | Path | list, agents: list[int], robot: str = "fpr"
+                 ) -> tuple[dict[int, AgentSamples], list[str]]:
+    """Samples per agent from one or several recordings, and their damage notes (empty when complete)."""
+    paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
+    topics: dict[str, list] = {}
+    notes = []
+    for p in paths:
+        rec = read_recording(p)
+        if rec.damage:
+            notes.append(f"{p}: {rec.damage}")
+        for k, v in rec.topics.items():
+            topics.setdefault(k, []).extend(v)
+    path = paths[0] if len(paths) == 1 else f"{len(paths)} recordings"
     out: dict[int, AgentSamples] = {}
     for a in agents:
-        tel = rec.topics.get(keys.agent_telemetry(robot, a), [])
-        mk = rec.topics.get(marker_topic(robot, a), [])
+        tel = topics.get(keys.agent_telemetry(robot, a), [])
+        mk = topics.get(marker_topic(robot, a), [])
         if not tel:
             raise SamplesError(f"{path}: no attitude of agent {a} (channel {keys.agent_telemetry(robot, a)})")
         if not mk:
             raise SamplesError(f"{path}: no marker poses of agent {a} (channel {marker_topic(robot, a)}; "
-                               "the agent does not publish it yet, see fpr-calibrate-extrinsics --help)")
+                               "record with: fpr-calibrate-extrinsics record)")
         try:
             ta = np.array([float(d["stamp_s"]) for _t, d in tel])
             qa = np.array([d["quat_enu_flu"] for _t, d in tel], float)
@@ -117,4 +127,4 @@ def read_samples(path: str | Path, agents: list[int], robot: str = "fpr") -> tup
         T[:, :3, :3] = _quat_to_R(np.array([o.q_cm for o in obs]))
         T[:, :3, 3] = np.array([o.p_cm_m for o in obs])
         out[a] = AgentSamples(a, t, attitude_at(ta, qa, t), T, len(tel), len(mk))
-    return out, rec.damage
+    return out, notes

@@ -61,14 +61,16 @@ class BenchSequence:
 def bench_sequence(params: RobotParams, agent: int, body_T_cam: Array, platform_T_marker: Array,
                    camera: CameraConfig, marker: MarkerConfig, theta_rad: float = np.radians(45.0),
                    duration_s: float = 30.0, cam_hz: float = 20.0, att_hz: float = 50.0,
-                   amp_deg: tuple[float, float, float] = (15.0, 15.0, 15.0), att_noise_deg: float = 0.1,
+                   amp_deg: tuple[float, float, float] = (18.0, 18.0, 18.0), att_noise_deg: float = 0.1,
                    image_noise: float = 2.0, seed: int = 0, detector: MarkerDetector | None = None) -> BenchSequence:
-    """Hand tilting about the joint: smooth motion (0.05–0.3 Hz) with ``amp_deg`` about body x, y, z."""
+    """Hand tilting about the joint: smooth motion (0.12–0.35 Hz) with ``amp_deg`` about body x, y, z."""
     rng = np.random.default_rng(seed)
     J = joint_position(params, agent, theta_rad)
     yaw0 = camera_facing_yaw(body_T_cam, np.eye(3), J, platform_T_marker[:3, 3])
     R0 = Rotation.from_euler("z", yaw0).as_matrix()
-    f = rng.uniform(0.05, 0.3, size=(3, 2))
+    # distinct frequencies per axis (a person alternates roll, pitch and yaw), so the axes decorrelate
+    f = np.stack((rng.permutation([0.13, 0.2, 0.29]), rng.permutation([0.17, 0.25, 0.34])), 1)
+    f = f * rng.uniform(0.9, 1.1, size=(3, 2))
     ph = rng.uniform(0, 2 * np.pi, size=(3, 2))
     amp = np.radians(np.asarray(amp_deg))
 

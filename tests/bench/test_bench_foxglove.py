@@ -3,7 +3,7 @@
 * ``test_bench_scene_frame``: one view frame (truth + estimate robots, ζ) built and
   encoded (SceneUpdate, FrameTransforms, plots) — the per-frame cost at scene_hz.
 * ``test_bench_ws_demo_rates``: the demo's bus traffic (3 × ζ_i at 50 Hz, 3 ×
-  telemetry at 10 Hz, truth at 20 Hz) for 10 s into the live server; a Foxglove
+  telemetry at 10 Hz, truth at 20 Hz) for 10 s (1 s without --benchmark-enable) into the live server; a Foxglove
   client subscribed to everything; prints messages/s, bytes/s and the latency
   bus publish -> client receive (stamp_s is the publisher's wall clock).
 * ``test_bench_mcap_size``: a demo recording (``FPR_BENCH_MCAP=path``, skipped
@@ -45,7 +45,33 @@ def test_bench_scene_frame(benchmark) -> None:
     print(f"\nframe bytes: " + ", ".join(f"{t} {len(b)}" for t, _, b in out))
 
 
-def test_bench_ws_demo_rates() -> None:
+def _demo_traffic(rig: BusRig, client: FoxgloveClient, duration: float) -> tuple[list, float]:
+    """Publish the demo's traffic for ``duration`` s on 50 Hz ticks, reading the client between ticks."""
+    from onboard.messages import AgentTelemetry
+
+    got, k = [], 0
+    t0 = next_t = time.monotonic()
+    while time.monotonic() - t0 < duration:  # 50 Hz ticks: info x3 each, truth 20 Hz, telemetry 10 Hz
+        now = time.time()
+        for i in range(3):
+            rig.seq += 1
+            rig.put(keys.agent_info("t", i), AgentInfo(agent=i, seq=rig.seq, stamp_s=now, theta_rad=0.8,
+                                                       v_fp_mps=(0, 0, 0), thrust_n=10.0))
+        if k % 5 in (0, 2):
+            rig.put(keys.sim_truth("t"), SimTruth(stamp_s=now, seq=k, t_s=now, q=rig.q.tolist(),
+                                                  nu=[0.0] * 9, thrust_n=[11.0] * 3))
+        if k % 5 == 0:
+            for i in range(3):
+                rig.put(keys.agent_telemetry("t", i), AgentTelemetry(agent=i, seq=k, stamp_s=now, state="offboard"))
+        k += 1
+        next_t += 0.02
+        got += client.pump(max(0.0, next_t - time.monotonic()))
+    got += client.pump(0.5)
+    return got, time.monotonic() - t0
+
+
+def test_bench_ws_demo_rates(benchmark) -> None:
+    duration = 10.0 if benchmark.enabled else 1.0  # disabled (the default run): a 1 s smoke run
     rig = BusRig(scene_hz=20.0)
     try:
         with FoxgloveClient(rig.server.url) as c:
@@ -56,38 +82,19 @@ def test_bench_ws_demo_rates() -> None:
                 c.pump(0.05)
             c.subscribe(sorted(c.topics()))
             c.pump(0.2)
-            got, nbytes, k = [], 0, 0
-            t0 = time.monotonic()
-            next_t = t0
-            while time.monotonic() - t0 < 10.0:  # 50 Hz ticks: info x3 each, truth 20 Hz, telemetry 10 Hz
-                now = time.time()
-                for i in range(3):
-                    rig.seq += 1
-                    rig.put(keys.agent_info("t", i), AgentInfo(agent=i, seq=rig.seq, stamp_s=now, theta_rad=0.8,
-                                                               v_fp_mps=(0, 0, 0), thrust_n=10.0))
-                if k % 5 in (0, 2):
-                    rig.put(keys.sim_truth("t"), SimTruth(stamp_s=now, seq=k, t_s=now, q=rig.q.tolist(),
-                                                          nu=[0.0] * 9, thrust_n=[11.0] * 3))
-                if k % 5 == 0:
-                    from onboard.messages import AgentTelemetry
-
-                    for i in range(3):
-                        rig.put(keys.agent_telemetry("t", i), AgentTelemetry(agent=i, seq=k, stamp_s=now,
-                                                                             state="offboard"))
-                k += 1
-                next_t += 0.02
-                for r in c.pump(max(0.0, next_t - time.monotonic())):
-                    got.append(r)
-            got += c.pump(0.5)
-        wall = time.monotonic() - t0
+            runs: list = []
+            benchmark.pedantic(lambda: runs.append(_demo_traffic(rig, c, duration)), rounds=1, iterations=1)
+        got, wall = runs[0]
         info = [(r.recv_ns * 1e-9 - r.data["stamp_s"]) * 1e3 for r in got if r.topic.endswith("/info")]
         truth = [(r.recv_ns * 1e-9 - r.data["stamp_s"]) * 1e3 for r in got if r.topic.endswith("/sim/truth")]
         scenes = [r for r in got if r.topic == "/fpr/scene"]
+        assert info and scenes and rig.server.stats.dropped == 0 and rig.server.stats.errors == 0
+        benchmark.extra_info.update(msgs_per_s=round(len(got) / wall), latency_p50_ms=float(np.percentile(info, 50)),
+                                    latency_p99_ms=float(np.percentile(info, 99)))
         print(f"\n{len(got) / wall:.0f} msgs/s to the client, {len(scenes) / wall:.1f} scene/s; "
               f"bus -> client latency info p50 {np.percentile(info, 50):.2f} ms p99 {np.percentile(info, 99):.2f} ms "
               f"max {max(info):.2f} ms; truth (drives the scene) p50 {np.percentile(truth, 50):.2f} ms "
               f"p99 {np.percentile(truth, 99):.2f} ms; server stats {rig.server.stats}")
-        assert len(info) > 0
     finally:
         rig.close()
 

@@ -177,5 +177,8 @@ def test_report_tables_follow_the_script_phases(good_flight, script, tmp_path, c
     for n in names[:-1]:
         assert f"\n{n} " in table
     assert "phases of the GCS script" in text
+    est = text.split("Onboard estimate − simulator truth per phase")[1].split("\n\n")[0]
+    hold_row = next(ln for ln in est.splitlines() if ln.startswith("hold "))
+    assert hold_row.split()[-6:] == ["0.00"] * 6      # the agents' estimates are the truth here: θ_0..3, roll, pitch
     html = (tmp_path / "r" / "report.html").read_text()
     assert "<td>set roll 5°</td>" in html

@@ -247,6 +247,30 @@ def compute_metrics(fl: Flight, t_from: float | None = None, t_to: float | None 
                               "ζ_i); thesis: EKF relative orientation ᵖq_i of UAV i vs MOCAP — the closest published "
                               "figure, not the same quantity. Raw ArUco detections are not on the bus",
                               thesis_rows=len(thesis)))
+        # per phase: each agent's θ_i RMS, and the roll / pitch RMS over every agent's samples
+        prow = []
+        ests = [a for i, a in fl.agents.items() if a.info_t.size and fl.truth_theta.shape[1] > i]
+        errs = []
+        for a in ests:
+            th, ok = zoh(fl.truth_t, fl.truth_theta[:, a.index], a.info_t)
+            r, _ = zoh(fl.truth_t, fl.truth_roll, a.info_t)
+            p, _ = zoh(fl.truth_t, fl.truth_pitch, a.info_t)
+            errs.append((a.info_t, ok, deg(a.theta - th), deg(a.platform_rp[:, 0] - r), deg(a.platform_rp[:, 1] - p)))
+        for ph in scope.phases:
+            if scope.in_flight_only and not ph.in_flight:
+                continue
+            masks = [ok & scope.mask(t, ph) for t, ok, *_ in errs]
+            if not any(mk.any() for mk in masks):
+                continue
+            th_cols = [_f(_rms(e[2][mk])) for e, mk in zip(errs, masks)]
+            roll = np.concatenate([e[3][mk] for e, mk in zip(errs, masks)])
+            pitch = np.concatenate([e[4][mk] for e, mk in zip(errs, masks)])
+            prow.append([ph.name, f"{ph.t0:.1f}–{ph.t1:.1f}", *th_cols, _f(_rms(roll)), _f(_rms(pitch))])
+        if prow and len(scope.phases) > 1:
+            m.tables.append(Table(
+                f"Onboard estimate − simulator truth per phase ({scope.label})",
+                ["phase", "t [s]", *(f"θ_{a.index} RMS [deg]" for a in ests), "roll RMS, all agents [deg]",
+                 "pitch RMS, all agents [deg]"], prow))
     elif not have_truth:
         m.notes.append("no ground truth (fpr/<robot>/sim/truth) in the recording: estimation error not computed")
 

@@ -87,6 +87,8 @@ def setpoint_text(s: Snapshot, measured: float = math.nan) -> str:
     else:
         f = r.files[-1].name if r.files else "-"
         lines.append(f"recorder: {r.state}  {r.written} msgs  {r.dropped} dropped  {f}" + (f"  ({r.error})" if r.error else ""))
+    live = getattr(s, "live_url", "")
+    lines.append(f"live 3D view: {live}" if live else "live 3D view: off")
     drops = sum(s.bus_drops.values())
     if drops:
         lines.append(f"bus: {drops} bad payloads dropped ({', '.join(f'{k} {v}' for k, v in sorted(s.bus_drops.items()))})")

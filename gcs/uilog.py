@@ -29,16 +29,24 @@ LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 
 class PaneHandler(logging.Handler):
-    """Keep the last ``maxlen`` formatted records for the UI (thread-safe; any thread may log)."""
+    """Keep the last ``maxlen`` formatted records for the UI (thread-safe; any thread may log).
 
-    def __init__(self, maxlen: int = 2000, level: int = logging.NOTSET) -> None:
+    Records of the loggers ``exclude`` (default ``gcs.alerts``: the UI shows the
+    alerts in their own pane) are left out; the log file still has them.
+    """
+
+    def __init__(self, maxlen: int = 2000, level: int = logging.NOTSET,
+                 exclude: tuple[str, ...] = ("gcs.alerts",)) -> None:
         super().__init__(level)
+        self.exclude = exclude
         self._lines: deque[tuple[int, str]] = deque(maxlen=maxlen)
         self._lock2 = threading.Lock()
         self.total = 0  # records seen (monotonic)
         self.setFormatter(logging.Formatter(LOG_FORMAT, "%H:%M:%S"))
 
     def emit(self, record: logging.LogRecord) -> None:
+        if record.name in self.exclude:
+            return
         try:
             line = self.format(record)
         except Exception:

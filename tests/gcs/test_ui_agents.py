@@ -25,7 +25,7 @@ from onboard.bus.session import BusConfig
 from onboard.messages import AgentInfo
 
 from gcs.bus import loopback_config
-from gcs.config import GcsConfig
+from gcs.config import GcsConfig, LiveSettings
 from gcs.recorder import RecorderConfig
 from gcs.station import GroundStation
 from gcs.teleop import KeyboardSource, ScriptSource
@@ -44,7 +44,8 @@ PLACEHOLDER = dict(GOOD, detection_rate_hz=20.0, loop_overruns=3, comm_mode="NC"
 
 def _cfg(tmp_path: Path, endpoint: str) -> GcsConfig:
     return msgspec.structs.replace(GcsConfig(), bus=BusConfig(robot="t", listen=[endpoint]), record=False,
-                                   recorder=RecorderConfig(directory=str(tmp_path / "logs")))
+                                   recorder=RecorderConfig(directory=str(tmp_path / "logs")),
+                                   live=LiveSettings(enabled=False))
 
 
 class Fleet:
@@ -166,7 +167,7 @@ def _footer(app: OperatorApp) -> dict[str, str]:
 def test_operator_keys_in_footer_and_palette(tmp_path: Path) -> None:
     with Fleet(tmp_path, KeyboardSource()) as f:
         async def scenario() -> None:
-            app = OperatorApp(f.station, refresh_s=0.05)
+            app = OperatorApp(f.station, refresh_s=0.5)  # the pilot waits for idle after each key
             async with app.run_test(size=(160, 50)) as pilot:
                 await pilot.pause(0.2)
                 foot = _footer(app)

@@ -273,3 +273,20 @@ def test_header_reads_mcap_metadata_and_attachments(tmp_path, capsys):
     assert "git_revision: abc123def456 (MCAP metadata 'fpr.software')" in text
     assert "gains: law pid" in text and "(MCAP attachment config/gains.yaml)" in text
     assert "<b>MCAP attachments</b></td><td>config/gains.yaml" in (tmp_path / "r" / "report.html").read_text()
+
+
+def test_without_ground_truth_the_agents_estimates_are_tracked(flight_file):
+    from tools.logs.report import make_figures, missing_channels
+
+    rec = read_recording(flight_file)
+    del rec.topics[keys.sim_truth(ROBOT)]
+    fl = extract_flight(rec)
+    m = compute_metrics(fl)
+    trk = m.tables[0]
+    assert "agent 0's estimate (no ground truth recorded)" in trk.title
+    # no truth: in flight = every agent armed in offboard, i.e. the whole recording here; noise 0.5 deg + 1 deg bias
+    assert trk.rows[0][0] == "flight 1" and 0.9 < m.values["rmse_roll_deg"] < 1.3
+    assert not any("Table 4.6" in t.title for t in m.tables)
+    figs = make_figures(fl, [], detect_segments(fl))
+    assert "estimate_error" not in figs and "trajectory" not in figs and len(figs) == 7
+    assert any("simulator ground truth" in x for x in missing_channels(fl))

@@ -9,7 +9,7 @@ file is what the Foxglove app imports; regenerate the shipped file with::
 Tab "Robot": the 3D scene (truth solid, the agents' estimate as a ghost, ζ on
 the platform) beside θ estimate vs truth vs reference, platform roll/pitch, ζ
 and thrust plots. Tab "Agents": estimate errors, loop timing, battery and
-detections per agent.
+detections per agent, and their states (ready / offboard / landing ..., C/NC, ζ_i valid).
 """
 
 from __future__ import annotations
@@ -77,7 +77,13 @@ def fpr_layout(n: int = 3) -> fl.Layout:
     ])
     errors = _per_agent(n, "theta_err_deg", "θ err") + _per_agent(n, "roll_err_deg", "roll err") + \
         _per_agent(n, "pitch_err_deg", "pitch err")
+    states = fl.StateTransitionsPanel(title="agent state, C/NC, ζ_i valid", config=fl.StateTransitionsConfig(
+        paths=[fl.StateTransitionsSeries(value=f"{agent_topic(i)}.{f}", label=f"uav{i + 1} {what}",
+                                         timestamp_method="receiveTime", enabled=True)
+               for i in range(n) for f, what in (("state", "state"), ("comm_mode", "C/NC"), ("valid", "ζ valid"))],
+        show_legend=True))
     agents_tab = fl.SplitContainer(direction="column", items=[
+        fl.SplitItem(proportion=0.6, content=states),
         fl.SplitItem(content=fl.SplitContainer(direction="row", items=[
             fl.SplitItem(content=_plot("estimate − truth [deg]", errors)),
             fl.SplitItem(content=_plot("loop rate [Hz]", _per_agent(n, "loop_rate_hz", "rate"))),

@@ -40,8 +40,9 @@ def test_layout_has_a_3d_panel_and_plots_of_published_fields():
     assert SCENE_TOPIC in three_d["config"]["topics"] and three_d["config"]["fixedFrame"] == "world"
     fields = {agent_topic(i): set(AgentPlot.__struct_fields__) for i in range(3)}
     fields[MARGIN_TOPIC] = set(MarginPlot.__struct_fields__)
-    paths = [s["value"] for p in panels if p["panelType"] == "Plot" for s in p["config"]["paths"]]
-    assert len(paths) > 40
+    assert kinds.count("StateTransitions") == 1
+    paths = [s["value"] for p in panels if p["panelType"] in ("Plot", "StateTransitions") for s in p["config"]["paths"]]
+    assert len(paths) > 40 and f"{agent_topic(2)}.state" in paths
     for path in paths:
         m = re.fullmatch(r"(/[\w/]+)\.(\w+)", path)
         assert m is not None, path

@@ -80,3 +80,46 @@ def test_unknown_agent_telemetry_adds_a_row() -> None:
 def test_bounds_config_error() -> None:
     with pytest.raises(ConfigError, match="battery_min_v"):
         convert({"battery_min_v": -1}, HealthBounds, "gcs.yaml")
+
+
+def test_agent_own_alerts_become_operator_alerts_once_and_clear() -> None:
+    """What the agent says of itself (telemetry.alerts, land_reason) is read, alerted once, cleared."""
+    alerts = AlertLog()
+    h = HealthModel(alerts=alerts, expected=[0])
+    h.set_alive(0, True, 0.0)
+    h.update_telemetry(tel(alerts=["placeholder estimator", "marker stale"]), 0.0)
+    (row,) = h.evaluate(0.1)
+    h.evaluate(0.2)
+    assert row.state == "offboard" and row.agent_alerts == ["placeholder estimator", "marker stale"]
+    assert row.problems == []  # the station's own checks are separate
+    by_text = {a.text: a for a in alerts.active()}
+    assert by_text["placeholder estimator"].severity == Severity.WARNING
+    assert by_text["marker stale"].severity == Severity.CRITICAL
+    assert [a.text for a in alerts.recent()].count("placeholder estimator") == 1
+    h.update_telemetry(tel(alerts=["placeholder estimator"]), 0.3)
+    h.evaluate(0.4)
+    assert [a.text for a in alerts.active()] == ["placeholder estimator"]
+    assert alerts.recent()[-1].text == "no longer reports: marker stale"
+
+
+def test_agent_state_changes_are_logged() -> None:
+    alerts = AlertLog()
+    h = HealthModel(alerts=alerts, expected=[0])
+    h.set_alive(0, True, 0.0)
+    h.update_telemetry(AgentTelemetry(agent=0, state="ready", **GOOD), 0.0)
+    h.evaluate(0.1)
+    h.evaluate(0.2)
+    h.update_telemetry(AgentTelemetry(agent=0, state="landing", land_reason="ground station lost", **GOOD), 0.3)
+    (row,) = h.evaluate(0.4)
+    states = [(a.severity, a.text) for a in alerts.recent() if a.text.startswith("state")]
+    assert states == [(Severity.INFO, "state ready"), (Severity.WARNING, "state ready → landing (ground station lost)")]
+    assert row.agent_alerts == ["landing: ground station lost"]  # land_reason, when the alerts do not say it
+
+
+def test_ages_on_the_receiver_clock() -> None:
+    h = HealthModel(expected=[0])
+    (row,) = h.evaluate(5.0)
+    assert row.age_s == float("inf") and row.state == "" and row.agent_alerts == []
+    h.update_telemetry(tel(), 5.0)
+    (row,) = h.evaluate(6.5)
+    assert row.age_s == pytest.approx(1.5) and row.info_age_s == float("inf")

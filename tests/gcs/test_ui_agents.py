@@ -236,3 +236,27 @@ def test_log_goes_to_pane_and_file_never_the_terminal(tmp_path: Path, capfd) -> 
     text = path.read_text()
     assert "WARNING gcs.test: hello from a worker thread" in text and "operator: land" in text
     assert "hello from a worker thread" not in capfd.readouterr().err
+
+
+def test_measured_margin_needs_every_agent_fresh_and_valid() -> None:
+    from gcs.agent_view import measured_margin
+    from gcs.health import AgentHealth
+
+    def h(i: int, age: float = 0.1, valid: bool = True, theta: float = 0.8) -> AgentHealth:
+        info = AgentInfo(agent=i, theta_rad=theta, v_fp_mps=(0.0, 0.0, 0.0), platform_rp_rad=(0.1, -0.2), valid=valid)
+        return AgentHealth(i, info=info, info_age_s=age)
+
+    seen = []
+
+    def fn(roll, pitch, theta):
+        seen.append((roll, pitch, list(theta)))
+        return 4.2
+
+    assert measured_margin([h(0), h(1, theta=0.9), h(2)], fn, 1.0) == 4.2
+    assert seen == [(pytest.approx(0.1), pytest.approx(-0.2), [0.8, 0.9, 0.8])]
+    assert math.isnan(measured_margin([h(0), h(1, age=2.0), h(2)], fn, 1.0))  # one ζ_i stale
+    assert math.isnan(measured_margin([h(0), h(1, valid=False), h(2)], fn, 1.0))  # marker/EKF stale there
+    assert math.isnan(measured_margin([h(0), AgentHealth(1), h(2)], fn, 1.0))  # never heard
+    assert math.isnan(measured_margin([h(0), h(1), h(5)], fn, 1.0))  # not legs 0..n-1
+    assert math.isnan(measured_margin([h(0), h(1), h(2)], None, 1.0))  # envelope off: no model
+    assert len(seen) == 1

@@ -153,3 +153,49 @@ def test_a_cut_recording_keeps_its_3d_channels_through_repair(tmp_path):
     assert names["foxglove.SceneUpdate"] == "protobuf" and names["foxglove.FrameTransforms"] == "protobuf"
     scene_id = next(cid for cid, c in summary.channels.items() if c.topic == "/fpr/scene")
     assert summary.statistics.channel_message_counts[scene_id] > 0
+
+
+def test_bus_to_recording_as_fpr_gcs_record_wires_it(tmp_path):
+    """Real bus messages over zenoh -> GcsLink -> Recorder(cfg.recorder) of a loaded GCS
+    config (what ``fpr-gcs record`` builds): the file has the truth scene on the IGM."""
+    import time
+
+    import zenoh
+
+    from gcs.bus import GcsLink, loopback_config
+
+    from .test_foxglove_server import BusRig
+
+    cfg_file = tmp_path / "gcs.yaml"
+    cfg_file.write_text(f"recorder: {{directory: {tmp_path / 'logs'}, scene_hz: 20}}\nbus: {{robot: t}}\n")
+    cfg = load_gcs_config(cfg_file)
+    rig = BusRig()  # its publisher session; the recorder listens on a session of its own
+    rec = Recorder(cfg.recorder).start()
+    session = zenoh.open(loopback_config(connect=[f"tcp/127.0.0.1:{_listen_port(rig)}"]))
+    link = GcsLink(session, "t", recorder=rec)
+    try:
+        t_end = time.monotonic() + 10.0
+        while rec.stats.enqueued < 200:
+            assert time.monotonic() < t_end, rec.stats
+            rig.publish_round()
+            time.sleep(0.02)
+    finally:
+        link.close()
+        stats = rec.stop()
+        session.close()
+        rig.close()
+    with open(stats.files[0], "rb") as f:
+        reader = make_reader(f)
+        schemas = {s.name: s for s in reader.get_summary().schemas.values()}
+        scenes = [decoder(schemas["foxglove.SceneUpdate"]).FromString(m.data)
+                  for _, _, m in reader.iter_messages(topics=["/fpr/scene"])]
+    assert scenes
+    legs = next(e for e in scenes[-1].entities if e.id == "truth/legs")
+    tips = igm(rig.params, rig.q)
+    for i, c in enumerate(legs.cylinders):
+        a, b = cylinder_ends(c)
+        assert min(np.linalg.norm(a - tips[i]), np.linalg.norm(b - tips[i])) < 1e-4
+
+
+def _listen_port(rig) -> int:
+    return int(rig.endpoint.rsplit(":", 1)[1])

@@ -130,7 +130,7 @@ class BusRig:
     def __init__(self, robot: str = "t", scene_hz: float = 50.0, port: int = 0) -> None:
         self.robot = robot
         self.params = load_robot(ROOT / "config" / "robot.yaml")
-        ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+        ep = self.endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
         self.pub = zenoh.open(loopback_config(listen=[ep]))
         self.sub = zenoh.open(loopback_config(connect=[ep]))
         self.server = LiveServer(self.sub, robot, self.params, port=port, scene_hz=scene_hz)

@@ -266,7 +266,7 @@ def compute_metrics(fl: Flight, t_from: float | None = None, t_to: float | None 
             roll = np.concatenate([e[3][mk] for e, mk in zip(errs, masks)])
             pitch = np.concatenate([e[4][mk] for e, mk in zip(errs, masks)])
             prow.append([ph.name, f"{ph.t0:.1f}–{ph.t1:.1f}", *th_cols, _f(_rms(roll)), _f(_rms(pitch))])
-        if prow and len(scope.phases) > 1:
+        if len(prow) > 1:                  # one phase: the table above says it
             m.tables.append(Table(
                 f"Onboard estimate − simulator truth per phase ({scope.label})",
                 ["phase", "t [s]", *(f"θ_{a.index} RMS [deg]" for a in ests), "roll RMS, all agents [deg]",

@@ -260,3 +260,14 @@ def test_measured_margin_needs_every_agent_fresh_and_valid() -> None:
     assert math.isnan(measured_margin([h(0), h(1), h(5)], fn, 1.0))  # not legs 0..n-1
     assert math.isnan(measured_margin([h(0), h(1), h(2)], None, 1.0))  # envelope off: no model
     assert len(seen) == 1
+
+
+def test_cli_log_file_that_cannot_be_written(tmp_path: Path) -> None:
+    import subprocess
+
+    bad = tmp_path / "a-file"
+    bad.write_text("")
+    r = subprocess.run([sys.executable, "-m", "gcs.cli", "run", "--input", "keyboard", "--log-file", str(bad / "x.log")],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert r.stderr.startswith(f"fpr-gcs: --log-file {bad / 'x.log'}: ")

@@ -93,7 +93,7 @@ def _entities(sc: RobotScene, t_ns: int) -> list[SceneEntity]:
     alpha = 0.35 if ghost else None
     ts = _ts(t_ns)
     legs = []
-    for a, b in zip(sc.joints, sc.tips):
+    for a, b in zip(sc.joints, sc.tips, strict=True):
         d = b - a
         length = float(np.linalg.norm(d))
         legs.append(CylinderPrimitive(pose=_pose((a + b) / 2, quat_aligning(_Z, d)),
@@ -101,11 +101,11 @@ def _entities(sc: RobotScene, t_ns: int) -> list[SceneEntity]:
                                       color=_c(_LEG, alpha)))
     w = 2.0 * sc.arm_length
     quads = [CubePrimitive(pose=_pose(p, q), size=Vector3(x=w, y=w, z=0.05), color=_c(_QUAD, alpha))
-             for p, q in zip(sc.quad_pos, sc.quad_quat)]
+             for p, q in zip(sc.quad_pos, sc.quad_quat, strict=True)]
     balls = [SpherePrimitive(pose=_pose(b, np.array([1.0, 0, 0, 0])), size=Vector3(x=0.04, y=0.04, z=0.04),
                              color=_c(_LEG, alpha)) for b in sc.tips]
     arrows = []
-    for p, d, f in zip(sc.quad_pos, sc.thrust_dir, sc.thrust_n):
+    for p, d, f in zip(sc.quad_pos, sc.thrust_dir, sc.thrust_n, strict=True):
         if not math.isfinite(f) or f <= 0:
             continue
         total = f * THRUST_SCALE_M_PER_N

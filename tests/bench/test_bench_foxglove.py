@@ -42,7 +42,7 @@ def test_bench_scene_frame(benchmark) -> None:
     for i in range(3):
         view.ingest(AgentInfo(agent=i, theta_rad=0.8, v_fp_mps=(0, 0, 0), thrust_n=10.0), 1)
     out = benchmark(lambda: encode_frame(view.frame(0)))
-    print(f"\nframe bytes: " + ", ".join(f"{t} {len(b)}" for t, _, b in out))
+    print("\nframe bytes: " + ", ".join(f"{t} {len(b)}" for t, _, b in out))
 
 
 def _demo_traffic(rig: BusRig, client: FoxgloveClient, duration: float) -> tuple[list, float]:

@@ -5,9 +5,10 @@ metadata views):
 
 * ``fpr.software`` — distribution version, git revision of the source tree
   (when run from a checkout), Python, host, start time;
-* ``fpr.robot`` — the robot config (``config/robot.yaml``) flattened to
-  ``dotted.key: value``;
-* ``fpr.gains`` — the controller gains (``config/gains.yaml``, thesis Table 4.1);
+* ``fpr.robot`` — the robot config (``config/robot.yaml``; its path as
+  ``robot_config``) flattened to ``dotted.key: value``;
+* ``fpr.gains`` — the controller gains (``config/gains.yaml``, thesis Table 4.1;
+  its path as ``gains_config``);
 * ``fpr.recorder`` — the recorder's own settings.
 
 Attachments: every config file used (as read from disk) and the effective
@@ -124,7 +125,7 @@ def recording_info(
     info = RecordingInfo()
     info.metadata["fpr.software"] = software_metadata()
     seen: set[Path] = set()
-    for label, name in (("fpr.robot", robot_config), ("fpr.gains", gains_config)):
+    for label, key, name in (("fpr.robot", "robot_config", robot_config), ("fpr.gains", "gains_config", gains_config)):
         if not name:
             continue
         path = resolve(name)
@@ -132,9 +133,9 @@ def recording_info(
         if data is None:
             continue
         try:
-            info.metadata[label] = {"file": str(path), **flatten(yaml.safe_load(data) or {})}
+            info.metadata[label] = {key: str(path), **flatten(yaml.safe_load(data) or {})}
         except yaml.YAMLError:
-            info.metadata[label] = {"file": str(path), "error": "not YAML"}
+            info.metadata[label] = {key: str(path), "error": "not YAML"}
         info.attachments.append(Attachment(f"config/{path.name}", "application/yaml", data))
         seen.add(path.resolve())
     for name in files or []:

@@ -88,6 +88,7 @@ def test_well_known_schemas_metadata_and_attachments(tmp_path):
     if (ROOT / ".git").exists():
         assert len(sw["git_revision"].split("-")[0]) == 40
     assert meta["fpr.robot"]["n_legs"] == "3" and meta["fpr.robot"]["legs.length"] == "1.043"
+    assert meta["fpr.robot"]["robot_config"].endswith("robot.yaml")
     assert meta["fpr.gains"]["pid.legs.kp"] == "9.0"
     assert meta["fpr.recorder"]["scene_hz"] == "10.0"
     # attachments: the config files as read, the effective GCS config

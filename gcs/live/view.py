@@ -11,7 +11,7 @@ of message time, returns a :class:`ViewFrame`:
   when a simulator publishes it;
 * the **estimate** robot, as the agents see it: θ_i of each agent's ζ_i,
   the platform's roll and pitch in the flat frame F_Fp (4.21, the mean over
-  the agents), each quadrotor's attitude ^{Fp}q_i turned into the world by
+  the agents whose ζ_i is valid), each quadrotor's attitude ^{Fp}q_i turned into the world by
   the platform's yaw and its commanded thrust f^d_{t,i} (4.30). The agents
   know neither the platform's position nor its yaw (4.29): those come from
   the truth when there is one, else from the PX4 positions in the telemetry
@@ -232,7 +232,8 @@ class RobotView:
         if any(i not in s.info for i in range(n)):
             return None
         theta = np.array([s.info[i].theta_rad for i in range(n)])
-        rp = np.array([s.info[i].platform_rp_rad for i in range(n)]).mean(axis=0)
+        fresh = [i for i in range(n) if s.info[i].valid] or list(range(n))  # a stale ζ_i only if all are
+        rp = np.array([s.info[i].platform_rp_rad for i in fresh]).mean(axis=0)
         yaw = yaw if math.isfinite(yaw) else 0.0
         quat = euler_zyx_to_quat(float(rp[0]), float(rp[1]), yaw)
         if truth_q is not None:

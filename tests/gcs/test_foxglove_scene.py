@@ -170,3 +170,17 @@ def test_fixed_frames_once_a_second():
     with_cams = [k for k, c in enumerate(kids) if "truth/camera0" in c]
     assert with_cams == [0, 10]
     assert all({"truth/platform", "truth/leg2", "truth/quad1"} <= c for c in kids)
+
+
+def test_the_ghost_attitude_ignores_a_stale_agent():
+    """The estimate's roll/pitch is the mean over agents with a valid ζ_i (a stale
+    marker/EKF estimate, ``valid: false``, is what peers ignore too)."""
+    p = load_robot(ROOT / "config" / "robot.yaml")
+    view = RobotView(p, scene_hz=10)
+    for i, (rp, valid) in enumerate((((0.05, -0.02), True), ((0.05, -0.02), True), ((0.4, 0.3), False))):
+        frame = view.ingest(AgentInfo(agent=i, theta_rad=0.8, v_fp_mps=(0.0, 0.0, 0.0), platform_rp_rad=rp,
+                                      valid=valid), i * 200_000_000)
+    ghost = frame.scenes[0]
+    assert ghost.name == "estimate"
+    np.testing.assert_allclose(ghost.platform_quat, euler_zyx_to_quat(0.05, -0.02, 0.0), atol=1e-12)
+    assert frame.agents[2].valid is False and frame.margin is None  # no margin function given

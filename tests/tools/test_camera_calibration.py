@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-
 from pathlib import Path
 
 import cv2
@@ -16,7 +15,12 @@ from onboard.estimation.camera import QueueCamera
 from onboard.estimation.config import CameraConfig
 from tools.camera_calibration.charuco import BoardSpec, Detector
 from tools.camera_calibration.cli import main
-from tools.camera_calibration.intrinsics import CalibrationError, CalibrationOptions, calibrate, view_rms
+from tools.camera_calibration.intrinsics import (
+    CalibrationError,
+    CalibrationOptions,
+    calibrate,
+    view_rms,
+)
 from tools.camera_calibration.live import LiveOptions, collect_views
 from tools.camera_calibration.synthetic import board_pose, render_board
 
@@ -66,7 +70,7 @@ def test_reference_intrinsics_reproject_the_photos(photos):
 
 
 def test_calibration_on_the_two_photos(photos):
-    views, K, D = photos
+    views, K, _D = photos
     free = calibrate(views, (640, 480), CalibrationOptions(min_views=2))
     assert free.rms_px < 0.2 and not free.dropped
     # two views tilted alike: only the focal lengths are determined, with the principal point fixed

@@ -23,7 +23,13 @@ from onboard.estimation.transforms import rot_angle
 from onboard.messages import AgentTelemetry
 from onboard.model.params import load_robot
 from tools.extrinsics.cli import main, table_d1
-from tools.extrinsics.handeye import ExcitationError, attitude_at, calibrate, check_excitation, solve_pivot
+from tools.extrinsics.handeye import (
+    ExcitationError,
+    attitude_at,
+    calibrate,
+    check_excitation,
+    solve_pivot,
+)
 from tools.extrinsics.recording import MarkerObservation, marker_topic
 from tools.extrinsics.synthetic import bench_sequence, joint_position, perturb
 
@@ -108,7 +114,7 @@ def test_cli_reads_the_recording_and_writes_the_agent_configs(bench, tmp_path, c
     mcap = _record(tmp_path / "rec", bench, range(PARAMS.n))
     cfgs = [_agent_config(tmp_path, a) for a in range(PARAMS.n)]
     before = [c.read_text() for c in cfgs]
-    args = [str(mcap), *sum((["--config", str(c)] for c in cfgs), []), "--bootstrap", "20"]
+    args = [str(mcap), *[x for c in cfgs for x in ("--config", str(c))], "--bootstrap", "20"]
     assert main(args + ["--dry-run"]) == 0
     out = capsys.readouterr().out
     assert [c.read_text() for c in cfgs] == before

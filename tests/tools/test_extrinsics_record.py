@@ -9,12 +9,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from gcs.recorder import Recorder, RecorderConfig
 from onboard.estimation.aruco import MarkerDetector
 from onboard.estimation.camera import QueueCamera
 from onboard.estimation.config import CameraConfig, MarkerConfig
 from onboard.estimation.render import Effects, render_marker
+from onboard.estimation.synthetic import camera_facing_yaw
 from onboard.estimation.transforms import rot_angle
 from onboard.link.config import LinkConfig
 from onboard.link.frames import q_enu_flu_to_ned_frd
@@ -26,8 +28,6 @@ from tools.extrinsics.cli import main
 from tools.extrinsics.record import record_bench
 from tools.extrinsics.recording import read_samples
 from tools.extrinsics.synthetic import joint_position, perturb
-from onboard.estimation.synthetic import camera_facing_yaw
-from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[2]
 

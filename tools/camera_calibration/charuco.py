@@ -15,7 +15,7 @@ import numpy as np
 
 from onboard.estimation.config import ARUCO_DICTIONARIES
 
-__all__ = ["BoardSpec", "View", "BoardError", "Detector", "make_board", "detect_view", "board_image"]
+__all__ = ["BoardError", "BoardSpec", "Detector", "View", "board_image", "detect_view", "make_board"]
 
 
 class BoardError(ValueError):

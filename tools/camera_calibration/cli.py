@@ -16,14 +16,19 @@ import sys
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 from onboard.configfile import ConfigError, convert
 from onboard.estimation.config import CameraConfig
 
 from .charuco import BoardError, BoardSpec, Detector, View, board_image
 from .config_edit import ConfigWriteError, camera_prefix, read_mapping, write_keys
-from .intrinsics import DISTORTION_MODELS, Calibration, CalibrationError, CalibrationOptions, calibrate
+from .intrinsics import (
+    DISTORTION_MODELS,
+    Calibration,
+    CalibrationError,
+    CalibrationOptions,
+    calibrate,
+)
 
 log = logging.getLogger("fpr-calibrate-camera")
 

@@ -17,9 +17,13 @@ from typing import Any
 
 import yaml
 
-from tools.battery_calibration.config_writer import ConfigWriteError, _atomic_write, diff
+from tools.battery_calibration.config_writer import (
+    ConfigWriteError,
+    _atomic_write,
+    diff,
+)
 
-__all__ = ["ConfigWriteError", "set_keys_text", "write_keys", "camera_prefix", "fmt_value"]
+__all__ = ["ConfigWriteError", "camera_prefix", "fmt_value", "set_keys_text", "write_keys"]
 
 KeyPath = tuple[str, ...]
 

@@ -18,8 +18,17 @@ import numpy as np
 
 from .charuco import View
 
-__all__ = ["CalibrationOptions", "CalibrationError", "ViewResult", "Coverage", "Calibration", "calibrate",
-           "coverage", "view_rms", "DISTORTION_MODELS"]
+__all__ = [
+    "DISTORTION_MODELS",
+    "Calibration",
+    "CalibrationError",
+    "CalibrationOptions",
+    "Coverage",
+    "ViewResult",
+    "calibrate",
+    "coverage",
+    "view_rms",
+]
 
 #: distortion models: which of OpenCV's [k1, k2, p1, p2, k3] are estimated
 DISTORTION_MODELS = ("none", "k1", "k1k2", "k1k2p", "k1k2pk3")

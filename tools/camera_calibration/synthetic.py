@@ -13,7 +13,7 @@ import numpy as np
 
 from .charuco import BoardSpec, board_image
 
-__all__ = ["render_board", "board_pose"]
+__all__ = ["board_pose", "render_board"]
 
 
 def board_pose(roll_deg: float, pitch_deg: float, yaw_deg: float, centre_cam_m: np.ndarray,

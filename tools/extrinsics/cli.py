@@ -24,7 +24,11 @@ from onboard.configpaths import resolve
 from onboard.estimation.config import CameraConfig, FixedTransform, MarkerConfig
 from onboard.model.params import load_robot
 from onboard.model.rotations import rot_to_euler_zxz
-from tools.camera_calibration.config_edit import ConfigWriteError, read_mapping, write_keys
+from tools.camera_calibration.config_edit import (
+    ConfigWriteError,
+    read_mapping,
+    write_keys,
+)
 
 from .handeye import Calibration, HandEyeError, Interval, calibrate, still_samples
 from .recording import LogReadError, SamplesError, read_samples

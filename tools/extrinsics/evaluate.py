@@ -18,6 +18,7 @@ import time
 import msgspec
 import numpy as np
 
+from onboard.configpaths import resolve
 from onboard.estimation.aruco import MarkerDetector
 from onboard.estimation.camera import Frame
 from onboard.estimation.config import CameraConfig, FixedTransform, MarkerConfig
@@ -26,7 +27,6 @@ from onboard.estimation.synthetic import hover_truth
 from onboard.estimation.transforms import rot_angle
 from onboard.model.geometry import leg_angles_local
 from onboard.model.params import load_robot
-from onboard.configpaths import resolve
 
 from .cli import table_d1
 from .handeye import ExcitationError, attitude_at, calibrate
@@ -75,7 +75,7 @@ def measurement_errors(params, X_true, Y_true, cams: list[CameraConfig], marker:
             eth.append(np.degrees(leg_angles_local(params, P)[i] - th_true))
             ep.append(e_pos)
             er.append(e_rot)
-    rms = lambda x: float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
+    rms = lambda x: float(np.sqrt(np.mean(np.square(x))))
     return rms(ep), rms(er), rms(eth), len(ep)
 
 
@@ -127,7 +127,10 @@ def main(argv: list[str] | None = None) -> int:
             nominal = [cam0] * params.n
             calibd = [msgspec.structs.replace(cam0, body_T_camera=_fixed(cal.body_T_cam[a])) for a in range(params.n)]
             mk_cal = msgspec.structs.replace(mk0, platform_T_marker=_fixed(cal.platform_T_marker))
-            for name, cams, mk in (("nominal Table D.1", nominal, mk0), ("calibrated", calibd, mk_cal)):
+            true_c = [msgspec.structs.replace(cam0, body_T_camera=_fixed(X[a])) for a in range(params.n)]
+            mk_true = msgspec.structs.replace(mk0, platform_T_marker=_fixed(Y))
+            for name, cams, mk in (("nominal Table D.1", nominal, mk0), ("calibrated", calibd, mk_cal),
+                                   ("the true transforms", true_c, mk_true)):
                 ep, er, eth, n = measurement_errors(params, X, Y, cams, mk)
                 print(f"  measurement p_T_b with {name}: position RMS {ep:.1f} mm, attitude RMS {er:.2f} deg, "
                       f"leg angle RMS {eth:.2f} deg ({n} detections)", flush=True)

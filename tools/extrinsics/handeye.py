@@ -17,7 +17,7 @@ capture, eqs. (D.1)–(D.4).  Without it, on the bench:
 * ``Z`` puts the joint in the marker frame, ``ᴹp_Jᵢ = −R_Zᵀ t_Z``, and the
   vertical in the marker frame, ``ᴹuᵢ = R_Zᵀ e_z`` (both independent of PX4's
   yaw reference).  The joints' positions in the platform frame follow from
-  the robot geometry and the leg angles, ``ᵖp_Jᵢ(θᵢ)`` (eq. 2.x, IGM): with
+  the robot geometry and the leg angles, ``ᵖp_Jᵢ(θᵢ)`` (eqs. 2.5, 2.9): with
   two or more agents, ``ᵖT_M`` is fitted so that ``ᵖR_M ᴹp_Jᵢ + ᵖp_M =
   ᵖp_Jᵢ(θᵢ)`` (θᵢ estimated too) and ``ᵖR_M ᴹuᵢ = e_z`` (platform level).
 
@@ -28,8 +28,8 @@ vector of the deviation from the estimate (deg), translations per axis (mm).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import cv2
 import numpy as np
@@ -39,9 +39,23 @@ from scipy.spatial.transform import Rotation, Slerp
 
 Array = NDArray[np.float64]
 
-__all__ = ["ExcitationError", "HandEyeError", "Excitation", "excitation", "check_excitation", "PivotFit",
-           "solve_pivot", "MarkerFit", "solve_marker", "Interval", "bootstrap", "Calibration", "calibrate",
-           "still_samples", "attitude_at"]
+__all__ = [
+    "Calibration",
+    "Excitation",
+    "ExcitationError",
+    "HandEyeError",
+    "Interval",
+    "MarkerFit",
+    "PivotFit",
+    "attitude_at",
+    "bootstrap",
+    "calibrate",
+    "check_excitation",
+    "excitation",
+    "solve_marker",
+    "solve_pivot",
+    "still_samples",
+]
 
 AXES = ("x (roll)", "y (pitch)", "z (yaw)")
 

@@ -32,7 +32,7 @@ from .handeye import attitude_at
 
 Array = NDArray[np.float64]
 
-__all__ = ["MarkerObservation", "marker_topic", "AgentSamples", "read_samples", "LogReadError", "SamplesError"]
+__all__ = ["AgentSamples", "LogReadError", "MarkerObservation", "SamplesError", "marker_topic", "read_samples"]
 
 
 class SamplesError(ValueError):

@@ -18,7 +18,6 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from onboard.estimation.aruco import MarkerDetector
-from onboard.estimation.camera import Frame
 from onboard.estimation.config import CameraConfig, MarkerConfig
 from onboard.estimation.render import Effects, render_marker
 from onboard.estimation.synthetic import camera_facing_yaw
@@ -27,7 +26,7 @@ from onboard.model.geometry import frames
 
 Array = NDArray[np.float64]
 
-__all__ = ["BenchSequence", "joint_position", "bench_sequence", "perturb"]
+__all__ = ["BenchSequence", "bench_sequence", "joint_position", "perturb"]
 
 
 def joint_position(params: RobotParams, agent: int, theta_rad: float) -> Array:

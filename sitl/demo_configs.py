@@ -161,7 +161,9 @@ def write_configs(out: Path, ports: Ports, robot_name: str, robot: Path, n: int,
     bus["robot"] = robot_name
     bus.update(hosts.bus(listen=[_ep(hosts.gcs, ports.gcs)],
                          connect=[_ep(hosts.agent(i), p) for i, p in enumerate(ports.agent_bus)] + [_ep(hosts.sim, ports.sim_bus)]))
-    g.setdefault("recorder", {})["directory"] = str(record_dir)
+    rec = g.setdefault("recorder", {})
+    rec["directory"] = str(record_dir)
+    rec["attach"] = [*rec.get("attach", []), *(str(p) for p in agents)]   # the agents' effective configs in every recording
     gp = cfg_dir / "gcs.yaml"
     gp.write_text(yaml.safe_dump(g, sort_keys=False))
     load_gcs_config(gp)

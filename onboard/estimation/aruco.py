@@ -525,6 +525,7 @@ class MarkerDetector:
         size_m: float | None = None,
         gray: np.ndarray | None = None,
         aligned: NDArray[np.float32] | None = None,
+        aligned_ideal: bool = False,
     ) -> MarkerPose | None:
         """``ᶜT_M`` of one marker from its 4 corners (IPPE_SQUARE, both solutions, the better first).
 
@@ -534,8 +535,8 @@ class MarkerDetector:
         to the detector's corners) and undistorted, so PnP runs on ideal
         pinhole points; ``none`` uses the detector's corners with the
         camera's distortion.  ``aligned``: corners already refined by the
-        template alignment (distorted pixels), e.g. by
-        :func:`refine_corners_align_many`.
+        template alignment, e.g. by :func:`refine_corners_align_many`
+        (distorted pixels; ``aligned_ideal``: already undistorted).
         """
         obj = self._obj if size_m is None else square_object_points(size_m)
         c = corners.reshape(4, 2)
@@ -545,7 +546,7 @@ class MarkerDetector:
             if self.refine in ("align", "ecc"):
                 fn = refine_corners_align if self.refine == "align" else refine_corners_ecc
                 rc = aligned if aligned is not None else fn(gray, c, self.marker.dictionary, marker_id)
-                if rc is not None and self._dist.size:
+                if rc is not None and self._dist.size and not aligned_ideal:
                     rc = cv2.undistortPoints(rc.reshape(-1, 1, 2).astype(np.float64), self._K, self._dist, P=self._K)
                     rc = rc.reshape(4, 2).astype(np.float32)
                 if rc is None:
@@ -647,9 +648,15 @@ class MarkerDetector:
         aligned: list[NDArray[np.float32] | None] = [None] * len(items)
         if self.refine == "align" and items:
             aligned = refine_corners_align_many(gray, [c for c, _ in items], self.marker.dictionary, [i for _, i in items])
+            ok = [k for k, a in enumerate(aligned) if a is not None]
+            if ok and self._dist.size:  # one undistortPoints call for all markers
+                pts = np.concatenate([aligned[k] for k in ok]).reshape(-1, 1, 2).astype(np.float64)
+                und = cv2.undistortPoints(pts, self._K, self._dist, P=self._K).reshape(-1, 4, 2).astype(np.float32)
+                for j, k in enumerate(ok):
+                    aligned[k] = und[j]
         out = []
         for (c, i), a in zip(items, aligned):
-            p = self.pose_of(c, i, size_m, gray, a)
+            p = self.pose_of(c, i, size_m, gray, a, aligned_ideal=True)
             if p is not None:
                 out.append(p)
         return out

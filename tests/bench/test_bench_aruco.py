@@ -131,3 +131,52 @@ def test_bench_all_detect_all(benchmark, name: str, expected: bool) -> None:
 def test_bench_all_two_window(benchmark, name: str) -> None:
     img, cam = _photo(name)
     assert len(benchmark(_two_window(cam, BOARD).detect_all, img)) == 17
+
+
+# -- ratios, measured interleaved (robust to the load of a shared machine) --------------
+def _interleaved_min(fns: dict, rounds: int) -> dict[str, float]:
+    """Best time [ms] of each function over ``rounds`` rounds, the functions taking turns."""
+    import time
+
+    best = dict.fromkeys(fns, float("inf"))
+    for _ in range(rounds):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            best[k] = min(best[k], (time.perf_counter() - t0) * 1e3)
+    return best
+
+
+@photos
+@pytest.mark.parametrize("name", NAMES)
+def test_bench_ratio_detect_all_vs_raw(benchmark, name: str) -> None:
+    """detect_all / raw OpenCV (target <= 1.5), interleaved; figures in ``extra_info`` and printed (-s)."""
+    img, cam = _photo(name)
+    det, old, raw, obj = MarkerDetector(cam, BOARD), _two_window(cam, BOARD), _raw(BOARD.dictionary), square_object_points(BOARD.size_m)
+
+    def raw_all():
+        for c in raw.detectMarkers(img)[0]:
+            cv2.solvePnP(obj, c.reshape(4, 1, 2), cam.K, cam.dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+
+    fns = {"raw": raw_all, "detect_all": lambda: det.detect_all(img), "two_window": lambda: old.detect_all(img),
+           "expected_ids": lambda: det.detect_all(img, None, range(17))}  # fmt: skip
+    best = benchmark.pedantic(_interleaved_min, (fns, 40), rounds=1, iterations=1)
+    benchmark.extra_info.update({f"{k}_ms": round(v, 3) for k, v in best.items()})
+    print(name, {k: f"{v:.2f} ms ({v / best['raw']:.2f}x)" for k, v in best.items()})
+
+
+def test_bench_ratio_single_vs_raw(benchmark, frame: Frame) -> None:
+    """detect (with and without a prediction) / raw OpenCV detect + solvePnP (target <= 1), interleaved."""
+    raw, obj, K, D = _raw(CFG.marker.dictionary), square_object_points(CFG.marker.size_m), CFG.camera.K, CFG.camera.dist
+
+    def raw_one():
+        corners, ids, _ = raw.detectMarkers(frame.image)
+        k = int(np.flatnonzero(ids.ravel() == CFG.marker.id)[0])
+        cv2.solvePnP(obj, corners[k].reshape(4, 1, 2), K, D, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+
+    det, old, prior = MarkerDetector(CFG.camera, CFG.marker), _two_window(CFG.camera, CFG.marker), _prediction()
+    fns = {"raw": raw_one, "detect": lambda: det.detect(frame), "detect_prediction": lambda: det.detect(frame, prior),
+           "two_window": lambda: old.detect(frame)}  # fmt: skip
+    best = benchmark.pedantic(_interleaved_min, (fns, 150), rounds=1, iterations=1)
+    benchmark.extra_info.update({f"{k}_ms": round(v, 3) for k, v in best.items()})
+    print("single", {k: f"{v:.2f} ms ({v / best['raw']:.2f}x)" for k, v in best.items()})

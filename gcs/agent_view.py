@@ -31,7 +31,8 @@ __all__ = ["AGENT_COLUMNS", "agent_row", "estimator_status", "runs_placeholder",
 AGENT_COLUMNS = ("agent", "link", "PX4 mode", "armed", "batt V", "state", "age s", "estimator", "det Hz",
                  "marker s", "C/NC", "ctrl", "f_max N", "loop Hz", "jit ms", "ovr", "alerts", "problems")
 
-PLACEHOLDER_ALERT = "placeholder estimator"
+PLACEHOLDER_ALERT = "placeholder estimator"       # onboard.runtime.sensing.PlaceholderEstimator.label
+PLACEHOLDER_CONTROL_ALERT = "placeholder controller"  # onboard.runtime.control_law.HoverHoldControl.label
 _STYLE = {Severity.INFO: "", Severity.WARNING: "bold yellow", Severity.CRITICAL: "bold red"}
 
 
@@ -77,13 +78,15 @@ def agent_row(h: AgentHealth) -> tuple[str, ...]:
 
 
 def placeholder_banner(rows: Sequence[AgentHealth]) -> str:
-    """One line naming the agents that run the placeholder estimator ("" if none)."""
-    who = [str(h.agent) for h in rows if runs_placeholder(h)]
-    if not who:
-        return ""
-    s = "s" if len(who) > 1 else ""
-    return (f"⚠ agent{s} {', '.join(who)}: PLACEHOLDER estimator (no camera: ζ_i from PX4 attitude and a "
-            f"nominal leg angle, no marker, no EKF)")
+    """One line naming the agents that run a placeholder estimator or controller ("" if none)."""
+    parts = []
+    for prefix, what in ((PLACEHOLDER_ALERT, "PLACEHOLDER estimator (no camera: ζ_i from PX4 attitude and a "
+                                             "nominal leg angle, no marker, no EKF)"),
+                         (PLACEHOLDER_CONTROL_ALERT, "PLACEHOLDER controller (static hover thrust, no feedback)")):
+        who = [str(h.agent) for h in rows if any(a.startswith(prefix) for a in h.agent_alerts)]
+        if who:
+            parts.append(f"agent{'s' if len(who) > 1 else ''} {', '.join(who)}: {what}")
+    return ("⚠ " + "   ⚠ ".join(parts)) if parts else ""
 
 
 def agent_detail(h: AgentHealth) -> Text:

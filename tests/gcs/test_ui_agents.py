@@ -271,3 +271,17 @@ def test_cli_log_file_that_cannot_be_written(tmp_path: Path) -> None:
                        capture_output=True, text=True, cwd=tmp_path, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert r.stderr.startswith(f"fpr-gcs: --log-file {bad / 'x.log'}: ")
+
+
+def test_placeholder_banner_names_the_agents_and_the_parts() -> None:
+    from gcs.agent_view import placeholder_banner
+    from gcs.health import AgentHealth
+    from onboard.messages import AgentTelemetry
+
+    def h(i: int, alerts: list[str]) -> AgentHealth:
+        return AgentHealth(i, telemetry=AgentTelemetry(agent=i, state="ready", alerts=alerts))
+
+    assert placeholder_banner([h(0, []), h(1, ["peers stale: NC"])]) == ""
+    b = placeholder_banner([h(0, ["placeholder estimator"]), h(1, []), h(2, ["placeholder estimator",
+                                                                             "placeholder controller"])])
+    assert "agents 0, 2: PLACEHOLDER estimator" in b and "agent 2: PLACEHOLDER controller" in b

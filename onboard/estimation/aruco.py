@@ -39,7 +39,6 @@ from onboard.estimation.config import CameraConfig, MarkerConfig
 from onboard.estimation.ippe import choose_ippe
 from onboard.estimation.transforms import (
     cam_T_marker,
-    hom,
     platform_T_body,
     pose_to_vec,
 )
@@ -435,6 +434,17 @@ def _marker_bits(dictionary: str) -> int:
     return int(cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary)).markerSize) + 2
 
 
+def _pose_matrix(rvec: np.ndarray, tvec: np.ndarray) -> Array | None:
+    """4x4 ``ᶜT_M`` of a PnP solution, or ``None`` if not finite or not in front of the camera."""
+    T = np.empty((4, 4))
+    T[:3, :3] = cv2.Rodrigues(rvec)[0]
+    T[:3, 3] = tvec.ravel()
+    T[3] = (0.0, 0.0, 0.0, 1.0)
+    if not (T[2, 3] > 0 and math.isfinite(float(T.sum()))):
+        return None
+    return T
+
+
 def _quad_area(c: NDArray[np.float32]) -> float:
     """Area [px²] of a quadrilateral (4,2) (shoelace)."""
     x0, y0, x1, y1, x2, y2, x3, y3 = c.reshape(8).tolist()
@@ -567,17 +577,13 @@ class MarkerDetector:
         e = np.asarray(errs, float).ravel()
         k = int(np.argmin(e))
         amb = float(e[k] / e[1 - k]) if n > 1 and e[1 - k] > 0 else 0.0
-        R, _ = cv2.Rodrigues(rvecs[k])
-        T = hom(R, np.asarray(tvecs[k], float).ravel())
-        if not np.all(np.isfinite(T)) or T[2, 3] <= 0:
+        T = _pose_matrix(rvecs[k], tvecs[k])
+        if T is None:
             return None
         T_alt, e_alt = None, math.inf
         if n > 1:
-            R2, _ = cv2.Rodrigues(rvecs[1 - k])
-            T_alt = hom(R2, np.asarray(tvecs[1 - k], float).ravel())
-            e_alt = float(e[1 - k])
-            if not np.all(np.isfinite(T_alt)) or T_alt[2, 3] <= 0:
-                T_alt, e_alt = None, math.inf
+            T_alt = _pose_matrix(rvecs[1 - k], tvecs[1 - k])
+            e_alt = float(e[1 - k]) if T_alt is not None else math.inf
         c4 = corners.reshape(4, 2)
         return MarkerPose(int(marker_id), c4, T, float(e[k]), _quad_area(c4), amb, T_alt, e_alt)
 
@@ -630,6 +636,8 @@ class MarkerDetector:
         two-window pass runs first and the OpenCV-window pass only if it
         missed one of them; the union is returned.
         """
+        if expected is not None and not isinstance(expected, Collection):
+            raise TypeError(f"expected = {expected!r}: must be the ids that should be visible (e.g. range(17))")
         gray = self._gray(image)
         if gray is None:
             return []

@@ -80,8 +80,7 @@ def agent_row(h: AgentHealth) -> tuple[str, ...]:
 def placeholder_banner(rows: Sequence[AgentHealth]) -> str:
     """One line naming the agents that run a placeholder estimator or controller ("" if none)."""
     parts = []
-    for prefix, what in ((PLACEHOLDER_ALERT, "PLACEHOLDER estimator (no camera: ζ_i from PX4 attitude and a "
-                                             "nominal leg angle, no marker, no EKF)"),
+    for prefix, what in ((PLACEHOLDER_ALERT, "PLACEHOLDER estimator (no camera, no EKF: PX4 attitude, nominal θ)"),
                          (PLACEHOLDER_CONTROL_ALERT, "PLACEHOLDER controller (static hover thrust, no feedback)")):
         who = [str(h.agent) for h in rows if any(a.startswith(prefix) for a in h.agent_alerts)]
         if who:

@@ -125,10 +125,10 @@ class OperatorApp(App):
     #banner { height: auto; color: $text; background: $warning 60%; padding: 0 1; display: none; }
     #health { height: auto; max-height: 10; }
     #agents { height: auto; max-height: 14; border: round $primary; padding: 0 1; }
-    #middle { height: 1fr; }
+    #middle { height: 3fr; min-height: 9; }
     #setpoints { width: 1fr; height: auto; border: round $accent; padding: 0 1; }
     #alerts { width: 1fr; border: round $warning; }
-    #log { height: 8; border: round $secondary; }
+    #log { height: 1fr; min-height: 3; max-height: 10; border: round $secondary; }
     """
     BINDINGS = [("ctrl+q", "quit", "quit")]
     COMMANDS = App.COMMANDS | {OperatorCommands}

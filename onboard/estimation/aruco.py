@@ -11,11 +11,13 @@ image and the IPPE ambiguity ratio.
 Recall: the full-frame pass uses OpenCV's own adaptive-threshold windows
 (3, 13, 23 px), so every marker OpenCV's default detector finds is found.
 Speed: with a predicted pose the marker is searched first in a crop around
-its predicted image position (two windows, then three; a fraction of the
-pixels); without one, a two-window full-frame pass (5, 15 px) runs first;
-the OpenCV-window full-frame pass runs only when the marker was not found.  Corners are refined
-by :func:`refine_corners_align` (inverse-compositional alignment of the known
-marker image, ECC's criterion at a fraction of ``findTransformECC``'s cost).
+its predicted image position (two windows, then three in a wider crop);
+without one, a two-window full-frame pass (5, 15 px) runs first; the
+OpenCV-window full-frame pass runs only when the marker was not found.
+Corners are refined by :func:`refine_corners_align` (inverse-compositional
+alignment of the known marker image, ECC's criterion at a fraction of
+``findTransformECC``'s cost; batched over markers in
+:meth:`MarkerDetector.detect_all`).
 
 Bad input (no image, empty, wrong dtype/size/channels, non-finite stamp) and
 unusable detections (no marker, other ids only, bad reprojection) return
@@ -37,11 +39,7 @@ from numpy.typing import NDArray
 from onboard.estimation.camera import Frame
 from onboard.estimation.config import CameraConfig, MarkerConfig
 from onboard.estimation.ippe import choose_ippe
-from onboard.estimation.transforms import (
-    cam_T_marker,
-    platform_T_body,
-    pose_to_vec,
-)
+from onboard.estimation.transforms import cam_T_marker, platform_T_body, pose_to_vec
 
 Array = NDArray[np.float64]
 

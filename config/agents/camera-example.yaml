@@ -2,7 +2,8 @@
 # Raspberry Pi Camera V2 at 640x480 (thesis 4.4), nominal values. Replace them with
 # your camera's calibration: `fpr-calibrate-camera PHOTOS/ --config THIS.yaml` (ChArUco
 # views; writes width_px..distortion) and the mounting with `fpr-calibrate-extrinsics`
-# (writes body_T_camera); both take --dry-run to show the change first.
+# (bench recording, no motion capture; writes body_T_camera into the agent configs'
+# camera: sections); both take --dry-run to show the change first.
 source: picamera2          # picamera2 | v4l2 | sim
 device: "0"                # picamera2 camera number, or V4L2 index / path (/dev/video0)
 width_px: 640

@@ -35,26 +35,37 @@ log = logging.getLogger("fpr-calibrate-camera")
 IMAGE_EXT = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".pgm")
 
 
+DESCRIPTION = """\
+Calibrate a camera's intrinsics (fx, fy, cx, cy and OpenCV's distortion [k1, k2, p1, p2, k3]) from
+views of a printed ChArUco board (OpenCV CharucoDetector + calibrateCamera), from a folder of images
+or live from the agent's camera (--live: picamera2 or V4L2, as the camera: section of --config says).
+
+It prints the reprojection RMS of every view, names and drops the outlier views (RMS above
+--outlier-factor x the median), prints a coverage guide (how much of the image and of the tilt range
+the views span, and what to add), and writes width_px, height_px, fx_px, fy_px, cx_px, cy_px and
+distortion into the agent config's camera: section (or a standalone camera file such as
+config/agents/camera-example.yaml), atomically, keeping comments; --dry-run prints the diff instead.
+
+Good views: 15-30 images at the resolution the agent uses, the board filling 1/4..1/2 of the image,
+in every part of it (corners too), tilted up to about +-30..40 deg about both axes, sharp. Print the
+board with --print-board, glue it flat, and give the measured square and marker sides (--square-m,
+--marker-m). One calibration per camera: the Pi cameras differ. Then calibrate the camera's mounting
+with fpr-calibrate-extrinsics.
+
+Examples:
+  fpr-calibrate-camera --print-board board.png
+  fpr-calibrate-camera photos/ --config config/agents/uav1.yaml --dry-run
+  fpr-calibrate-camera --live --config /etc/fpr/uav1.yaml --views 25 --save photos/"""
+
+
 class InputError(ValueError):
     """Bad input (one line)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="fpr-calibrate-camera",
-        description="Calibrate a camera's intrinsics (fx, fy, cx, cy, OpenCV distortion [k1,k2,p1,p2,k3]) from "
-                    "views of a printed ChArUco board (OpenCV CharucoDetector + calibrateCamera), from a folder "
-                    "of images or live from the agent's camera (picamera2 / V4L2, the camera: section of "
-                    "--config). Prints the reprojection RMS per view, names and drops outlier views, prints a "
-                    "coverage guide (how much of the image and of the tilt range the views span), and writes "
-                    "the intrinsics into the agent config's camera: section (or a standalone camera file), "
-                    "atomically; --dry-run prints the change instead.",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="Good views: 15-30 images, board filling 1/4..1/2 of the image, in every part of the image "
-               "(corners too), tilted up to about +-30-40 deg about both axes, sharp, at the resolution the "
-               "agent uses (width_px x height_px of its config). Print the board with --print-board and "
-               "measure the printed square and marker size (--square-m, --marker-m). "
-               "Exit status: 0 calibrated, 1 refused (too few views, outliers), 2 bad input.")
+        prog="fpr-calibrate-camera", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Exit status: 0 calibrated, 1 refused (too few views, outliers), 2 bad input.")
     ap.add_argument("images", nargs="?", type=Path, help="folder of board images (jpg/png/...), or one image")
     ap.add_argument("--live", action="store_true", help="take the views from the camera source of --config "
                     "(picamera2 or v4l2) instead of a folder")

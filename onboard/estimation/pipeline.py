@@ -49,11 +49,15 @@ class AgentEstimator:
         return self.ekf.predict(t_s, gyro_rad_s)
 
     def prediction(self, stamp_s: float) -> Array | None:
-        """The EKF's predicted ``ᵖT_bᵢ`` (4.15) for a frame captured at ``stamp_s``, or ``None``.
+        """The EKF's ``ᵖT_bᵢ`` to guide the detection of a frame captured at ``stamp_s``, or ``None``.
 
-        ``None`` before initialisation and when the filter is stale (its
-        prediction is then no guide: the detector searches the whole frame and
-        takes the IPPE solution of smaller reprojection error).
+        The filter's state as predicted (4.15) up to the last gyro sample; a
+        frame is at most the camera latency older (tens of ms: a few pixels
+        and under a degree at hover rates, well inside the crop margin and the
+        IPPE solutions' separation).  ``None`` before initialisation and when
+        the filter is stale at ``stamp_s`` (its prediction is then no guide:
+        the detector searches the whole frame and takes the IPPE solution of
+        smaller reprojection error).
         """
         out = self.ekf.output(stamp_s)
         return out.T if out.initialized and not out.stale else None

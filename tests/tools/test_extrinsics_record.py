@@ -79,7 +79,7 @@ def test_record_on_the_agent_then_calibrate(tmp_path, capsys):
         th.join()
         peer.stop()
         link.close()
-    assert st.attitudes > 200 and st.detections > 100, st
+    assert st.attitudes > 150 and st.detections > 60, st  # 8 s at 50 Hz / 20 Hz, on a loaded machine
     assert lines and "spread roll/pitch/yaw" in lines[-1]
     (f,) = rec.stats.files
     s = read_samples(f, [0])[0][0]

@@ -146,7 +146,9 @@ class OperatorApp(App):
         #: operator event -> its key (mapped ones only), in footer order
         self.event_keys = {e: self._mapping.events[e] for e in EVENT_LABELS if e in self._mapping.events}
         for event, key in self.event_keys.items():
-            self.bind(key, f"operator('{event}')", description=EVENT_LABELS[event], show=True)
+            # priority: checked before the focused widget, so they also act over the palette's input
+            # (whose ctrl+a / ctrl+k would otherwise edit text while the operator wants to arm / kill)
+            self._bindings.bind(key, f"operator('{event}')", EVENT_LABELS[event], show=True, priority=True)
         self._bound_keys = set(self.event_keys.values())
 
     # ------------------------------------------------------------------ layout

@@ -202,6 +202,8 @@ def test_kill_key_without_the_keyboard_source(tmp_path: Path) -> None:
                 await pilot.pause(0.2)
                 assert _footer(app)["KILL"] == "^k"
                 assert "controller (^t)" not in [t for _, t, _ in app.operator_commands()]
+                await pilot.press("ctrl+p")  # the palette's input has its own ctrl+k (delete to the end)
+                await pilot.pause(0.3)
                 await pilot.press("ctrl+k")
                 await _until(pilot, lambda: [r.action for r in f.station.fleet.history] == ["kill"])
 

@@ -24,8 +24,8 @@ from rich.text import Text
 from .health import AgentHealth, agent_alert_severity
 from .alerts import Severity
 
-__all__ = ["AGENT_COLUMNS", "agent_row", "estimator_status", "runs_placeholder", "placeholder_banner",
-           "agent_detail", "measured_margin"]
+__all__ = ["AGENT_COLUMNS", "agent_row", "styled_row", "estimator_status", "runs_placeholder",
+           "placeholder_banner", "agent_detail", "measured_margin", "keyboard_help"]
 
 #: the agents table; the first five and the last keep the columns of earlier versions
 AGENT_COLUMNS = ("agent", "link", "PX4 mode", "armed", "batt V", "state", "age s", "estimator", "det Hz",
@@ -75,6 +75,38 @@ def agent_row(h: AgentHealth) -> tuple[str, ...]:
         _f(t.loop_rate_hz) if t.loop_rate_hz > 0 else "-", _f(1e3 * t.loop_jitter_p99_s, ".2f"), str(t.loop_overruns),
         str(len(h.agent_alerts)), "; ".join(h.problems),
     )
+
+
+_CELL_STYLE = {
+    "link": {"stale": "bold red", "down": "bold red", "absent": "yellow"},
+    "state": {"landing": "bold yellow", "link_down": "bold red", "offboard": "bold green"},
+    "estimator": {"PLACEHOLDER": "bold black on yellow", "EKF stale": "bold red"},
+    "armed": {"yes": "bold"},
+}
+
+
+def styled_row(h: AgentHealth) -> list[Text]:
+    """:func:`agent_row` with the cells the operator must notice coloured (str() is the plain cell)."""
+    out = []
+    for col, cell in zip(AGENT_COLUMNS, agent_row(h)):
+        style = _CELL_STYLE.get(col, {}).get(cell, "")
+        if col == "problems" and cell:
+            style = "yellow"
+        elif col == "alerts" and cell not in ("0", "-"):
+            style = "yellow"
+        out.append(Text(cell, style=style))
+    return out
+
+
+def keyboard_help(mapping) -> str:
+    """The keyboard's sticks and nudges (``keyboard:`` of config/gcs.yaml) on one line."""
+    names = {"vx": "vx", "vy": "vy", "vz": "vz", "yaw_rate": "yaw"}
+    parts = [f"{'/'.join(reversed(ks))} {names.get(a, a)}" for a, ks in mapping.axes.items()]
+    nudges = mapping.nudges
+    for v in ("theta", "roll", "pitch", "force"):
+        if f"{v}+" in nudges and f"{v}-" in nudges:
+            parts.append(f"{nudges[v + '+']}/{nudges[v + '-']} {'θ' if v == 'theta' else v}")
+    return "keys: " + "  ".join(parts) + "  space centre"
 
 
 def placeholder_banner(rows: Sequence[AgentHealth]) -> str:

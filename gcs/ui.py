@@ -35,7 +35,8 @@ from textual.command import DiscoveryHit, Hit, Hits, Provider
 from textual.containers import Horizontal, Vertical
 from textual.widgets import DataTable, Footer, Header, RichLog, Static
 
-from .agent_view import AGENT_COLUMNS, agent_detail, agent_row, measured_margin, placeholder_banner
+from .agent_view import (AGENT_COLUMNS, agent_detail, agent_row, keyboard_help, measured_margin,
+                         placeholder_banner, styled_row)
 from .alerts import Severity
 from .fleet import ACTIONS
 from .station import GroundStation, Snapshot
@@ -221,7 +222,7 @@ class OperatorApp(App):
         table = self.query_one("#health", DataTable)
         table.clear()
         for h in s.health:
-            table.add_row(*agent_row(h), key=str(h.agent))
+            table.add_row(*styled_row(h), key=str(h.agent))
         banner = placeholder_banner(s.health)
         b = self.query_one("#banner", Static)
         b.update(banner)
@@ -237,7 +238,10 @@ class OperatorApp(App):
             self._measured_at = s.time_s
             self._measured = measured_margin(s.health, env.margin_fn if env is not None else None,
                                              self.station.config.health.link_timeout_s)
-        self.query_one("#setpoints", Static).update(setpoint_text(s, self._measured))
+        text = setpoint_text(s, self._measured)
+        if isinstance(self.station.source, KeyboardSource):
+            text += "\n" + keyboard_help(self._mapping)
+        self.query_one("#setpoints", Static).update(text)
         log = self.query_one("#alerts", RichLog)
         new, self._shown_alerts = self.station.alerts.since(self._shown_alerts)
         for a in new[-50:]:

@@ -142,6 +142,9 @@ def test_agents_state_alerts_placeholder_and_loop_health(tmp_path: Path) -> None
                 # ζ at the agents' configuration (their θ_i, platform roll/pitch of ζ_i)
                 want = f"measured ζ: {100.0 * math.radians(50.0):.2f}"
                 await _until(pilot, lambda: want in _text(app, "#setpoints"))
+                assert "keys: w/s vx  a/d vy  r/f vz  q/e yaw  t/g θ" in _text(app, "#setpoints")
+                est = app.query_one("#health").get_row("1")[7]  # coloured so that it is seen
+                assert str(est) == "PLACEHOLDER" and "yellow" in str(est.style)
                 # the agent changes state and stops saying an alert: the screen follows
                 f.agents[1].state = "landing"
                 f.tel = {0: GOOD, 1: dict(PLACEHOLDER, alerts=["placeholder estimator", "landing: operator"],

@@ -16,7 +16,8 @@ bindings shown in the footer and commands of the palette (ctrl+p), on the keys
 of the keyboard mapping (``keyboard.events`` in config/gcs.yaml). With the
 keyboard as input they go through the teleop loop exactly as a key press
 (the same path as before); with a gamepad or a script, the fleet commands are
-sent directly. Kill has no confirmation (as before: one key, at once). Other
+sent directly. They are priority bindings: they act over the palette's input
+too. Kill has no confirmation (as before: one key, at once). Other
 key presses go to the keyboard input source when that is the active source.
 Testable headless with ``App.run_test()``.
 """

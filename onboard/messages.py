@@ -222,6 +222,8 @@ class AgentTelemetry(BusMessage):
     detection_rate_hz: float = 0.0       # ArUco detections per second
     marker_age_s: float = -1.0           # since last accepted detection, -1 never
     ekf_stale: bool = True
+    ekf_innovation_d2: float = -1.0      # Mahalanobis² yᵀS⁻¹y of the last marker correction (χ² gate), -1 none
+    estimator: str = ""                   # what makes ζ_i: the estimator's label (ArUco + EKF, or the placeholder)
     # control
     comm_mode: CommMode = "NC"
     controller: ControllerKind = "motion"

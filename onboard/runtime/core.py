@@ -170,6 +170,7 @@ class AgentCore:
         self.touchdown = Touchdown(cfg.landing, cfg.failsafe.descent_rate_mps)
         self.state = "link_down"
         self.alerts: set[str] = set()
+        self.estimator_label = str(getattr(estimator, "label", type(estimator).__name__))
         for part in (estimator, control):  # make stand-ins visible to the operator
             label = str(getattr(part, "label", ""))
             if "placeholder" in label.lower():
@@ -646,6 +647,7 @@ class AgentCore:
             detection_rate_hz=_finite(own.detection_rate_hz if own else 0.0),
             marker_age_s=_finite(own.marker_age_s if own else -1.0, -1.0),
             ekf_stale=bool(own.ekf_stale) if own else True,
+            ekf_innovation_d2=_finite(own.innovation_d2 if own else -1.0, -1.0), estimator=self.estimator_label,
             comm_mode=self.comm_mode,  # type: ignore[arg-type]
             peers_fresh=[j for j, p in enumerate(peers) if p is not None],
             holding=self.holding, teleop_fresh=self.teleop_fresh, thrust_norm=_finite(sp.thrust_norm if sp else 0.0),

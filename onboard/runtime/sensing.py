@@ -48,6 +48,7 @@ class PoseFix:
     marker_age_s: float                  #: since the last accepted marker detection (inf: never)
     detection_rate_hz: float
     stale: bool                          #: beyond the EKF's staleness limit (thesis 4.4)
+    innovation_d2: float = float("nan")  #: Mahalanobis² of the last correction's innovation (gate, 4.16)
 
 
 class RelativePoseSource(Protocol):
@@ -86,7 +87,8 @@ class MarkerPose:
         if not out.initialized:
             return None
         age = t - out.last_accept_s if math.isfinite(out.last_accept_s) else math.inf
-        return PoseFix(out.T, max(0.0, age), float(len(self._detections)), bool(out.stale))
+        return PoseFix(out.T, max(0.0, age), float(len(self._detections)), bool(out.stale),
+                       float(self.est.ekf.last_mahalanobis2))
 
 
 class ZetaEstimator:
@@ -107,7 +109,7 @@ class ZetaEstimator:
         st = reconstruct_agent(
             self.params, self.index, fix.T_pb, roll, pitch, vehicle.v_body_flu, t, 0.0, not fix.stale, self._anchors
         )
-        return Estimate(st.zeta, fix.marker_age_s, fix.detection_rate_hz, fix.stale)
+        return Estimate(st.zeta, fix.marker_age_s, fix.detection_rate_hz, fix.stale, fix.innovation_d2)
 
 
 class PlaceholderEstimator:

@@ -96,6 +96,7 @@ class Estimate:
     marker_age_s: float = 0.0            # since the last accepted marker detection
     detection_rate_hz: float = 0.0
     ekf_stale: bool = False              # beyond the EKF's staleness limit
+    innovation_d2: float = float("nan")  # Mahalanobis² yᵀS⁻¹y of the last marker correction (χ² gate, 4.16)
 
 
 @dataclass

@@ -40,6 +40,9 @@ def test_vision_estimator_tracks_theta_and_goes_stale():
         if own is not None and t > 1.0:
             errs.append(abs(own.zeta.theta_rad - tr.q[k, 7]))
     assert own is not None and not own.ekf_stale and own.detection_rate_hz > 5
+    # the last correction's innovation (telemetry ekf_innovation_d2): inside the χ² gate (4.16)
+    gate = est.pose.est.ekf.chi2_limit
+    assert 0.0 <= own.innovation_d2 < gate, (own.innovation_d2, gate)
     assert max(errs) < math.radians(2.0), math.degrees(max(errs))
     assert abs(np.linalg.norm(own.zeta.q_fp) - 1) < 1e-9 and own.zeta.valid
     # no more frames: the marker ages and the EKF goes stale (failsafe input)

@@ -12,7 +12,7 @@ from .recording import Recording
 
 __all__ = ["INNOVATION_FIELDS", "AgentSeries", "Flight", "extract_flight"]
 
-#: telemetry fields that may carry the EKF innovation's Mahalanobis² yᵀS⁻¹y (none today)
+#: telemetry fields that carry the EKF innovation's Mahalanobis² yᵀS⁻¹y (the agent: ekf_innovation_d2)
 INNOVATION_FIELDS = ("ekf_innovation_d2", "ekf_nis", "innovation_d2")
 
 
@@ -119,7 +119,7 @@ def extract_flight(rec: Recording) -> Flight:
                             *(float(x) for x in (list(d.get("p_enu_m", ())) + [np.nan] * 3)[:3])))
                         states.setdefault(i, []).append((t - t0, str(d.get("state", "?"))))
                         d2 = next((d[k] for k in INNOVATION_FIELDS if k in d), None)
-                        if d2 is not None:
+                        if d2 is not None and float(d2) >= 0.0:   # -1: no correction yet
                             innov.setdefault(i, []).append((t - t0, float(d2)))
                 except (KeyError, TypeError, ValueError, IndexError):
                     skip(leaf)

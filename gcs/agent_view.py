@@ -6,11 +6,12 @@ state machine state, its estimator/camera status, its own alerts, C/NC mode
 and controller law, battery, f_max, loop health and staleness. Nothing here
 is invented: a field the agent does not publish is shown as "-".
 
-The agent publishes no estimator name (``AgentTelemetry`` has no such field):
-the placeholder estimator is recognised by the alert the agent core raises for
-every stand-in part ("placeholder estimator", :mod:`onboard.runtime.core`);
-any other estimator is shown by what it reports (detection rate, marker age,
-EKF fresh/stale).
+The agent names its estimator (``AgentTelemetry.estimator``, the estimator's
+label): the placeholder (no camera) and the simulator's ground-truth stand-in
+are shown as such; an agent too old to name it is recognised by the alert the
+agent core raises for every stand-in part ("placeholder estimator",
+:mod:`onboard.runtime.core`). A real estimator is shown by what it reports
+(detection rate, marker age, EKF fresh/stale).
 """
 
 from __future__ import annotations
@@ -46,12 +47,16 @@ def runs_placeholder(h: AgentHealth) -> bool:
 
 
 def estimator_status(h: AgentHealth) -> str:
-    """``PLACEHOLDER`` (no camera), ``EKF ok`` / ``EKF stale``, or ``-`` before any telemetry."""
+    """``PLACEHOLDER`` (no camera), ``TRUTH+NOISE`` (the simulator's stand-in),
+    ``EKF ok`` / ``EKF stale``, or ``-`` before any telemetry."""
     t = h.telemetry
     if t is None:
         return "-"
-    if runs_placeholder(h):
+    label = t.estimator.lower()
+    if runs_placeholder(h) or "placeholder" in label:
         return "PLACEHOLDER"
+    if "ground truth" in label:
+        return "TRUTH+NOISE"
     return "EKF stale" if t.ekf_stale else "EKF ok"
 
 
@@ -80,7 +85,7 @@ def agent_row(h: AgentHealth) -> tuple[str, ...]:
 _CELL_STYLE = {
     "link": {"stale": "bold red", "down": "bold red", "absent": "yellow"},
     "state": {"landing": "bold yellow", "link_down": "bold red", "offboard": "bold green"},
-    "estimator": {"PLACEHOLDER": "bold black on yellow", "EKF stale": "bold red"},
+    "estimator": {"PLACEHOLDER": "bold black on yellow", "TRUTH+NOISE": "bold yellow", "EKF stale": "bold red"},
     "armed": {"yes": "bold"},
 }
 

@@ -290,3 +290,21 @@ def test_placeholder_banner_names_the_agents_and_the_parts() -> None:
     b = placeholder_banner([h(0, ["placeholder estimator"]), h(1, []), h(2, ["placeholder estimator",
                                                                              "placeholder controller"])])
     assert "agents 0, 2: PLACEHOLDER estimator" in b and "agent 2: PLACEHOLDER controller" in b
+
+
+def test_estimator_status_from_the_agents_own_label() -> None:
+    from gcs.agent_view import estimator_status
+    from gcs.health import AgentHealth
+    from onboard.messages import AgentTelemetry
+    from onboard.runtime.sensing import MarkerPose, PlaceholderEstimator
+    from sitl.sensing import TruthPose
+
+    def h(label: str, stale: bool = False, alerts: tuple[str, ...] = ()) -> AgentHealth:
+        return AgentHealth(0, telemetry=AgentTelemetry(agent=0, state="ready", estimator=label, ekf_stale=stale,
+                                                       alerts=list(alerts)))
+
+    assert estimator_status(h(PlaceholderEstimator.label)) == "PLACEHOLDER"
+    assert estimator_status(h(TruthPose.label)) == "TRUTH+NOISE"
+    assert estimator_status(h(MarkerPose.label)) == "EKF ok"
+    assert estimator_status(h(MarkerPose.label, stale=True)) == "EKF stale"
+    assert estimator_status(h("", alerts=("placeholder estimator",))) == "PLACEHOLDER"   # an agent too old to say

@@ -192,7 +192,7 @@ def _record(args, cfg) -> int:
     from .recorder import Recorder
 
     session = _session(cfg)
-    rec = Recorder(cfg.recorder).start()
+    rec = Recorder(cfg.recorder, effective={"gcs": cfg}).start()
     link = GcsLink(session, cfg.robot, recorder=rec, wire=cfg.bus.wire)
     try:
         t_end = None if args.duration is None else time.monotonic() + args.duration

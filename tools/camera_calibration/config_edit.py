@@ -17,11 +17,7 @@ from typing import Any
 
 import yaml
 
-from tools.battery_calibration.config_writer import (
-    ConfigWriteError,
-    _atomic_write,
-    diff,
-)
+from tools.battery_calibration.config_writer import ConfigWriteError, _rewrite
 
 __all__ = ["ConfigWriteError", "camera_prefix", "fmt_value", "set_keys_text", "write_keys"]
 
@@ -178,20 +174,13 @@ def write_keys(path: str | Path, updates: dict[KeyPath, Any], dry_run: bool = Fa
 
     ``check(new_text, source)`` may validate the result (raise ConfigWriteError).
     """
-    p = Path(path)
-    try:
-        old = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigWriteError(f"{p}: config not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigWriteError(f"{p}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
-    new = set_keys_text(old, updates, str(p))
-    if check is not None:
-        check(new, str(p))
-    d = diff(old, new, str(p))
-    if not dry_run and new != old:
-        _atomic_write(p, new)
-    return d
+    def update(old: str, source: str) -> str:
+        new = set_keys_text(old, updates, source)
+        if check is not None:
+            check(new, source)
+        return new
+
+    return _rewrite(path, "config", update, dry_run)
 
 
 def read_mapping(path: str | Path) -> dict:

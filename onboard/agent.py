@@ -35,7 +35,7 @@ from onboard.runtime.config import AgentConfig, estimation_config, load_agent_co
 from onboard.runtime.control_law import HoverHoldControl
 from onboard.runtime.core import STATES, AgentCore
 from onboard.runtime.driver import AgentDriver
-from onboard.runtime.loop import Clock, MonotonicClock, RateLoop
+from onboard.runtime.loop import Clock, ManualClock, MonotonicClock, RateLoop
 from onboard.runtime.ports import ControlLaw, StateEstimator
 from onboard.runtime.realtime import limit_blas_threads, lock_memory, set_realtime
 from onboard.runtime.sensing import PlaceholderEstimator
@@ -118,7 +118,10 @@ def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_contro
             camera = bus_camera = ZenohCamera(cfg.agent)
         else:
             camera = QueueCamera(latest_only=True) if est_cfg.camera.source == "sim" else open_camera(est_cfg.camera)
-        estimator = ZetaEstimator(params, cfg.agent, MarkerPose(params, cfg.agent, est_cfg))
+        # the real-time loop detects markers in a worker thread (a frame's detection takes
+        # milliseconds, a tick must not); on a simulator clock, in the loop (deterministic)
+        pose = MarkerPose(params, cfg.agent, est_cfg, threaded=not isinstance(clock, ManualClock))
+        estimator = ZetaEstimator(params, cfg.agent, pose)
     control: ControlLaw
     if cfg.gains_config is not None and not placeholder_control:
         from onboard.control.config import BatteryThrust, load_gains

@@ -119,3 +119,6 @@ class AgentDriver:
         for part in (self.bus, self.autopilot, self.camera):
             if part is not None:
                 part.close()
+        close = getattr(self.core.estimator, "close", None)  # e.g. a detection thread (MarkerPose threaded)
+        if close is not None:
+            close()

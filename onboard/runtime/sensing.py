@@ -9,6 +9,9 @@ roll/pitch and body velocity. Where ᵖT_bᵢ comes from is a
 
 * :class:`MarkerPose` — the onboard camera: ArUco detection + relative-pose
   EKF (4.2, 4.4–4.16), :class:`onboard.estimation.pipeline.AgentEstimator`;
+  in the real-time agent the detection runs in a :class:`DetectionWorker`
+  thread (``threaded=True``) and its result corrects the EKF on a later tick
+  at the frame's capture stamp (the EKF's delayed-measurement path);
 * in simulation, a source that reads the plant (``sitl.sensing``), standing in
   for the camera + EKF with the thesis' 4.4.1 noise.
 
@@ -17,9 +20,13 @@ roll/pitch and body velocity. Where ᵖT_bᵢ comes from is a
 
 from __future__ import annotations
 
+import logging
 import math
+import os
+import sys
+import threading
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -35,9 +42,11 @@ from onboard.model.params import RobotParams
 from onboard.model.rotations import euler_zyx_to_quat, roll_pitch_f, rotate_inv_f, yaw_f
 from onboard.runtime.types import Estimate, VehicleState
 
-__all__ = ["PoseFix", "RelativePoseSource", "MarkerPose", "ZetaEstimator", "PlaceholderEstimator"]
+__all__ = ["PoseFix", "RelativePoseSource", "DetectionWorker", "MarkerPose", "ZetaEstimator", "PlaceholderEstimator"]
 
 Array = NDArray[np.float64]
+
+log = logging.getLogger("fpr.agent")
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,30 +66,170 @@ class RelativePoseSource(Protocol):
         frames since the last call (None: not initialised yet)."""
 
 
+class DetectionWorker:
+    """Marker detection off the loop thread: ``detect(frame, prior)`` in a daemon thread.
+
+    :meth:`submit` never blocks: a frame waits in a one-place slot, and a newer
+    frame replaces a waiting one (counted in ``replaced``: the detector
+    cannot keep up, the newest frame is the useful one). :meth:`take` returns
+    the finished ``(frame, detection or None)`` pairs, oldest first. OpenCV
+    releases the GIL in its calls, so the loop thread runs meanwhile; the
+    thread drops to normal scheduling (``SCHED_OTHER``) when it starts, so a
+    realtime loop thread always preempts it. A detector that raises gives
+    ``None`` for that frame (counted in ``errors``, logged once per 100).
+
+    The detector's Python parts (corner refinement, pose glue) hold the GIL;
+    a loop thread waking meanwhile waits for it up to the interpreter's
+    switch interval (5 ms by default: a whole tick lost), so the worker
+    lowers it, process-wide, to ``switch_interval_s`` (measured with one
+    agent at 250 Hz, frames at 30 Hz: tick p99 3.0 ms at 5 ms, 2.1 ms at
+    0.2 ms, 1.7 ms at 0.05 ms; docs/performance.md, issue 21).
+    """
+
+    def __init__(self, detect: Callable[[Frame, Array | None], object], name: str = "fpr-detect",
+                 switch_interval_s: float | None = 5e-5) -> None:
+        if switch_interval_s is not None and switch_interval_s < sys.getswitchinterval():
+            sys.setswitchinterval(switch_interval_s)
+        self._detect = detect
+        self._cv = threading.Condition()
+        self._slot: tuple[Frame, Array | None] | None = None
+        self._done: deque[tuple[Frame, object]] = deque()
+        self._busy = False
+        self._closed = False
+        self.submitted = 0
+        self.replaced = 0
+        self.errors = 0
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, frame: Frame, prior: Array | None) -> None:
+        with self._cv:
+            if self._closed:
+                return
+            if self._slot is not None:
+                self.replaced += 1
+            self._slot = (frame, prior)
+            self.submitted += 1
+            self._cv.notify()
+
+    def take(self) -> list[tuple[Frame, object]]:
+        """Finished detections since the last call (``[]`` most ticks, without taking the lock)."""
+        if not self._done:
+            return []
+        out = []
+        while self._done:
+            out.append(self._done.popleft())  # deque: append/popleft are atomic
+        return out
+
+    @property
+    def idle(self) -> bool:
+        """Nothing waiting, nothing being detected (results may wait in :meth:`take`)."""
+        with self._cv:
+            return self._slot is None and not self._busy
+
+    def wait_idle(self, timeout: float | None = None) -> bool:
+        """Block until :attr:`idle` (tests, shutdown); False on timeout."""
+        with self._cv:
+            return self._cv.wait_for(lambda: self._slot is None and not self._busy, timeout)
+
+    def close(self) -> None:
+        with self._cv:
+            self._closed = True
+            self._slot = None
+            self._cv.notify_all()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+
+    def _run(self) -> None:
+        try:  # on Linux pid 0 is this thread: below the (SCHED_FIFO) loop thread
+            if os.sched_getscheduler(0) != os.SCHED_OTHER:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except (AttributeError, OSError):  # pragma: no cover - non-Linux
+            pass
+        while True:
+            with self._cv:
+                self._busy = False
+                self._cv.notify_all()
+                self._cv.wait_for(lambda: self._slot is not None or self._closed)
+                if self._closed:
+                    return
+                frame, prior = self._slot  # type: ignore[misc]
+                self._slot = None
+                self._busy = True
+            try:
+                det = self._detect(frame, prior)
+            except Exception:  # noqa: BLE001 - one bad frame never stops the detector
+                self.errors += 1
+                if self.errors == 1 or self.errors % 100 == 0:
+                    log.exception("marker detection failed (%d so far)", self.errors)
+                det = None
+            self._done.append((frame, det))
+
+
 class MarkerPose:
     """ArUco + relative-pose EKF (thesis 4.2, 4.4–4.16) on the onboard camera's frames.
 
     Each call: EKF prediction with the gyro (4.10–4.13), then every frame is
     detected and corrects the EKF (:meth:`AgentEstimator.on_frame`); results
     are counted in ``results``.
+
+    ``threaded=True`` (the real-time agent, ``fpr-agent``): a frame's detection
+    runs in a :class:`DetectionWorker` with the EKF's prediction at the
+    frame's capture stamp as its prior (as :meth:`AgentEstimator.on_frame`
+    computes it), and the detection corrects the EKF on the first tick after
+    it is done, at the frame's capture stamp: the EKF rolls back to it and
+    replays the gyro samples since (its delayed-detection path, 4.16), so the
+    estimate is the one the synchronous path gives once the correction is in
+    (``tests/agent/test_threaded_detection.py``). A tick never waits for a
+    detection. The lockstep simulator keeps the synchronous default
+    (deterministic).
     """
 
     label = "onboard.estimation.AgentEstimator (ArUco + EKF)"
 
-    def __init__(self, params: RobotParams, index: int, cfg: EstimationConfig) -> None:
+    def __init__(self, params: RobotParams, index: int, cfg: EstimationConfig, threaded: bool = False) -> None:
         from onboard.estimation.pipeline import AgentEstimator
 
         self.est = AgentEstimator(params, index, cfg)
         self._detections: deque[float] = deque()
         self.results: dict[str, int] = {}
+        self.threaded = threaded
+        self.worker: DetectionWorker | None = None
+
+    def _count(self, t: float, res: str) -> None:
+        self.results[res] = self.results.get(res, 0) + 1
+        if res in ("accepted", "initialized", "reinitialized"):
+            self._detections.append(t)
+
+    def _correct(self, det: object) -> str:
+        """The second half of :meth:`AgentEstimator.on_frame`: correct the EKF with a detection (4.16)."""
+        est = self.est
+        if det is None:
+            est.results["no_detection"] += 1
+            return "no_detection"
+        est.last_detection = det  # type: ignore[assignment]
+        res = est.ekf.correct(det.stamp_s, det.z)  # type: ignore[attr-defined]
+        est.results[res] += 1
+        return res
+
+    def _prior(self, frame: Frame) -> Array | None:
+        """The first half of :meth:`AgentEstimator.on_frame`: the detector's prior for ``frame``."""
+        stamp = frame.stamp_s if isinstance(frame, Frame) and isinstance(frame.stamp_s, (int, float)) else None
+        return self.est.prediction(stamp) if stamp is not None and math.isfinite(stamp) else None
 
     def update(self, t: float, vehicle: VehicleState, frames: Sequence[Frame]) -> PoseFix | None:
         self.est.on_gyro(t, vehicle.gyro_flu if vehicle.t_imu > -math.inf else vehicle.omega_flu)
-        for frame in frames:
-            res = self.est.on_frame(frame)
-            self.results[res] = self.results.get(res, 0) + 1
-            if res in ("accepted", "initialized", "reinitialized"):
-                self._detections.append(t)
+        if not self.threaded:
+            for frame in frames:
+                self._count(t, self.est.on_frame(frame))
+        else:
+            if self.worker is None and frames:
+                self.worker = DetectionWorker(self.est.detector.detect, f"fpr-detect-{self.est.agent}")
+            if self.worker is not None:
+                for _frame, det in self.worker.take():
+                    self._count(t, self._correct(det))
+                for frame in frames:
+                    self.worker.submit(frame, self._prior(frame))
         while self._detections and t - self._detections[0] > 1.0:
             self._detections.popleft()
         out = self.est.output(t)
@@ -89,6 +238,11 @@ class MarkerPose:
         age = t - out.last_accept_s if math.isfinite(out.last_accept_s) else math.inf
         return PoseFix(out.T, max(0.0, age), float(len(self._detections)), bool(out.stale),
                        float(self.est.ekf.last_mahalanobis2))
+
+    def close(self) -> None:
+        """Stop the detection thread (if any)."""
+        if self.worker is not None:
+            self.worker.close()
 
 
 class ZetaEstimator:
@@ -110,6 +264,12 @@ class ZetaEstimator:
             self.params, self.index, fix.T_pb, roll, pitch, vehicle.v_body_flu, t, 0.0, not fix.stale, self._anchors
         )
         return Estimate(st.zeta, fix.marker_age_s, fix.detection_rate_hz, fix.stale, fix.innovation_d2)
+
+    def close(self) -> None:
+        """Release the pose source (a detection thread)."""
+        close = getattr(self.pose, "close", None)
+        if close is not None:
+            close()
 
 
 class PlaceholderEstimator:

@@ -4,7 +4,13 @@
 
 - three ``fpr-agent`` processes at 250 Hz, each against its own PX4-like
   MAVLink peer over UDP and all three exchanging ζ over zenoh on loopback:
-  loop jitter p99 (over the whole window) and overruns. Window:
+  loop jitter p99 (over the whole window), overruns and the tick's duration
+  (p99 over the last 10 s). ``control``: ``onboard.control`` (the real
+  controller, placeholder estimator), ``placeholder`` (both placeholders) or
+  ``vision`` (issue 21: the real controller and the real estimator — ArUco +
+  EKF — on rendered 640x480 camera frames at 30 Hz sent to each agent over
+  zenoh as the real-time simulator does; the detection runs in the agent's
+  worker thread). Window:
   ``FPR_BENCH_AGENT_S`` seconds (default 20 with --benchmark-enable; the
   issue's target is stated for 60 s), 1.5 s when benchmarks are disabled;
   ``FPR_BENCH_AGENT_HZ`` sets another loop rate (50 Hz is the agents' default);
@@ -49,6 +55,8 @@ from tests.link.px4_peer import Px4Peer, free_udp_port
 from tests.ports import free_tcp_port
 
 STRICT = os.environ.get("FPR_BENCH_STRICT") == "1"
+#: camera frame rate of the ``vision`` case
+CAMERA_HZ = float(os.environ.get("FPR_BENCH_CAMERA_HZ", "30"))
 #: SCHED_FIFO priority of the agents' loop threads (0 = normal scheduling)
 RT = os.environ.get("FPR_BENCH_RT", "20")
 #: loop rate of the three-agent benchmark (the issue's target is for 250 Hz; 50 Hz is the default rate)
@@ -69,7 +77,55 @@ def _p(values, q):
     return s[min(len(s) - 1, int(q * len(s)))]
 
 
-@pytest.mark.parametrize("control", ["onboard.control", "placeholder"])
+class _Frames:
+    """Rendered marker images for each agent at its hover pose, published at ``hz`` over
+    zenoh (:class:`onboard.bus.camera.CameraPublisher`) from a thread of this process,
+    stamped with CLOCK_MONOTONIC at publication (the agents' capture stamps)."""
+
+    def __init__(self, robot: str, listen: str, hz: float) -> None:
+        import threading
+
+        import numpy as np
+
+        from onboard.bus.camera import CameraPublisher
+        from onboard.estimation.config import EstimationConfig
+        from onboard.estimation.render import Effects, render_marker
+        from onboard.estimation.synthetic import hover_truth
+        from onboard.estimation.transforms import cam_T_marker
+        from onboard.messages import AgentTelemetry
+        from onboard.model import load_robot
+
+        cfg = EstimationConfig()
+        btc, ptm = cfg.camera.body_T_camera.matrix(), cfg.marker.platform_T_marker.matrix()
+        tr = hover_truth(load_robot("config/robot.yaml"), btc, duration_s=1.0, rate_hz=10.0, seed=1)
+        rng = np.random.default_rng(0)
+        self.images = [[render_marker(cfg.camera, cfg.marker, cam_T_marker(tr.T_pb[0, i], btc, ptm), rng,
+                                      Effects(noise_std=2.0)) for _ in range(4)] for i in range(3)]
+        self.bus = Bus(BusConfig(robot=robot, listen=[listen])).open()  # the agents connect to it
+        self.telemetry = self.bus.inbox(keys.all_agents(robot, "telemetry"), AgentTelemetry)
+        self.pubs = [CameraPublisher(self.bus.session, robot, i) for i in range(3)]
+        self.hz = hz
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        t0, k = time.monotonic(), 0
+        while not self._stop.is_set():
+            for i, pub in enumerate(self.pubs):
+                pub.push(self.images[i][k % 4], time.monotonic())
+            k += 1
+            self._stop.wait(max(0.0, t0 + k / self.hz - time.monotonic()))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        for pub in self.pubs:
+            pub.close()
+        self.bus.close()
+
+
+@pytest.mark.parametrize("control", ["onboard.control", "placeholder", "vision"])
 def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
     window = _window(benchmark, 20.0)
     warmup = "0.5" if getattr(benchmark, "disabled", False) else "2"
@@ -78,8 +134,11 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
     udps = [free_udp_port() for _ in range(3)]
     peers = [Px4Peer(remote_port=udps[i], sysid=i + 1, heartbeat_hz=1.0).start() for i in range(3)]
     cfgs = []
+    camera = "camera: {source: sim, device: bus}" if control == "vision" else ""
+    frames_at = f"tcp/127.0.0.1:{_tcp_port()}"
+    frames = _Frames(robot, frames_at, CAMERA_HZ) if control == "vision" else None
     for i in range(3):
-        others = [f"tcp/127.0.0.1:{zports[j]}" for j in range(3) if j != i]
+        others = [f"tcp/127.0.0.1:{zports[j]}" for j in range(3) if j != i] + ([frames_at] if frames else [])
         p = tmp_path / f"uav{i + 1}.yaml"
         p.write_text(textwrap.dedent(f"""
             agent: {i}
@@ -87,6 +146,7 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
             gains_config: config/gains.yaml
             rate_hz: {HZ}
             telemetry_hz: 10.0
+            {camera}
             link: {{url: "udp://127.0.0.1:{udps[i]}", sysid: {i + 1}, autopilot_pin_s: 0.2}}
             bus: {{robot: {robot}, listen: ["tcp/127.0.0.1:{zports[i]}"], connect: {json.dumps(others)}}}
         """))
@@ -94,6 +154,7 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
 
     results: dict[str, object] = {}
     cpus = sorted(os.sched_getaffinity(0))
+    detections: list[float] = []
 
     def run() -> None:
         probes = [
@@ -112,6 +173,10 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
             )
             for c in cfgs
         ]
+        if frames is not None:  # the agents' own detection rate (telemetry), mid-window
+            time.sleep(float(warmup) + 0.5 * window)
+            for rec in frames.telemetry.latest_all().values():
+                detections.append(rec.msg.detection_rate_hz if not rec.msg.ekf_stale else 0.0)
         stats = []
         for pr in procs:
             _, err = pr.communicate(timeout=window + 90)
@@ -133,8 +198,11 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
     finally:
         for p in peers:
             p.stop()
+        if frames is not None:
+            frames.close()
     stats, machine = results["agents"], results["machine"]
     worst_p99 = max(s["jitter_p99_total_ms"] for s in stats)
+    worst_tick = max(s["tick_duration_p99_ms"] for s in stats)
     overruns = sum(s["overruns"] for s in stats)
     stalls = [tuple(x) for m in machine for x in m["stalls"]]
     at = [x for s in stats for x in s["overruns_at"]]  # [start s, duration ms, late ms], the last 256 per agent
@@ -143,10 +211,14 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
     unexplained = overruns - sum(explained)
     others = [x for x, e in zip(at, explained) if not e]
     big = [late for _, late in stalls if late >= 1e-3]
-    benchmark.extra_info.update({"window_s": window, "worst_jitter_p99_ms": worst_p99, "overruns": overruns,
+    benchmark.extra_info.update({"window_s": window, "worst_jitter_p99_ms": worst_p99, "worst_tick_p99_ms": worst_tick,
+                                 "detection_rate_hz": detections, "overruns": overruns,
                                  "overruns_unexplained": unexplained, "agents": stats, "machine": machine})
     print(f"\n3 agents @{HZ:g} Hz ({control}) for {window:g} s: worst jitter p99 {worst_p99:.3f} ms, overruns {overruns}"
-          f" ({overruns - unexplained} during machine stalls, {unexplained} unexplained)")
+          f" ({overruns - unexplained} during machine stalls, {unexplained} unexplained), worst tick p99 {worst_tick:.3f} ms")
+    if frames is not None:
+        print(f"   camera {CAMERA_HZ:g} Hz: detection rate per agent (telemetry, mid-window) "
+              + ", ".join(f"{d:.0f} Hz" for d in detections))
     print(f"   machine stalls >= 1 ms: {len(big)} on {len(machine)} CPUs, >= 4 ms: {sum(x >= 4e-3 for x in big)},"
           f" worst {1e3 * max(big, default=0.0):.1f} ms")
     for t, d, lt in others[:20]:
@@ -160,6 +232,9 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
     # each agent's setpoints reached its PX4 peer at about the loop rate
     for p in peers:
         assert len(p.rx.setpoints) > 0.5 * HZ * window
+    if frames is not None and not getattr(benchmark, "disabled", False):
+        # the real estimator ran on the frames: each agent's EKF fresh, detecting at about the camera rate
+        assert len(detections) == 3 and min(detections) >= 0.5 * CAMERA_HZ, detections
     if STRICT:
         assert worst_p99 <= 1.0 and unexplained == 0
 

@@ -30,6 +30,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from onboard.wrench.wedge import cofactor4, delta6, dual3, minors3, triple_signs
+
 Array = NDArray[np.float64]
 
 _J = np.array([[0.0, -1.0], [1.0, 0.0]])  #: rotation by +90°
@@ -165,23 +167,12 @@ def _two_planes(legs: list[Leg], out: RowSink | MarginSink) -> None:
                 out.add(a, _support_rows(a, legs, {l: e}, (j, k)))
 
 
-def _cofactor4(u: Array, v: Array, w: Array) -> Array:
-    """Vectors of R⁴ orthogonal to u, v, w (broadcast), the generalised cross product."""
-    p01 = v[..., 0] * w[..., 1] - v[..., 1] * w[..., 0]
-    p02 = v[..., 0] * w[..., 2] - v[..., 2] * w[..., 0]
-    p03 = v[..., 0] * w[..., 3] - v[..., 3] * w[..., 0]
-    p12 = v[..., 1] * w[..., 2] - v[..., 2] * w[..., 1]
-    p13 = v[..., 1] * w[..., 3] - v[..., 3] * w[..., 1]
-    p23 = v[..., 2] * w[..., 3] - v[..., 3] * w[..., 2]
-    n0 = u[..., 1] * p23 - u[..., 2] * p13 + u[..., 3] * p12
-    n1 = -(u[..., 0] * p23 - u[..., 2] * p03 + u[..., 3] * p02)
-    n2 = u[..., 0] * p13 - u[..., 1] * p03 + u[..., 3] * p01
-    n3 = -(u[..., 0] * p12 - u[..., 1] * p02 + u[..., 2] * p01)
-    return np.stack([n0, n1, n2, n3], axis=-1)
-
-
 def _one_plane(legs: list[Leg], out: RowSink | MarginSink) -> None:
-    """Pattern (2, 1, 1, 1): the normal is in the 4-D complement of one plane."""
+    """Pattern (2, 1, 1, 1): the normal is in the 4-D complement of one plane.
+
+    The sign tests of all edge triples are bivector pairings (:func:`triple_signs`,
+    the same quantities ``c·W`` as the cofactor form, as matrix products); the
+    normals are built only for the triples that pass."""
     n = len(legs)
     for j in range(n):
         if legs[j].dim != 2:
@@ -190,35 +181,29 @@ def _one_plane(legs: list[Leg], out: RowSink | MarginSink) -> None:
         if C is None:
             continue
         others = [i for i in range(n) if i != j and legs[i].dim >= 1]
+        U = {i: legs[i].T @ C for i in others}  # (E, 4) tangents in the complement
+        WC = {i: (legs[i].W @ C if legs[i].W is not None else None) for i in others}
         for trio in itertools.combinations(others, 3):
             L1, L2, L3 = (legs[i] for i in trio)
-            u = (L1.T @ C)[:, None, None, :]
-            v = (L2.T @ C)[None, :, None, :]
-            w = (L3.T @ C)[None, None, :, :]
-            nc = _cofactor4(u, v, w)  # (E1, E2, E3, 4)
-            shape = nc.shape[:3]
+            x, v, z = (U[i] for i in trio)
+            shape = (x.shape[0], v.shape[0], z.shape[0])
+            signs = triple_signs(x, v, z, *(WC[i] for i in trio))
             pos = np.ones(shape, dtype=bool)
             neg = np.ones(shape, dtype=bool)
-            cond = False
-            for ax, L in enumerate((L1, L2, L3)):
-                if L.W is None:
+            for ax, (L, s) in enumerate(zip((L1, L2, L3), signs)):
+                if s is None:
                     continue
-                cond = True
-                wc = L.W @ C  # (E, 4)
                 bs = [1, 1, 1]
-                bs[ax] = wc.shape[0]
-                s = np.einsum("...j,...j->...", nc, wc.reshape(*bs, 4))
+                bs[ax] = shape[ax]
                 p_, n_ = _sign_masks(s, 1e-9 * np.linalg.norm(L.W, axis=1).reshape(bs))
                 pos &= p_
                 neg &= n_
-            if not cond:
-                pos = np.ones(shape, dtype=bool)
-                neg = np.ones(shape, dtype=bool)
             idx_p = np.nonzero(pos)
             idx_n = np.nonzero(neg)
-            a = np.vstack([nc[idx_p] @ C.T, -(nc[idx_n] @ C.T)])
-            if not a.shape[0]:
+            if not (idx_p[0].size or idx_n[0].size):
                 continue
+            a = np.vstack([cofactor4(x[idx_p[0]], v[idx_p[1]], z[idx_p[2]]) @ C.T,
+                           -(cofactor4(x[idx_n[0]], v[idx_n[1]], z[idx_n[2]]) @ C.T)])
             faces = {trio[m]: np.concatenate([idx_p[m], idx_n[m]]) for m in range(3)}
             out.add(a, _support_rows(a, legs, faces, (j,)))
 
@@ -252,66 +237,128 @@ def _five_edges(legs: list[Leg], out: RowSink | MarginSink) -> None:  # noqa: C9
             _five_direct(legs, list(five), out)
 
 
-def _prefix(legs: list[Leg], three: list[int]) -> tuple[list[Array], Array, Array]:
-    g = np.meshgrid(*[np.arange(legs[i].T.shape[0]) for i in three], indexing="ij")
-    gi = [ix.ravel() for ix in g]
-    M3 = np.stack([legs[i].T[ix] for i, ix in zip(three, gi)], axis=1)  # (K3, 3, 6)
-    _, s, vt = np.linalg.svd(M3)
-    N = np.transpose(vt[:, 3:, :], (0, 2, 1))  # (K3, 6, 3)
-    ok = s[:, 2] > 1e-9 * s[:, 0]
-    return gi, N, ok
+def _bounds_exceed(A: Array, f: Array, out: MarginSink) -> Array:
+    """For normals ``A`` (..., m, 6) spanning a cone and lower bounds ``f = A·v`` (..., m) of their
+    slacks: True where every margin's bound (the minimum over the m rays of ``f/‖A‖``,
+    quasi-concavity) is above ``out``'s current minimum by more than the sign tests' tolerances."""
+    sq = A * A
+    nf = np.sqrt(sq[..., 0:3].sum(axis=-1))
+    nm = np.sqrt(sq[..., 3:6].sum(axis=-1))
+    res = np.all(f >= 0.0, axis=-1)
+    for norm, best in ((np.sqrt(nf * nf + (out.r * nm) ** 2), out.zeta), (nf, out.zeta_f), (nm, out.zeta_tau)):
+        if not math.isfinite(best):
+            return np.zeros(res.shape, dtype=bool)
+        # min over rays of f/‖·‖ > t  ⟺  f > t‖·‖ at every ray (f >= 0; a zero norm is an infinite ratio)
+        t = best + 1e-6 * abs(best) + 1e-9
+        res &= np.all((f > t * norm) | ((norm == 0.0) & (f > 0.0)), axis=-1)
+    return res
+
+
+def _prefix_may_lower(legs: list[Leg], three: list[int], l4: int, gi: list[Array], deltas: list[Array],
+                      out: MarginSink) -> tuple[Array, Array | None, Array | None]:
+    """Prefixes (three edges) whose extensions may have a margin below ``out``'s current minima.
+
+    A facet extending the prefix has its normal in the cone where the three edges are
+    faces (orthogonal to ``T₁, T₂, T₃``, ``a·W_k >= 0``: a simplicial cone, its rays
+    ``ρ_i ⊥ T₁, T₂, T₃, W_j, W_k`` from ``Δ_j``), so its slack is ``h(a) − a·p >= a·v``
+    with ``v = Σ_k q_k + Σ_j x_j − p`` (``q_k`` the edges' start vertices, exact; ``x_j``
+    any point of every other leg, here its support point at the cone's centre:
+    ``h_j(a) >= a·x_j``). ``a·v / ‖a‖`` is quasi-concave on the cone where ``a·v >= 0``
+    (linear over a (semi)norm), so its minimum is at a ray: a prefix is skipped only if
+    all three margins' bounds at the rays exceed the current minima (:func:`_bounds_exceed`).
+    Also returns ``v`` and the fourth leg's point ``x₄`` (the rows' bounds swap ``x₄`` for
+    the fourth edge's vertex)."""
+    K3 = gi[0].shape[0]
+    keep = np.ones(K3, dtype=bool)
+    if K3 == 0 or any(legs[i].W is None for i in three) or not math.isfinite(out.zeta):
+        return keep, None, None
+    W = [legs[i].W[gi[m]] for m, i in enumerate(three)]
+    rho = np.stack([np.einsum("ka,kam->km", W[(i + 2) % 3], deltas[(i + 1) % 3]) for i in range(3)], axis=1)
+    det = np.einsum("kd,kd->k", rho[:, 0], W[0])  # = ρ_i·W_i for every i (cyclic)
+    # |proj_N W_k| = ‖Δ_k‖_F / √2 (α unit): the old scale |o₁||o₂||o₃|
+    scale = np.prod([np.sqrt(0.5 * np.einsum("kab,kab->k", D, D)) for D in deltas], axis=0)
+    pointed = np.abs(det) > 1e-6 * scale
+    A = rho * np.sign(det)[:, None, None]
+    A = A / np.maximum(np.linalg.norm(A, axis=2), 1e-300)[:, :, None]
+    a0 = A.sum(axis=1)
+    v = legs[three[0]].Q[gi[0]] + legs[three[1]].Q[gi[1]] + legs[three[2]].Q[gi[2]] - out.p
+    for j, L in enumerate(legs):
+        if j not in three and L.Q.shape[0]:
+            v = v + L.Q[np.argmax(a0 @ L.Q.T, axis=1)]
+    f = np.einsum("kid,kd->ki", A, v)  # (K3, 3)
+    x4 = legs[l4].Q[np.argmax(a0 @ legs[l4].Q.T, axis=1)]
+    return ~(pointed & _bounds_exceed(A, f, out)), v, x4
 
 
 def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | MarginSink) -> None:
     three, l4 = rest[:3], rest[3]
-    gi, N, ok = _prefix(legs, three)
+    L4, L5 = legs[l4], legs[last]
+    g = np.meshgrid(*[np.arange(legs[i].T.shape[0]) for i in three], indexing="ij")
+    gi = [ix.ravel() for ix in g]
+    # α = T₁∧T₂∧T₃ of each prefix (onboard/wrench/wedge.py), unit: every determinant below is
+    # then the old code's value in an orthonormal basis of the prefix's complement N (up to
+    # its orientation, which only swaps σ)
+    alpha = minors3(np.stack([legs[i].T[ix] for i, ix in zip(three, gi)], axis=1))  # (K3, 20)
+    va = np.sqrt(np.einsum("kj,kj->k", alpha, alpha))
+    ok = va > 1e-9  # independent prefix tangents
     gi = [ix[ok] for ix in gi]
-    N = N[ok]
-    K3 = N.shape[0]
+    alpha = alpha[ok] / va[ok][:, None]
+    deltas = [delta6(alpha, legs[i].W[gi[m]]) for m, i in enumerate(three) if legs[i].W is not None]
+    v = x4 = None
+    if isinstance(out, MarginSink) and len(deltas) == 3:  # only the minima are wanted: skip prefixes that cannot lower them
+        may, v, x4 = _prefix_may_lower(legs, three, l4, gi, deltas, out)
+        if not may.all():
+            gi = [ix[may] for ix in gi]
+            alpha, v, x4 = alpha[may], v[may], x4[may]
+            deltas = [D[may] for D in deltas]
+    K3 = alpha.shape[0]
     if K3 == 0:
         return
-    L4, L5 = legs[l4], legs[last]
     E4 = L4.T.shape[0]
-    # rows = (prefix, e4)
-    c4 = np.einsum("kjc,ej->kec", N, L4.T)  # (K3, E4, 3)
-    B5 = np.einsum("kjc,jd->kcd", N, L5.P)  # (K3, 3, 2): N^T P_5
-    hs = []  # half-plane normals g (K3, E4, 2) on the fifth tangent t
-    for m, i in enumerate(three):
-        L = legs[i]
-        if L.W is None:
-            continue
-        o = np.einsum("kjc,kj->kc", N, L.W[gi[m]])  # (K3, 3)
-        oc = np.cross(o[:, None, :], c4)  # (K3, E4, 3)
-        hs.append(np.einsum("kec,kcd->ked", oc, B5))
+    P5 = L5.P  # (6, 2)
+    T4 = L4.T  # (E4, 6)
+    # rows = (prefix, e4); half-plane normals g (K3, E4, 2) on the fifth tangent t:
+    # prefix legs: det[T₁;T₂;T₃;W_m;T₄;P₅c] = T₄ᵀ Δ_m P₅c; fourth leg: α·⋆(T₄∧P₅c∧W₄)
+    hs = [np.matmul(T4[None], D @ P5) for D in deltas]
     if L4.W is not None:
-        o4 = np.einsum("kjc,ej->kec", N, L4.W)  # (K3, E4, 3)
-        hs.append(np.einsum("kec,kcd->ked", np.cross(o4, c4), B5))
-    # the normal is linear in the fifth tangent: a = σ N [c4]x B5 t =: σ M_row t, (K3·E4, 6, 2)
-    cB = np.cross(c4[:, :, None, :], np.transpose(B5, (0, 2, 1))[:, None, :, :])  # (K3, E4, 2, 3)
-    Mrow = np.einsum("kjc,kedc->kejd", N, cB).reshape(K3 * E4, 6, 2)
+        B = minors3(np.stack([np.broadcast_to(T4[:, None], (E4, 2, 6)), np.broadcast_to(P5.T[None], (E4, 2, 6)),
+                              np.broadcast_to(L4.W[:, None], (E4, 2, 6))], axis=2))  # (E4, 2, 20)
+        hs.append((alpha @ dual3(B).reshape(E4 * 2, 20).T).reshape(K3, E4, 2))
+    # the normal is linear in the fifth tangent: a = σ Σ_c t_c M_row[c], M_row[c, m] = det[T₁;T₂;T₃;T₄;P₅c;e_m]
+    eye = np.broadcast_to(np.eye(6)[None, None], (E4, 2, 6, 6))
+    B = minors3(np.stack([np.broadcast_to(T4[:, None, None], (E4, 2, 6, 6)),
+                          np.broadcast_to(P5.T[None, :, None], (E4, 2, 6, 6)), eye], axis=3))  # (E4, 2, 6, 20)
+    Mrow = (alpha @ dual3(B).reshape(E4 * 12, 20).T).reshape(K3 * E4, 2, 6)  # [row, c, m]
     # the prefix's and the fourth edge's face vertices, minus the sink's point: slack = a·(D + Q5[f]) + vertex legs
     Dk = legs[three[0]].Q[gi[0]] + legs[three[1]].Q[gi[1]] + legs[three[2]].Q[gi[2]] - out.p  # (K3, 6)
     Drow = (Dk[:, None, :] + L4.Q[None, :E4, :]).reshape(K3 * E4, 6)
+    Vrow = None if v is None else ((v - x4)[:, None, :] + L4.Q[None, :E4, :]).reshape(K3 * E4, 6)
     others = [i for i in range(len(legs)) if i not in (*three, l4, last)]
-    nb = np.cross(B5[:, :, 0], B5[:, :, 1])  # (K3, 3): b1 × b2
-    d5 = np.einsum("kec,kc->ke", c4, nb)  # fifth leg's own condition: sign(σ) = −sign(d5)
-    scale5 = np.linalg.norm(c4, axis=2) * np.linalg.norm(nb, axis=1)[:, None]
+    # fifth leg's own condition: sign(σ) = −sign(d5), d5 = det[T₁;T₂;T₃;T₄;P₅₀;P₅₁]
+    d5 = alpha @ dual3(minors3(np.stack([T4, np.broadcast_to(P5[:, 0], (E4, 6)), np.broadcast_to(P5[:, 1], (E4, 6))],
+                                        axis=1))).T  # (K3, E4)
+    # its scale: |α∧P₅₀∧P₅₁| (the old |c4||b1×b2| with |c4| <= 1: a wider near-zero band, checked exactly)
+    nb = alpha @ dual3(minors3(np.stack([np.broadcast_to(P5[:, 0], (6, 6)), np.broadcast_to(P5[:, 1], (6, 6)),
+                                         np.eye(6)], axis=1))).T  # (K3, 6)
+    scale5 = np.broadcast_to(np.sqrt(np.einsum("km,km->k", nb, nb))[:, None], (K3, E4))
     rows_k, rows_e = np.nonzero(np.ones((K3, E4), dtype=bool))
+    hs = [h.reshape(-1, 2) for h in hs]
+    gcut = [1e-12 * max(float(np.sqrt(np.einsum("kd,kd->k", h, h)).max(initial=0.0)), 1e-300) for h in hs]
+    d5f, sc5f = d5.ravel(), scale5.ravel()
     for sigma in (1.0, -1.0):
-        # σ admissible for the fifth leg (both near zero: the exact test decides)
-        allow = (-sigma * d5 > -1e-9 * scale5).ravel()
-        if not allow.any():
+        # σ admissible for the fifth leg (both near zero: the exact test decides); only those rows
+        r0 = np.nonzero(-sigma * d5f > -1e-9 * sc5f)[0]
+        if not r0.size:
             continue
-        R = K3 * E4
-        robust_row = (-sigma * d5 > 1e-6 * scale5).ravel()  # the fifth leg's sign is safe
+        robust_row = -sigma * d5f[r0] > 1e-6 * sc5f[r0]  # the fifth leg's sign is safe
         ang, valid = [], []
-        for h in hs:  # a (nearly) zero g leaves t free: no half-plane (the exact test decides)
-            g = sigma * h.reshape(-1, 2)
-            gn = np.linalg.norm(g, axis=1)
+        for h, cut in zip(hs, gcut):  # a (nearly) zero g leaves t free: no half-plane (the exact test decides)
+            g = sigma * h[r0]
+            gn = np.sqrt(np.einsum("kd,kd->k", g, g))
             ang.append(np.arctan2(g[:, 1], g[:, 0]))
-            valid.append(gn > 1e-12 * max(float(gn.max(initial=0.0)), 1e-300))
-        ref = np.zeros(R)
-        anyv = np.zeros(R, dtype=bool)
+            valid.append(gn > cut)
+        ref = np.zeros(r0.size)
+        anyv = np.zeros(r0.size, dtype=bool)
         for an, va in zip(reversed(ang), reversed(valid)):  # the first valid condition is the reference
             ref = np.where(va, an, ref)
             anyv |= va
@@ -323,11 +370,22 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | Margi
             lo = np.where(va, np.maximum(lo, d - math.pi / 2), lo)
             hi = np.where(va, np.minimum(hi, d + math.pi / 2), hi)
         lo, hi = ref + lo - _ANGLE_SLACK, ref + hi + _ANGLE_SLACK
-        keep = allow & (hi > lo)
-        if not keep.any():
+        keep = np.nonzero(hi > lo)[0]
+        if not keep.size:
             continue
-        r = np.nonzero(keep)[0]
-        start, cnt, base, top, th2 = _runs(L5.theta, lo[r], hi[r])
+        r = r0[keep]
+        lo, hi, robust_row = lo[keep], hi[keep], robust_row[keep]
+        if Vrow is not None:  # the row's normals σ M t, t in [lo, hi]: bounds at the two ends (as the prefix's)
+            Mr = Mrow[r]
+            ends = np.stack([np.cos(lo), np.sin(lo), np.cos(hi), np.sin(hi)], axis=1).reshape(-1, 2, 2)
+            ends = sigma * np.matmul(ends, Mr)  # (R, 2 ends, 6)
+            skip = (hi - lo < math.pi - 1e-6) & _bounds_exceed(ends, np.einsum("kmd,kd->km", ends, Vrow[r]), out)
+            if skip.any():
+                sel = np.nonzero(~skip)[0]
+                if not sel.size:
+                    continue
+                r, lo, hi, robust_row = r[sel], lo[sel], hi[sel], robust_row[sel]
+        start, cnt, base, top, th2 = _runs(L5.theta, lo, hi)
         tot = int(cnt.sum())
         if tot == 0:
             continue
@@ -335,13 +393,13 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | Margi
         pos = np.repeat(start, cnt) + np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt)
         f = L5.order[pos % L5.theta.shape[0]]
         kk, ee = rows_k[rr], rows_e[rr]
-        a = np.einsum("kdc,kc->kd", Mrow[rr], sigma * L5.t[f])
+        a = np.einsum("kcd,kc->kd", Mrow[rr], sigma * L5.t[f])
         an = np.sqrt(np.einsum("kj,kj->k", a, a))
         keep2 = an > 1e-9  # the old code's non-degenerate normals
         # A tangent well inside its run satisfies every half-plane with a clear margin, so the
         # old code's sign tests (tolerance 1e-9) pass; they are run on the others only.
         th = th2[pos]
-        safe = np.repeat(robust_row[r], cnt) & (th - np.repeat(base, cnt) > 1e-6) & (np.repeat(top, cnt) - th > 1e-6)
+        safe = np.repeat(robust_row, cnt) & (th - np.repeat(base, cnt) > 1e-6) & (np.repeat(top, cnt) - th > 1e-6)
         check = np.nonzero(~safe)[0]
         if check.size:
             ac, anc = a[check], an[check]

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from onboard.wrench.models import WrenchProblem
 from onboard.wrench.polytope import plane_basis
 from onboard.wrench.thrust_set import ThrustSet
+from onboard.wrench.wedge import cofactor4, triple_signs
 
 Array = NDArray[np.float64]
 
@@ -120,25 +121,14 @@ def margins_four(problem: WrenchProblem, ats: ThrustSet) -> tuple[float, float, 
     jj = np.arange(4)[:, None]
     u = TC[jj, _TRIOS]  # (4, 3, E, 4)
     w = WC[jj, _TRIOS]
-    # generalised cross product of one edge of each trio leg (as facets._cofactor4), by components
-    x, v, z = u[:, 0][:, :, None, None, :], u[:, 1][:, None, :, None, :], u[:, 2][:, None, None, :, :]
-    p01 = v[..., 0] * z[..., 1] - v[..., 1] * z[..., 0]
-    p02 = v[..., 0] * z[..., 2] - v[..., 2] * z[..., 0]
-    p03 = v[..., 0] * z[..., 3] - v[..., 3] * z[..., 0]
-    p12 = v[..., 1] * z[..., 2] - v[..., 2] * z[..., 1]
-    p13 = v[..., 1] * z[..., 3] - v[..., 3] * z[..., 1]
-    p23 = v[..., 2] * z[..., 3] - v[..., 3] * z[..., 2]
-    ncs = (x[..., 1] * p23 - x[..., 2] * p13 + x[..., 3] * p12,
-           -(x[..., 0] * p23 - x[..., 2] * p03 + x[..., 3] * p02),
-           x[..., 0] * p13 - x[..., 1] * p03 + x[..., 3] * p01,
-           -(x[..., 0] * p12 - x[..., 1] * p02 + x[..., 2] * p01))  # each (4, E, E, E)
+    x, v, z = u[:, 0], u[:, 1], u[:, 2]
+    # sign tests of every edge triple as bivector pairings (onboard/wrench/wedge.py): three
+    # batched matrix products; the normals are built only for the triples that pass
+    signs = triple_signs(x, v, z, w[:, 0], w[:, 1], w[:, 2])
     pos = np.ones((4, E, E, E), dtype=bool)
     neg = pos.copy()
-    for m in range(3):
+    for m, s_m in enumerate(signs):
         shape = (4,) + tuple(E if ax == m else 1 for ax in range(3))
-        wm = w[:, m]
-        s_m = (ncs[0] * wm[..., 0].reshape(shape) + ncs[1] * wm[..., 1].reshape(shape)
-               + ncs[2] * wm[..., 2].reshape(shape) + ncs[3] * wm[..., 3].reshape(shape))
         sc = (1e-9 * Wn[_TRIOS[:, m]]).reshape(shape)
         vm = valid[_TRIOS[:, m]].reshape(shape)
         pos &= (s_m > -sc) & vm
@@ -149,7 +139,7 @@ def margins_four(problem: WrenchProblem, ats: ThrustSet) -> tuple[float, float, 
         j, i1, i2, i3 = np.nonzero(mask)
         if not j.size:
             continue
-        nck = np.stack([c_[j, i1, i2, i3] for c_ in ncs], axis=1)  # (K, 4)
+        nck = cofactor4(x[j, i1], v[j, i2], z[j, i3])  # (K, 4), as facets._one_plane
         a6 = sign * np.einsum("kx,kdx->kd", nck, C[j])
         D = Qt[j, 0, i1] + Qt[j, 1, i2] + Qt[j, 2, i3] + Q0p[j]  # faces' vertex sum − p
         take(a6, np.einsum("kd,kd->k", a6, D))

@@ -118,3 +118,57 @@ def test_margins_per_configuration_before_after_same_run(capsys) -> None:
         lines.append(f"n={n}: before {1e3 * t_old:.2f} ms, after {1e3 * t_new:.2f} ms (x{t_old / t_new:.1f})")
     with capsys.disabled():
         print("\n[wrench margins per configuration] " + "; ".join(lines))
+
+
+def _wrench_at_revision(rev: str, dest: Path):
+    """onboard/wrench as it was at git revision ``rev``, importable as package ``wrench_<rev>``
+    (its imports of onboard.wrench rewritten); None without git or the revision."""
+    import importlib
+    import subprocess
+    import sys
+
+    name = f"wrench_{rev}"
+    try:
+        files = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", rev, "onboard/wrench/"],
+                               capture_output=True, text=True, check=True).stdout.split()
+        pkg = dest / name
+        pkg.mkdir(parents=True, exist_ok=True)
+        for f in files:
+            src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{f}"], capture_output=True, text=True,
+                                 check=True).stdout
+            (pkg / Path(f).name).write_text(src.replace("onboard.wrench", name))
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    sys.path.insert(0, str(dest))
+    return importlib.import_module(f"{name}.margins")
+
+
+def test_margins_per_configuration_against_a_revision(capsys, tmp_path: Path) -> None:
+    """Issue 21, session 4: the margins path (``_margins_any_n``: slices + facets, no model)
+    at git revision FPR_BENCH_WRENCH_REV (e.g. 5717fdb, before session 4) against today's, interleaved
+    in this run, best of a few, n = 4, 5, 6 (8 with FPR_BENCH_WRENCH_N8=1); prints, asserts equal margins."""
+    import os
+
+    from onboard.wrench import wrench_problem
+    from onboard.wrench.margins import _margins_any_n
+
+    rev = os.environ.get("FPR_BENCH_WRENCH_REV")
+    if not rev:
+        pytest.skip("set FPR_BENCH_WRENCH_REV to a git revision to compare with")
+    old = _wrench_at_revision(rev, tmp_path)
+    if old is None:
+        pytest.skip(f"git revision {rev} not available")
+    lines = []
+    for n in [4, 5, 6] + ([8] if os.environ.get("FPR_BENCH_WRENCH_N8") == "1" else []):
+        p = params_n(n)
+        ats = default_thrust_set(p)
+        pb = wrench_problem(p, make_q([0, 0, 0], INCLINED, np.radians(np.linspace(35, 50, n))))
+        t_new = t_old = float("inf")
+        for _ in range({4: 30, 5: 10, 6: 5, 8: 2}[n]):
+            t_new = min(t_new, _best_s(lambda: _margins_any_n(pb, ats), 1))
+            t_old = min(t_old, _best_s(lambda: old._margins_any_n(pb, ats), 1))
+        a, b = _margins_any_n(pb, ats), old._margins_any_n(pb, ats)
+        assert np.allclose((a.zeta, a.zeta_f, a.zeta_tau), (b.zeta, b.zeta_f, b.zeta_tau), rtol=0, atol=1e-9)
+        lines.append(f"n={n}: {rev} {1e3 * t_old:.2f} ms, now {1e3 * t_new:.2f} ms (x{t_old / t_new:.1f})")
+    with capsys.disabled():
+        print("\n[wrench margins, slices + facets] " + "; ".join(lines))

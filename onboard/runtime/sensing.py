@@ -73,9 +73,12 @@ class DetectionWorker:
     frame replaces a waiting one (counted in ``replaced``: the detector
     cannot keep up, the newest frame is the useful one). :meth:`take` returns
     the finished ``(frame, detection or None)`` pairs, oldest first. OpenCV
-    releases the GIL in its calls, so the loop thread runs meanwhile; the
-    thread drops to normal scheduling (``SCHED_OTHER``) when it starts, so a
-    realtime loop thread always preempts it. A detector that raises gives
+    releases the GIL in its calls, so the loop thread runs meanwhile. Started
+    by a ``SCHED_FIFO`` loop thread, the worker drops one priority below it:
+    the loop preempts it, yet it still outranks normal threads (measured: at
+    ``SCHED_OTHER`` the other agents' realtime loops starved it while it held
+    the GIL, and the loop waited for it: 248 overruns in 10 s with three
+    agents, 12 one priority below). A detector that raises gives
     ``None`` for that frame (counted in ``errors``, logged once per 100).
 
     The detector's Python parts (corner refinement, pose glue) hold the GIL;
@@ -141,9 +144,13 @@ class DetectionWorker:
             self._thread.join(timeout=5.0)
 
     def _run(self) -> None:
-        try:  # on Linux pid 0 is this thread: below the (SCHED_FIFO) loop thread
-            if os.sched_getscheduler(0) != os.SCHED_OTHER:
-                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        try:  # on Linux pid 0 is this thread (started by the loop thread: its policy)
+            if os.sched_getscheduler(0) == os.SCHED_FIFO:
+                prio = os.sched_getparam(0).sched_priority
+                if prio > 1:  # just below the loop thread (a SCHED_OTHER holder of the GIL would be starved)
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio - 1))
+                else:
+                    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         except (AttributeError, OSError):  # pragma: no cover - non-Linux
             pass
         while True:

@@ -94,6 +94,7 @@ def margins_four(problem: WrenchProblem, ats: ThrustSet) -> tuple[float, float, 
         return None  # flat wrench set: the general path reports it
     p = problem.p
     out = [math.inf, math.inf, math.inf]
+    rows: list[tuple[Array, Array]] = []  #: (normals, slacks) of both patterns, minima taken once
 
     def take(a: Array, slack: Array) -> None:
         an = np.sqrt(np.einsum("kj,kj->k", a, a))
@@ -135,14 +136,15 @@ def margins_four(problem: WrenchProblem, ats: ThrustSet) -> tuple[float, float, 
         neg &= (s_m < sc) & vm
     Qt = Q[_TRIOS]  # (4, 3, E, 6)
     Q0p = Q[:, 0] - p
-    for mask, sign in ((pos, 1.0), (neg, -1.0)):  # only the facets get a 6-D normal and a slack
-        j, i1, i2, i3 = np.nonzero(mask)
-        if not j.size:
-            continue
+    # only the facets get a 6-D normal and a slack (both orientations in one pass)
+    ip, ineg = np.nonzero(pos), np.nonzero(neg)
+    j, i1, i2, i3 = (np.concatenate([a_, b_]) for a_, b_ in zip(ip, ineg))
+    if j.size:
         nck = cofactor4(x[j, i1], v[j, i2], z[j, i3])  # (K, 4), as facets._one_plane
-        a6 = sign * np.einsum("kx,kdx->kd", nck, C[j])
+        nck[ip[0].size:] *= -1.0
+        a6 = np.einsum("kx,kdx->kd", nck, C[j])
         D = Qt[j, 0, i1] + Qt[j, 1, i2] + Qt[j, 2, i3] + Q0p[j]  # faces' vertex sum − p
-        take(a6, np.einsum("kd,kd->k", a6, D))
+        rows.append((a6, np.einsum("kd,kd->k", a6, D)))
 
     # --- (2, 2, 1): planes j, k, an edge of leg l, leg m at a vertex
     _, s2, vt2 = np.linalg.svd(np.concatenate([np.transpose(P[_PAIRS[:, 0]], (0, 2, 1)),
@@ -166,5 +168,7 @@ def margins_four(problem: WrenchProblem, ats: ThrustSet) -> tuple[float, float, 
     proj = np.einsum("ked,kvd->kev", a2, Qm)
     for mask, sign, h in ((pos2, 1.0, proj.max(axis=2)), (neg2, -1.0, (-proj).max(axis=2))):
         if mask.any():
-            take(sign * a2[mask], sign * fixed[mask] + h[mask])
+            rows.append((sign * a2[mask], sign * fixed[mask] + h[mask]))
+    if rows:
+        take(np.concatenate([r_[0] for r_ in rows]), np.concatenate([r_[1] for r_ in rows]))
     return out[0], out[1], out[2]

@@ -254,8 +254,8 @@ def _bounds_exceed(A: Array, f: Array, out: MarginSink) -> Array:
     return res
 
 
-def _prefix_may_lower(legs: list[Leg], three: list[int], l4: int, gi: list[Array], deltas: list[Array],
-                      out: MarginSink) -> tuple[Array, Array | None, Array | None]:
+def _prefix_may_lower(legs: list[Leg], three: list[int], gi: list[Array], deltas: list[Array],
+                      out: MarginSink) -> tuple[Array, dict[int, Array] | None]:
     """Prefixes (three edges) whose extensions may have a margin below ``out``'s current minima.
 
     A facet extending the prefix has its normal in the cone where the three edges are
@@ -266,12 +266,12 @@ def _prefix_may_lower(legs: list[Leg], three: list[int], l4: int, gi: list[Array
     ``h_j(a) >= a·x_j``). ``a·v / ‖a‖`` is quasi-concave on the cone where ``a·v >= 0``
     (linear over a (semi)norm), so its minimum is at a ray: a prefix is skipped only if
     all three margins' bounds at the rays exceed the current minima (:func:`_bounds_exceed`).
-    Also returns ``v`` and the fourth leg's point ``x₄`` (the rows' bounds swap ``x₄`` for
-    the fourth edge's vertex)."""
+    Also returns the points ``x_j`` (the rows' and facets' bounds swap them for the faces
+    they know)."""
     K3 = gi[0].shape[0]
     keep = np.ones(K3, dtype=bool)
     if K3 == 0 or any(legs[i].W is None for i in three) or not math.isfinite(out.zeta):
-        return keep, None, None
+        return keep, None
     W = [legs[i].W[gi[m]] for m, i in enumerate(three)]
     rho = np.stack([np.einsum("ka,kam->km", W[(i + 2) % 3], deltas[(i + 1) % 3]) for i in range(3)], axis=1)
     det = np.einsum("kd,kd->k", rho[:, 0], W[0])  # = ρ_i·W_i for every i (cyclic)
@@ -282,12 +282,11 @@ def _prefix_may_lower(legs: list[Leg], three: list[int], l4: int, gi: list[Array
     A = A / np.maximum(np.linalg.norm(A, axis=2), 1e-300)[:, :, None]
     a0 = A.sum(axis=1)
     v = legs[three[0]].Q[gi[0]] + legs[three[1]].Q[gi[1]] + legs[three[2]].Q[gi[2]] - out.p
-    for j, L in enumerate(legs):
-        if j not in three and L.Q.shape[0]:
-            v = v + L.Q[np.argmax(a0 @ L.Q.T, axis=1)]
+    xs = {j: L.Q[np.argmax(a0 @ L.Q.T, axis=1)] for j, L in enumerate(legs) if j not in three and L.Q.shape[0]}
+    for x in xs.values():
+        v = v + x
     f = np.einsum("kid,kd->ki", A, v)  # (K3, 3)
-    x4 = legs[l4].Q[np.argmax(a0 @ legs[l4].Q.T, axis=1)]
-    return ~(pointed & _bounds_exceed(A, f, out)), v, x4
+    return ~(pointed & _bounds_exceed(A, f, out)), xs
 
 
 def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | MarginSink) -> None:
@@ -304,12 +303,13 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | Margi
     gi = [ix[ok] for ix in gi]
     alpha = alpha[ok] / va[ok][:, None]
     deltas = [delta6(alpha, legs[i].W[gi[m]]) for m, i in enumerate(three) if legs[i].W is not None]
-    v = x4 = None
+    xs = None
     if isinstance(out, MarginSink) and len(deltas) == 3:  # only the minima are wanted: skip prefixes that cannot lower them
-        may, v, x4 = _prefix_may_lower(legs, three, l4, gi, deltas, out)
-        if not may.all():
+        may, xs = _prefix_may_lower(legs, three, gi, deltas, out)
+        if xs is not None and not may.all():
             gi = [ix[may] for ix in gi]
-            alpha, v, x4 = alpha[may], v[may], x4[may]
+            alpha = alpha[may]
+            xs = {j: x[may] for j, x in xs.items()}
             deltas = [D[may] for D in deltas]
     K3 = alpha.shape[0]
     if K3 == 0:
@@ -332,8 +332,11 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | Margi
     # the prefix's and the fourth edge's face vertices, minus the sink's point: slack = a·(D + Q5[f]) + vertex legs
     Dk = legs[three[0]].Q[gi[0]] + legs[three[1]].Q[gi[1]] + legs[three[2]].Q[gi[2]] - out.p  # (K3, 6)
     Drow = (Dk[:, None, :] + L4.Q[None, :E4, :]).reshape(K3 * E4, 6)
-    Vrow = None if v is None else ((v - x4)[:, None, :] + L4.Q[None, :E4, :]).reshape(K3 * E4, 6)
     others = [i for i in range(len(legs)) if i not in (*three, l4, last)]
+    Vrow = Xv = None
+    if xs is not None:  # lower bounds of the slacks: a·(Vrow) on a row, a·(Drow + Q₅[f] + Xv) for a facet
+        Xv = sum((xs[i] for i in others if i in xs), np.zeros((K3, 6)))
+        Vrow = (Drow.reshape(K3, E4, 6) + (Xv + xs[last])[:, None, :]).reshape(K3 * E4, 6)
     # fifth leg's own condition: sign(σ) = −sign(d5), d5 = det[T₁;T₂;T₃;T₄;P₅₀;P₅₁]
     d5 = alpha @ dual3(minors3(np.stack([T4, np.broadcast_to(P5[:, 0], (E4, 6)), np.broadcast_to(P5[:, 1], (E4, 6))],
                                         axis=1))).T  # (K3, E4)
@@ -418,6 +421,14 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | Margi
             a = a[keep2]
             rr, f = rr[keep2], f[keep2]
         slack = np.einsum("kj,kj->k", a, Drow[rr] + L5.Q[f])
+        if Xv is not None and others:  # skip the facets whose bound (vertex legs at x_j) exceeds the minima
+            ks = rr // E4
+            lb = slack + np.einsum("kj,kj->k", a, Xv[ks])
+            sel = np.nonzero(~_bounds_exceed(a[:, None, :], lb[:, None], out))[0]
+            if sel.size < a.shape[0]:
+                if not sel.size:
+                    continue
+                a, slack = a[sel], slack[sel]
         for i in others:  # legs at a vertex: their support value
             if legs[i].Q.shape[0]:
                 slack += (a @ legs[i].Q.T).max(axis=1)

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from onboard.wrench.wedge import cofactor4, delta6, dual3, minors3, triple_signs
+from onboard.wrench.wedge import bivectors, cofactor4, dual3, grid_prefix, minors3, pair42, ray, triple_signs
 
 Array = NDArray[np.float64]
 
@@ -254,13 +254,13 @@ def _bounds_exceed(A: Array, f: Array, out: MarginSink) -> Array:
     return res
 
 
-def _prefix_may_lower(legs: list[Leg], three: list[int], gi: list[Array], deltas: list[Array],
+def _prefix_may_lower(legs: list[Leg], three: list[int], gi: list[Array], gammas: list[Array],
                       out: MarginSink) -> tuple[Array, dict[int, Array] | None]:
     """Prefixes (three edges) whose extensions may have a margin below ``out``'s current minima.
 
     A facet extending the prefix has its normal in the cone where the three edges are
     faces (orthogonal to ``T₁, T₂, T₃``, ``a·W_k >= 0``: a simplicial cone, its rays
-    ``ρ_i ⊥ T₁, T₂, T₃, W_j, W_k`` from ``Δ_j``), so its slack is ``h(a) − a·p >= a·v``
+    ``ρ_i ⊥ T₁, T₂, T₃, W_j, W_k`` from ``γ_j = α∧W_j``), so its slack is ``h(a) − a·p >= a·v``
     with ``v = Σ_k q_k + Σ_j x_j − p`` (``q_k`` the edges' start vertices, exact; ``x_j``
     any point of every other leg, here its support point at the cone's centre:
     ``h_j(a) >= a·x_j``). ``a·v / ‖a‖`` is quasi-concave on the cone where ``a·v >= 0``
@@ -273,10 +273,10 @@ def _prefix_may_lower(legs: list[Leg], three: list[int], gi: list[Array], deltas
     if K3 == 0 or any(legs[i].W is None for i in three) or not math.isfinite(out.zeta):
         return keep, None
     W = [legs[i].W[gi[m]] for m, i in enumerate(three)]
-    rho = np.stack([np.einsum("ka,kam->km", W[(i + 2) % 3], deltas[(i + 1) % 3]) for i in range(3)], axis=1)
+    rho = np.stack([ray(gammas[(i + 1) % 3], W[(i + 2) % 3]) for i in range(3)], axis=1)
     det = np.einsum("kd,kd->k", rho[:, 0], W[0])  # = ρ_i·W_i for every i (cyclic)
-    # |proj_N W_k| = ‖Δ_k‖_F / √2 (α unit): the old scale |o₁||o₂||o₃|
-    scale = np.prod([np.sqrt(0.5 * np.einsum("kab,kab->k", D, D)) for D in deltas], axis=0)
+    # |proj_N W_k| = |α∧W_k| (α unit): the old scale |o₁||o₂||o₃|
+    scale = np.prod([np.sqrt(np.einsum("kj,kj->k", gm, gm)) for gm in gammas], axis=0)
     pointed = np.abs(det) > 1e-6 * scale
     A = rho * np.sign(det)[:, None, None]
     A = A / np.maximum(np.linalg.norm(A, axis=2), 1e-300)[:, :, None]
@@ -294,23 +294,23 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | Margi
     L4, L5 = legs[l4], legs[last]
     g = np.meshgrid(*[np.arange(legs[i].T.shape[0]) for i in three], indexing="ij")
     gi = [ix.ravel() for ix in g]
-    # α = T₁∧T₂∧T₃ of each prefix (onboard/wrench/wedge.py), unit: every determinant below is
-    # then the old code's value in an orthonormal basis of the prefix's complement N (up to
-    # its orientation, which only swaps σ)
-    alpha = minors3(np.stack([legs[i].T[ix] for i, ix in zip(three, gi)], axis=1))  # (K3, 20)
+    # α = T₁∧T₂∧T₃ and γ_m = α∧W_m of each prefix (onboard/wrench/wedge.py), α unit: every
+    # determinant below is then the old code's value in an orthonormal basis of the prefix's
+    # complement N (up to its orientation, which only swaps σ)
+    alpha, gam = grid_prefix(*(legs[i].T for i in three), [legs[i].W for i in three])
     va = np.sqrt(np.einsum("kj,kj->k", alpha, alpha))
-    ok = va > 1e-9  # independent prefix tangents
+    ok = np.nonzero(va > 1e-9)[0]  # independent prefix tangents
     gi = [ix[ok] for ix in gi]
     alpha = alpha[ok] / va[ok][:, None]
-    deltas = [delta6(alpha, legs[i].W[gi[m]]) for m, i in enumerate(three) if legs[i].W is not None]
+    gammas = [gm[ok] / va[ok][:, None] for gm in gam if gm is not None]
     xs = None
-    if isinstance(out, MarginSink) and len(deltas) == 3:  # only the minima are wanted: skip prefixes that cannot lower them
-        may, xs = _prefix_may_lower(legs, three, gi, deltas, out)
+    if isinstance(out, MarginSink) and len(gammas) == 3:  # only the minima are wanted: skip prefixes that cannot lower them
+        may, xs = _prefix_may_lower(legs, three, gi, gammas, out)
         if xs is not None and not may.all():
             gi = [ix[may] for ix in gi]
             alpha = alpha[may]
             xs = {j: x[may] for j, x in xs.items()}
-            deltas = [D[may] for D in deltas]
+            gammas = [gm[may] for gm in gammas]
     K3 = alpha.shape[0]
     if K3 == 0:
         return
@@ -318,8 +318,9 @@ def _five_runs(legs: list[Leg], rest: list[int], last: int, out: RowSink | Margi
     P5 = L5.P  # (6, 2)
     T4 = L4.T  # (E4, 6)
     # rows = (prefix, e4); half-plane normals g (K3, E4, 2) on the fifth tangent t:
-    # prefix legs: det[T₁;T₂;T₃;W_m;T₄;P₅c] = T₄ᵀ Δ_m P₅c; fourth leg: α·⋆(T₄∧P₅c∧W₄)
-    hs = [np.matmul(T4[None], D @ P5) for D in deltas]
+    # prefix legs: det[T₁;T₂;T₃;W_m;T₄;P₅c] = ⟨γ_m, T₄∧P₅c⟩; fourth leg: α·⋆(T₄∧P₅c∧W₄)
+    TP = bivectors(T4[:, None, :], P5.T[None, :, :]).reshape(E4 * 2, 15)  # T₄∧P₅c
+    hs = [pair42(gm, TP).reshape(K3, E4, 2) for gm in gammas]
     if L4.W is not None:
         B = minors3(np.stack([np.broadcast_to(T4[:, None], (E4, 2, 6)), np.broadcast_to(P5.T[None], (E4, 2, 6)),
                               np.broadcast_to(L4.W[:, None], (E4, 2, 6))], axis=2))  # (E4, 2, 20)

@@ -81,9 +81,10 @@ def triple_signs(x: Array, v: Array, z: Array, wx: Array | None, wv: Array | Non
 #
 # ``det[T₁; T₂; T₃; X; Y; Z] = ⟨α, X∧Y∧Z⟩`` with ``α = T₁∧T₂∧T₃`` (generalised Laplace
 # expansion along the first three rows, :func:`minors3`, :func:`dual3`), and
-# ``det[T₁; T₂; T₃; W; X; Y] = Xᵀ Δ Y`` with ``Δ`` the antisymmetric 6×6 matrix of the
-# dual of ``γ = α∧W`` (:func:`delta6`): the half-plane normals and the normals of every
-# (prefix, fourth edge) row are matrix products of these.
+# ``det[T₁; T₂; T₃; W; X; Y] = ⟨γ, X∧Y⟩ = Xᵀ Δ Y`` with ``γ = α∧W`` (rows 1–4 against 5–6,
+# :func:`pair42`; ``Δ`` the antisymmetric 6×6 matrix of its dual, :func:`ray`): the
+# half-plane normals and the normals of every (prefix, fourth edge) row are matrix
+# products of these, and α, γ of all edge triples come from the grid (:func:`grid_prefix`).
 
 _S2 = list(itertools.combinations(range(6), 2))
 _S3 = list(itertools.combinations(range(6), 3))
@@ -127,12 +128,64 @@ def dual3(B: Array) -> Array:
     return B[..., _DUAL3_IDX] * _DUAL3_SIGN
 
 
-def delta6(alpha: Array, W: Array) -> Array:
-    """(…, 6, 6) antisymmetric ``Δ`` with ``Xᵀ Δ Y = det[T₁; T₂; T₃; W; X; Y]`` for
-    ``alpha = minors3([T₁; T₂; T₃])`` (…, 20) and ``W`` (…, 6)."""
-    gamma = np.einsum("...jp,p->...j", W[..., _G4_W] * alpha[..., _G4_A], _G4_SIGN)  # (…, 15)
-    d = gamma[..., _D_IDX] * _D_SIGN
-    D = np.zeros(alpha.shape[:-1] + (6, 6))
-    D[..., _D_A, _D_B] = d
-    D[..., _D_B, _D_A] = -d
-    return D
+def _wedge_tensor(k: int, l: int) -> Array:
+    """Ω (C(6,k), C(6,l), C(6,k+l)): ``(A∧B)_K = Σ_{I,J} Ω[I,J,K] A_I B_J``."""
+    bk = list(itertools.combinations(range(6), k))
+    bl = list(itertools.combinations(range(6), l))
+    bkl = list(itertools.combinations(range(6), k + l))
+    om = np.zeros((len(bk), len(bl), len(bkl)))
+    for i, I in enumerate(bk):
+        for j, J in enumerate(bl):
+            if not set(I) & set(J):
+                om[i, j, bkl.index(tuple(sorted(I + J)))] = _parity(I + J)
+    return om
+
+
+_OM11, _OM12, _OM21, _OM22, _OM31 = (_wedge_tensor(1, 1), _wedge_tensor(1, 2), _wedge_tensor(2, 1), _wedge_tensor(2, 2),
+                                     _wedge_tensor(3, 1))
+_DUAL4_IDX = np.array([_S2.index(_complement(J)) for J in _S4])
+_DUAL4_SIGN = np.array([_parity(J + _complement(J)) for J in _S4])
+#: ray_m = Σ_t sign · W[other] · δ[pair]: (Δᵀ W)_m over the five pairs that hold m
+_RAY_PAIR = np.array([[_S2.index(tuple(sorted((a, m)))) for a in range(6) if a != m] for m in range(6)])
+_RAY_OTHER = np.array([[a for a in range(6) if a != m] for m in range(6)])
+_RAY_SIGN = np.array([[1.0 if a < m else -1.0 for a in range(6) if a != m] for m in range(6)])
+
+
+def grid_prefix(T1: Array, T2: Array, T3: Array, W: list[Array | None]) -> tuple[Array, list[Array | None]]:
+    """``α = T₁∧T₂∧T₃`` (E₁·E₂·E₃, 20) and ``γ_m = α∧W_m`` (E₁·E₂·E₃, 15) for every edge
+    triple (e₁-major, as ``np.meshgrid(..., indexing="ij")``), as matrix products over the grid:
+    ``α = (T₁∧T₂)∧T₃``, ``γ₀ = (T₁∧W₁)∧(T₂∧T₃)``, ``γ₁ = −(T₁∧T₂∧W₂)∧T₃``, ``γ₂ = (T₁∧T₂)∧(T₃∧W₃)``.
+    ``W[m]`` (E_m, 6) or None (no γ)."""
+    e1, e2, e3 = T1.shape[0], T2.shape[0], T3.shape[0]
+    P12 = np.einsum("ai,bj,ijk->abk", T1, T2, _OM11).reshape(e1 * e2, 15)
+    alpha = (P12 @ np.einsum("ec,pck->pek", T3, _OM21).reshape(15, e3 * 20)).reshape(-1, 20)
+    gam: list[Array | None] = [None, None, None]
+    if W[0] is not None:
+        Q1 = np.einsum("ai,aj,ijk->ak", T1, W[0], _OM11)  # (E1, 15)
+        P23 = np.einsum("ai,bj,ijk->abk", T2, T3, _OM11).reshape(e2 * e3, 15)
+        gam[0] = np.matmul(P23[None], np.einsum("ap,pqk->aqk", Q1, _OM22)).reshape(-1, 15)
+    if W[1] is not None:
+        Q2 = np.einsum("bi,bj,ijk->bk", T2, W[1], _OM11)  # (E2, 15)
+        R12 = (T1 @ _OM12.reshape(6, -1)).reshape(e1, 15, 20)  # T₁∧(·) as a map of bivectors
+        R12 = np.matmul(Q2[None], R12).reshape(e1 * e2, 20)
+        gam[1] = -(R12 @ np.einsum("ec,rck->rek", T3, _OM31).reshape(20, e3 * 15)).reshape(-1, 15)
+    if W[2] is not None:
+        Q3 = np.einsum("ci,cj,ijk->ck", T3, W[2], _OM11)  # (E3, 15)
+        gam[2] = (P12 @ np.einsum("eq,pqk->pek", Q3, _OM22).reshape(15, e3 * 15)).reshape(-1, 15)
+    return alpha, gam
+
+
+def pair42(gamma: Array, B2: Array) -> Array:
+    """``det[T₁;T₂;T₃;W;X;Y]`` = ⟨γ, X∧Y⟩ for ``gamma`` (K, 15) and bivectors ``B2`` (M, 15): (K, M)."""
+    return gamma @ (B2[:, _DUAL4_IDX] * _DUAL4_SIGN).T
+
+
+def bivectors(X: Array, Y: Array) -> Array:
+    """``X∧Y`` (…, 15) of vectors of R⁶ (…, 6)."""
+    return np.einsum("...i,...j,ijk->...k", X, Y, _OM11)
+
+
+def ray(gamma: Array, W: Array) -> Array:
+    """The vector ``r`` with ``r·e_m = det[T₁;T₂;T₃;W_j;W;e_m]`` for ``gamma = α∧W_j`` (K, 15), ``W`` (K, 6)."""
+    d = gamma[:, _D_IDX] * _D_SIGN  # (K, 15): δ_P, ⟨γ, X∧Y⟩ = Σ_P δ_P (X∧Y)_P = Xᵀ Δ Y
+    return (W[:, _RAY_OTHER] * d[:, _RAY_PAIR] * _RAY_SIGN).sum(axis=2)

@@ -109,3 +109,24 @@ def test_five_legs_match_qhull_of_the_wrench_set() -> None:
     m = capacity_margin(p, q, ats=ats)
     assert m.feasible
     assert np.allclose((m.zeta, m.zeta_f, m.zeta_tau), ref, rtol=0, atol=1e-9)
+
+
+def test_six_dimensional_wedge_products_are_the_determinants() -> None:
+    """grid_prefix / pair42 / ray / minors3·dual3 (the all-edge pattern's algebra) against np.linalg.det."""
+    from onboard.wrench.wedge import bivectors, dual3, grid_prefix, minors3, pair42, ray
+
+    rng = np.random.default_rng(5)
+    T = [rng.normal(size=(k, 6)) for k in (3, 4, 2)]
+    W = [rng.normal(size=(k, 6)) for k in (3, 4, 2)]
+    alpha, gam = grid_prefix(*T, W)
+    X, Y, Z = rng.normal(size=(3, 6))
+    for row, (i, j, k) in enumerate(np.ndindex(3, 4, 2)):  # e1-major, as the enumeration's meshgrid
+        t = np.stack([T[0][i], T[1][j], T[2][k]])
+        assert np.allclose(alpha[row], minors3(t), atol=1e-12)
+        assert math.isclose(float(alpha[row] @ dual3(minors3(np.stack([X, Y, Z])))),
+                            float(np.linalg.det(np.vstack([t, X, Y, Z]))), abs_tol=1e-10)
+        for m, w in enumerate((W[0][i], W[1][j], W[2][k])):
+            ref = np.linalg.det(np.vstack([t, w, X, Y]))
+            assert math.isclose(float(pair42(gam[m][row:row + 1], bivectors(X, Y)[None])[0, 0]), ref, abs_tol=1e-10)
+            r = ray(gam[m][row:row + 1], X[None])[0]
+            assert np.allclose(r, [np.linalg.det(np.vstack([t, w, X, e])) for e in np.eye(6)], atol=1e-10)

@@ -20,6 +20,21 @@ edges are one contiguous run, found by a search in the sorted tangent angles:
 the work is ``O(E⁴ + facets)`` per choice of legs instead of ``O(E⁵)``.
 Every candidate is then checked with the exact sign tests of the old code
 (same tolerances), so the rows are the same facets.
+
+The determinants behind the half-planes, the rows' normals and the one-plane
+pattern's sign tests are exterior products (:mod:`onboard.wrench.wedge`):
+matrix products over the edge grid instead of an SVD complement per prefix.
+
+For the margins alone (:func:`facet_margins`) whole groups are skipped when a
+lower bound of their slacks exceeds the minima found so far (the (2,2,1) and
+(2,1,1,1) patterns run first and nearly always give ζ already): a facet's
+slack is ``h(a) − a·p >= a·v`` with ``v`` the exact faces of the legs the group
+fixes plus any point of every other leg (``h_j(a) >= a·x_j``), and ``a·v/‖a‖``
+is quasi-concave on a cone of normals, so its minimum over the group is at the
+cone's rays — three rays per prefix, the two ends of a row's arc, the normal
+itself for a facet before its vertex legs' support values. Exact: a group is
+skipped only if all three margins' bounds beat the minima by more than the sign
+tests' tolerances.
 """
 
 from __future__ import annotations

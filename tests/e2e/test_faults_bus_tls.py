@@ -57,7 +57,7 @@ STEADY_S = 2.0       # after the mesh is up, before the cut
 CUT_S = 5.0
 AFTER_CUT_S = 3.0
 KILL_S = 4.0         # agent 1 dead this long
-TAIL_S = 2.0
+TAIL_S = 3.0
 LEASE_S = 1.0        # the bus lease: a dead link is declared dead after this
 MIN_TELEOP_HZ = 40   # of 50 sent
 MIN_ZETA_HZ = 40     # of 50 sent
@@ -319,7 +319,7 @@ def check_mesh(run: MeshRun) -> None:
     assert rejoin_open is not None and rejoin_open <= RESTART_BOUND_S, (run.restart_heard(), run.restart_opened(),
                                                                         run.logs().get("agent1b"))
     for n in ("agent0", "agent2", "gcs", "agent1b"):
-        _hears_everyone(run, n, t["rejoined"], t["stop"])
+        _hears_everyone(run, n, t["rejoined"] + 1.0, t["stop"])     # and at rate once its start is over
 
 
 def check_field_transport(run: MeshRun) -> None:
@@ -338,8 +338,9 @@ def check_field_transport(run: MeshRun) -> None:
             peers = {names.get(ep.split("/", 1)[1].rsplit(":", 1)[0]) for lk in b["links"] for ep in lk} - {node}
             assert peers == {*AGENTS, "gcs"} - {node}, (node, me, b["links"])
     stranger = run.bins("stranger")
-    assert len(stranger) >= int(run.t["end"] - run.t["start"]) - 3, stranger[-3:]
-    assert stranger[-1]["sent"] > 0, stranger[-1]
+    # it was dialling and publishing from before the cut until after the restart
+    assert stranger and stranger[0]["t"] <= run.t["cut"] and stranger[-1]["t"] >= run.t["rejoined"], stranger
+    assert stranger[-1]["sent"] - stranger[0]["sent"] >= 40 * (stranger[-1]["t"] - stranger[0]["t"]), stranger
     assert all(b["links"] == [] and b["got"] == 0 for b in stranger), [b for b in stranger if b["links"] or b["got"]]
     for node in (*AGENTS, "agent1b"):
         assert sum(b["foreign"] for b in run.bins(node)) == 0, (node, [b["foreign"] for b in run.bins(node)])

@@ -44,6 +44,7 @@ from onboard.control.reference import teleop_reference
 from onboard.control.setpoints import saturate_thrusts, setpoint
 from onboard.control.tracking import tracking_error
 from onboard.model import dynamics_spatial
+from onboard.model.model import select_backend
 from onboard.model.params import RobotParams
 from onboard.model.rotations import QUAT_NORM_TOL, body_z_f, quat_to_rot, yaw_f
 
@@ -51,8 +52,7 @@ Array = NDArray[np.float64]
 
 __all__ = ["Controller"]
 
-_ZERO3 = np.zeros(3)  # q₁:₃: the unknown platform position is zero (4.24)
-_ZERO3.flags.writeable = False
+_ZERO_V = (0.0, 0.0, 0.0)  # ᶠᵖv_j of a missing peer
 
 Quat = tuple[float, float, float, float]  #: (w, x, y, z) as plain floats
 E = TypeVar("E", Mode, Law)
@@ -83,8 +83,17 @@ def _unit_quat(x: object, name: str) -> Array:
 def _normalised(x: object) -> Quat | None:
     """``x / |x|`` as plain floats if ``x`` is a 4-vector within QUAT_NORM_TOL of unit norm, else None.
 
-    A non-finite entry gives a NaN or inf norm and fails the test.
+    A non-finite entry gives a NaN or inf norm and fails the test. A tuple of
+    four floats (ζ_j's ``q_fp``) skips the array conversion: the same floats,
+    the same arithmetic.
     """
+    if type(x) is tuple and len(x) == 4:
+        w, x1, y, z = x
+        if type(w) is float and type(x1) is float and type(y) is float and type(z) is float:
+            nrm = math.sqrt(w * w + x1 * x1 + y * y + z * z)
+            if not abs(nrm - 1.0) <= QUAT_NORM_TOL:  # (NaN compares False)
+                return None
+            return (w / nrm, x1 / nrm, y / nrm, z / nrm)
     a = np.asarray(x, dtype=float)
     if a.shape != (4,):
         return None
@@ -115,6 +124,14 @@ class Controller:
         ``f_max = a_f V + b_f`` of this quadrotor (C.2). Default: entry
         ``index`` of ``gains.setpoints.battery`` (Table C.1), or none (then
         ``f_max = params.thrust_max``) if the list is shorter.
+    backend:
+        where M and C come from (:func:`onboard.model.model.select_backend`:
+        ``numpy`` — :func:`onboard.model.dynamics_spatial.inertia_coriolis`,
+        the reference —, ``pinocchio`` — its CRBA and Coriolis matrix, the same
+        factorisation (2.84), equal to 1e-14 —, or ``auto``/None:
+        ``$FPR_MODEL_BACKEND``, else Pinocchio when the ``pin`` package is
+        installed). Pinocchio's M, C take 9 µs instead of 33 µs of a step
+        (docs/performance.md, issue 21).
     """
 
     def __init__(
@@ -123,12 +140,16 @@ class Controller:
         gains: ControlGains,
         index: int,
         battery: BatteryThrust | None = None,
+        backend: str | None = None,
     ) -> None:
         n = params.n
         if not 0 <= index < n:
             raise ValueError(f"agent index {index} out of range for n = {n} legs")
         self.params = params
         self._spatial = dynamics_spatial.spatial_constants(params)
+        self._kin = terms.FramesJacobian(params)
+        self.backend = select_backend(backend)
+        self._pin = self._make_pin()
         self.gains = gains
         self.index = index
         self.n = n
@@ -141,6 +162,22 @@ class Controller:
         self.dt_clamped = 0  #: steps whose Δt exceeded ``observer.max_dt``
         self.time_not_advancing = 0  #: steps with t <= previous t
         self.reset()
+
+    def _make_pin(self):  # noqa: ANN202 - PinocchioFPR | None (optional import)
+        if self.backend != "pinocchio":
+            return None
+        from onboard.model.pinocchio_backend import PinocchioFPR
+
+        return PinocchioFPR(self.params)
+
+    def __getstate__(self) -> dict[str, object]:  # Pinocchio's objects are rebuilt, not pickled
+        state = dict(self.__dict__)
+        state["_pin"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._pin = self._make_pin()
 
     def reset(self) -> None:
         """Forget integral, observer and last commands (e.g. before take-off)."""
@@ -170,29 +207,35 @@ class Controller:
         agents = inp.agents
         if len(agents) != n:
             return None
-        V = np.zeros((n, 3))
-        theta = np.zeros(n)
+        vs: list[object] = [_ZERO_V] * n
+        th: list[object] = [0.0] * n
         quats: list[Quat | None] = [None] * n
         thrust: list[float | None] = [None] * n
         scalars = [inp.t, inp.contact_force, 0.0 if inp.yaw_local is None else inp.yaw_local]
         scalars.append(0.0 if inp.battery_v is None else inp.battery_v)
+        present = 0
         try:
             for j, a in enumerate(agents):
                 if a is None:
                     continue
-                V[j] = a.v_fp_mps
-                theta[j] = a.theta_rad
+                present += 1
+                vs[j] = a.v_fp_mps
+                th[j] = a.theta_rad
                 quats[j] = qj = _normalised(a.q_fp)
                 if qj is None:
                     return None
                 thrust[j] = ft = float(a.thrust_n)
                 scalars.append(ft)
+            V = np.array(vs, dtype=float)  # one conversion for all rows
+            theta = np.array(th, dtype=float)
             quat_p = np.asarray(inp.quat_p, dtype=float)
             chi_d = np.asarray(inp.chi_d, dtype=float)
             chi_d_dot = np.asarray(inp.chi_d_dot, dtype=float)
             wrench_d = None if inp.wrench_d is None else np.asarray(inp.wrench_d, dtype=float)
             sc = np.array(scalars, dtype=float)
         except (TypeError, ValueError, AttributeError):
+            return None
+        if V.shape != (n, 3) or theta.shape != (n,):
             return None
         if quats[self.index] is None or quat_p.shape != (4,) or chi_d.shape != (6 + n,) or chi_d_dot.shape != (6 + n,):
             return None
@@ -209,8 +252,7 @@ class Controller:
             law = None if inp.law is None else _enum(Law, inp.law)
         except ValueError:
             return None
-        peers_ok = all(a is not None for a in agents)
-        return _Parsed(qp, chi_d, chi_d_dot, theta, V, quats, thrust, wrench_d, mode, law, peers_ok)
+        return _Parsed(qp, chi_d, chi_d_dot, theta, V, quats, thrust, wrench_d, mode, law, present == n)
 
     def _explain(self, inp: ControlInput) -> None:
         """Detailed validation: raise :class:`ControlInputError` naming the bad field."""
@@ -304,15 +346,19 @@ class Controller:
         else:
             theta = ref.q_d[7:].copy()  # θ_jᵈ for the peers
             theta[i] = x.theta[i]
-        q = np.concatenate((_ZERO3, x.quat_p, theta))
-        fr, J = terms.frames_and_jacobian(p, q, R_p)
+        q = np.array((0.0, 0.0, 0.0, *x.quat_p, *theta.tolist()))  # [0₃, ᶠᵖ𝔮_p, θ] (4.24)
+        fr, J = self._kin(q, R_p)  # terms.frames_and_jacobian(p, q, R_p), constants precomputed
         if mode is Mode.C:
             v = x.V.reshape(-1)
         else:
             v = J @ ref.nu_d  # ᶠᵖvᵈ = J νᵈ (4.32)
             v[3 * i : 3 * i + 3] = x.V[i]
         nu, singular_fkm = allocation.forward_kinematics(J, v)  # (2.21)
-        tm = terms.dynamics_terms(p, fr, J, nu, self._spatial)
+        if self._pin is None:
+            tm = terms.dynamics_terms(p, fr, J, nu, self._spatial)
+        else:
+            M, C = self._pin.inertia_coriolis(q, nu)
+            tm = terms.terms_from(p, fr, J, nu, M, C)
 
         # 3. Observer (4.35) with the applied wrench rebuilt from attitudes/thrusts (4.37).
         if dt > 0.0 or self._first:

@@ -33,6 +33,7 @@ class PidLaw:
         self.kd = expand(*(a.kd for a in axes), n=n)
         self.ki = expand(*(a.ki for a in axes), n=n)
         self.limit = expand(*(a.integral_limit for a in axes), n=n)
+        self._neg_limit = -self.limit
         self.freeze_on_saturation = g.freeze_integral_on_saturation
         self.integral = np.zeros(6 + n)
 
@@ -43,5 +44,8 @@ class PidLaw:
     def accel(self, eps: Array, nu: Array, nu_d: Array, nu_d_dot: Array, dt: float, freeze: bool) -> Array:
         """Advance ``∫ε`` by ``dt`` (unless ``freeze``), clamp it, return ``u`` (4.28)."""
         if dt > 0.0 and not (freeze and self.freeze_on_saturation):
-            np.clip(self.integral + eps * dt, -self.limit, self.limit, out=self.integral)
+            # np.clip(∫ + ε dt, -limit, limit) by its two ufuncs (np.clip's Python wrapper costs more)
+            x = self.integral + eps * dt
+            np.maximum(x, self._neg_limit, out=x)
+            np.minimum(x, self.limit, out=self.integral)
         return nu_d_dot + self.kd * (nu_d - nu) + self.kp * eps + self.ki * self.integral

@@ -94,10 +94,15 @@ def teleop_reference(
         theta_d[k], theta_dot_d[k], clipped = _clip_value_rate(theta_d[k], theta_dot_d[k], lo, hi)
         s3 = s3 or clipped
 
-    q_d = np.empty(7 + n)
-    q_d[0:3] = 0.0  # unknown position: desired value zero (4.3.1)
-    q_d[3:7] = euler_zyx_to_quat(phi_d, th_d, 0.0)  # ᶠᵖR_pᵈ = R_y(ϑᵈ) R_x(φᵈ)
-    q_d[7:] = theta_d
+    # ᶠᵖR_pᵈ = R_y(ϑᵈ) R_x(φᵈ): euler_zyx_to_quat(φᵈ, ϑᵈ, 0) (A.70), the same float operations
+    cr, sr = math.cos(phi_d / 2), math.sin(phi_d / 2)
+    cq, sq = math.cos(th_d / 2), math.sin(th_d / 2)
+    cy, sy = math.cos(0.0), math.sin(0.0)
+    q_d = np.array([
+        0.0, 0.0, 0.0,  # unknown position: desired value zero (4.3.1)
+        cr * cq * cy + sr * sq * sy, sr * cq * cy - cr * sq * sy, cr * sq * cy + sr * cq * sy, cr * cq * sy - sr * sq * cy,
+        *theta_d,
+    ])
 
     # D(φ, ϑ) (A.78) and Ḋ (A.82) at the measured roll/pitch, desired rates.
     sp, cp = math.sin(roll), math.cos(roll)

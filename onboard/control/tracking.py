@@ -42,13 +42,9 @@ def tracking_error(q: Array, q_d: Array, *, decentralized: bool = True) -> Array
     platform yaw is unknown as well (the flat frame has zero yaw by
     definition, 4.3.1).
     """
-    n = q.shape[0] - 7
-    eps = np.empty(6 + n)
+    qa, qb = q.tolist(), q_d.tolist()  # plain floats: one array built at the end
+    e = _orientation_error(qa[3:7], qb[3:7])
+    legs = (q_d[7:] - q[7:]).tolist()
     if decentralized:
-        eps[0:3] = 0.0
-    else:
-        eps[0:3] = q_d[0:3] - q[0:3]
-    e = _orientation_error(q[3:7].tolist(), q_d[3:7].tolist())
-    eps[3:6] = (e[0], e[1], 0.0) if decentralized else e
-    eps[6:] = q_d[7:] - q[7:]
-    return eps
+        return np.array([0.0, 0.0, 0.0, e[0], e[1], 0.0, *legs])
+    return np.array([qb[0] - qa[0], qb[1] - qa[1], qb[2] - qa[2], *e, *legs])

@@ -29,7 +29,9 @@ loop; ``opened``: when its bus session opened; ``links``: the locators of
 the session's zenoh links (``session.info.links()``, e.g.
 ``tls/10.77.0.2:7451``). The ground station: ``t``, ``zeta``, ``heard``,
 ``opened``, ``links`` (the ζ its :class:`~gcs.bus.GcsLink` delivered); the
-stranger: ``t``, ``links``, ``sent``, ``got``. SIGTERM ends it.
+stranger: ``t``, ``links``, ``sent``, ``got``. Each line also has ``dt``, the
+length of its bin [s] (about 1; a loop stalled by a busy machine makes one bin
+longer and the next shorter). SIGTERM ends it.
 """
 
 from __future__ import annotations
@@ -224,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
                 for p in pubs:
                     p.push(img, now)
     t0 = time.monotonic()
-    nxt, rep = t0, t0 + 1.0
+    nxt, rep, last_rep = t0, t0 + 1.0, t0
     with open(a.out, "w") as out:
         while not stop[0] and time.monotonic() - t0 < a.duration:
             now = time.monotonic()
@@ -234,8 +236,11 @@ def main(argv: list[str] | None = None) -> int:
             if now >= rep:
                 rep += 1.0
                 if report is not None:
-                    out.write(json.dumps(report()) + "\n")
+                    line = report()
+                    line["dt"] = now - last_rep   # this bin's length: a stalled loop makes one long, the next short
+                    out.write(json.dumps(line) + "\n")
                     out.flush()
+                last_rep = now
             nxt += 1.0 / RATE_HZ
             time.sleep(max(0.0, nxt - time.monotonic()))
     bus.close()

@@ -178,13 +178,18 @@ def _window(bins: list[dict], t0: float, t1: float) -> list[dict]:
 
 
 def _hears_everyone(run: MeshRun, node: str, t0: float, t1: float, deaf_to: set[str] = frozenset()) -> None:
-    """Every 1 s bin of ``node`` inside [t0, t1]: teleop and ζ of everyone not in ``deaf_to`` at rate; 0 of those."""
+    """Every bin of ``node`` inside [t0, t1]: teleop and ζ of everyone not in ``deaf_to`` at rate; 0 of those.
+
+    At rate: per the bin's own length (``dt``, about 1 s): when the node's own
+    loop stalls (a busy machine) what waited is read in a longer bin, and the
+    next is shorter."""
     win = _window(run.bins(node), t0, t1)
     assert len(win) >= int(t1 - t0) - 2, (node, t0, t1, run.bins(node)[-8:], run.logs().get(node))
     me = node.removeprefix("agent").rstrip("b") if node.startswith("agent") else None
     for b in win:
+        dt = b.get("dt", 1.0)
         if me is not None:   # an agent: the ground station's teleop
-            assert b["teleop"] >= MIN_TELEOP_HZ, (f"{node}: teleop", t0, t1, win)
+            assert b["teleop"] >= MIN_TELEOP_HZ * dt - 1, (f"{node}: teleop", t0, t1, win)
         for j in range(N):
             if str(j) == me:
                 continue
@@ -192,7 +197,7 @@ def _hears_everyone(run: MeshRun, node: str, t0: float, t1: float, deaf_to: set[
             if f"agent{j}" in deaf_to:
                 assert got == 0, (f"{node} hears agent{j} across a cut/dead link", win)
             else:
-                assert got >= MIN_ZETA_HZ, (f"{node}: ζ of agent{j}", t0, t1, win)
+                assert got >= MIN_ZETA_HZ * dt - 1, (f"{node}: ζ of agent{j}", t0, t1, win)
 
 
 class _Procs:

@@ -256,17 +256,25 @@ def _bounds_exceed(A: Array, f: Array, out: MarginSink) -> Array:
     """For normals ``A`` (..., m, 6) spanning a cone and lower bounds ``f = A·v`` (..., m) of their
     slacks: True where every margin's bound (the minimum over the m rays of ``f/‖A‖``,
     quasi-concavity) is above ``out``'s current minimum by more than the sign tests' tolerances."""
-    sq = A * A
-    nf = np.sqrt(sq[..., 0:3].sum(axis=-1))
-    nm = np.sqrt(sq[..., 3:6].sum(axis=-1))
-    res = np.all(f >= 0.0, axis=-1)
-    for norm, best in ((np.sqrt(nf * nf + (out.r * nm) ** 2), out.zeta), (nf, out.zeta_f), (nm, out.zeta_tau)):
-        if not math.isfinite(best):
-            return np.zeros(res.shape, dtype=bool)
+    res = np.zeros(f.shape[:-1], dtype=bool)
+    if not (math.isfinite(out.zeta) and math.isfinite(out.zeta_f) and math.isfinite(out.zeta_tau)):
+        return res
+    lead = f.shape[:-1]
+    A, f = A.reshape(-1, *A.shape[-2:]), f.reshape(-1, f.shape[-1])
+    idx = np.nonzero(np.all(f >= 0.0, axis=-1))[0]
+    for which, best in ((0, out.zeta), (1, out.zeta_f), (2, out.zeta_tau)):  # ζ first: it decides most
+        if not idx.size:
+            break
+        a_, f_ = A[idx], f[idx]
+        nf2 = np.einsum("kmd,kmd->km", a_[..., 0:3], a_[..., 0:3])
+        nm2 = np.einsum("kmd,kmd->km", a_[..., 3:6], a_[..., 3:6])
+        norm = np.sqrt(nf2 + (out.r * out.r) * nm2) if which == 0 else np.sqrt(nf2 if which == 1 else nm2)
         # min over rays of f/‖·‖ > t  ⟺  f > t‖·‖ at every ray (f >= 0; a zero norm is an infinite ratio)
         t = best + 1e-6 * abs(best) + 1e-9
-        res &= np.all((f > t * norm) | ((norm == 0.0) & (f > 0.0)), axis=-1)
-    return res
+        idx = idx[np.all((f_ > t * norm) | ((norm == 0.0) & (f_ > 0.0)), axis=-1)]
+    res = res.reshape(-1)
+    res[idx] = True
+    return res.reshape(lead)
 
 
 def _prefix_may_lower(legs: list[Leg], three: list[int], gi: list[Array], gammas: list[Array],

@@ -2,7 +2,8 @@
 bivector pairings, onboard/wrench/wedge.py, in four.py and facets.py) against the
 oracle enumeration (tests/wrench/enumeration_oracle.py) and an independent qhull.
 
-Random robots and configurations, feasible or not; margins equal to 1e-9.
+Random robots and configurations, feasible or not; margins equal to 1e-9 (1e-11 relative
+for violations of thousands of N m).
 """
 
 from __future__ import annotations
@@ -51,7 +52,9 @@ def _assert_as_oracle(p, q, pb, ws, ats) -> None:
         return
     ref = _judge(*margins_from_hrep(old, pb.p, pb.r_p))
     assert m.feasible == ref.feasible
-    assert np.allclose(got, (ref.zeta, ref.zeta_f, ref.zeta_tau), rtol=0, atol=1e-9)
+    # 1e-9, or 1e-11 relative for huge violations (a facet with |a_m| ≪ |a| divides its slack by
+    # |a_m|: ζ_τ = −14 877 N m once, where session 3's code already differed from the oracle by 1.5e-8)
+    assert np.allclose(got, (ref.zeta, ref.zeta_f, ref.zeta_tau), rtol=1e-11, atol=1e-9)
 
 
 def test_triple_signs_are_the_cofactor_dot_products() -> None:

@@ -163,7 +163,7 @@ class Controller:
         self.time_not_advancing = 0  #: steps with t <= previous t
         self.reset()
 
-    def _make_pin(self):  # noqa: ANN202 - PinocchioFPR | None (optional import)
+    def _make_pin(self):  # PinocchioFPR | None (an optional import)
         if self.backend != "pinocchio":
             return None
         from onboard.model.pinocchio_backend import PinocchioFPR

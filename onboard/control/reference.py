@@ -37,7 +37,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from onboard.control.config import ReferenceLimits
-from onboard.model.rotations import euler_zyx_to_quat
 
 Array = NDArray[np.float64]
 

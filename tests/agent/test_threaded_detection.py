@@ -100,7 +100,7 @@ def test_a_slow_detection_never_delays_a_tick(flight) -> None:
     est = ZetaEstimator(PARAMS, 0, pose)
     try:
         ticks_while_blocked = 0
-        for k in range(0, 6 * EVERY):
+        for k in range(6 * EVERY):
             fr = [frames[k]] if k in frames else []
             assert est.update(float(tr.t[k]), states[k], fr) is None  # nothing detected yet
             if k == 0:

@@ -18,4 +18,5 @@ criteria:
   pitch_rmse_deg: 2.9
   mean_theta_rmse_deg: 2.8
   touchdown_speed_max_mps: 0.3
+  landing_to_disarm_max_s: 7.5   # 5.9 s measured; the ramp held ramp_wait_s (3 s) by mistake gave 8.9 s
   tilt_max_deg: 15.0

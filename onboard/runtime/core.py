@@ -278,8 +278,9 @@ class AgentCore:
             self.touchdown.on_ground(vs)
         elif self.state == "landing":
             # a stale peer may still be carried down by its autopilot's AUTO.LAND:
-            # it holds the ramp back until ramp_wait_s (landing.py, step 3)
-            ev = self.touchdown.update(now, vs, all(p is not None and p.touchdown for p in peers))
+            # it holds the ramp back until ramp_wait_s (landing.py, step 3); peers[i] is us (None)
+            peers_down = all(p is not None and p.touchdown for j, p in enumerate(peers) if j != self.i)
+            ev = self.touchdown.update(now, vs, peers_down)
             if ev:
                 self._event(ev, logging.INFO)
         ref, self.teleop_fresh = self.sup.reference(

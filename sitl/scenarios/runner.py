@@ -81,6 +81,8 @@ class Criteria(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     saturated_fraction_max: float | None = None
     #: landing (``land_at_s``): platform vertical speed at touchdown, at most [m/s]
     touchdown_speed_max_mps: float | None = None
+    #: landing: from ``land_at_s`` (or the first landing) to every quadrotor disarmed, at most [s]
+    landing_to_disarm_max_s: float | None = None
     #: platform tilt from level over the whole flight, at most [deg]
     tilt_max_deg: float | None = None
     #: every agent disarmed at the end (a landing, or a failsafe that lands the robot)
@@ -611,6 +613,10 @@ def _landing_criteria(sc: Scenario, res: FlightRecord, rmse: dict[str, float]) -
         rmse["others_landing_after_fault_s"] = float(others[0] - t_fault) if others else math.nan
     disarmed_at = next((float(ti) for ti, a in zip(t, res.armed) if not any(a)), math.nan)
     rmse["landing_to_disarm_s"] = disarmed_at - float(t_land)
+    if sc.criteria.landing_to_disarm_max_s is not None:
+        dt = rmse["landing_to_disarm_s"]
+        out.append(_crit("landing to every quadrotor disarmed [s] at most", dt, sc.criteria.landing_to_disarm_max_s,
+                         dt <= sc.criteria.landing_to_disarm_max_s))
     vz = np.asarray(res.vz_mps)
     z = np.asarray(res.rows)[:, 2]
     after = t >= t_land

@@ -46,8 +46,15 @@ class Ports:
 
 
 def port_free(kind: str, port: int) -> bool:
-    """Whether ``kind`` (``"tcp"``/``"udp"``) ``port`` on 127.0.0.1 can be bound now."""
+    """Whether ``kind`` (``"tcp"``/``"udp"``) ``port`` on 127.0.0.1 can be bound now.
+
+    TCP is checked with SO_REUSEADDR, as zenoh's listener binds: a port whose
+    only sockets are closed connections in TIME_WAIT (a demo that just ended)
+    is free to it; a listener still conflicts.
+    """
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM if kind == "tcp" else socket.SOCK_DGRAM)
+    if kind == "tcp":
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         s.bind(("127.0.0.1", port))
         return True

@@ -32,9 +32,12 @@ def random_base(span: int, step: int = 1) -> int:
 
 
 def port_free(port: int, kinds: tuple[int, ...] = (socket.SOCK_STREAM, socket.SOCK_DGRAM)) -> bool:
-    """Whether ``port`` on 127.0.0.1 can be bound now, for each socket kind in ``kinds``."""
+    """Whether ``port`` on 127.0.0.1 can be bound now, for each socket kind in ``kinds``
+    (TCP with SO_REUSEADDR, as zenoh binds: TIME_WAIT leftovers do not count, listeners do)."""
     for kind in kinds:
         s = socket.socket(socket.AF_INET, kind)
+        if kind == socket.SOCK_STREAM:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind(("127.0.0.1", port))
         except OSError:

@@ -87,17 +87,13 @@ def _normalised(x: object) -> Quat | None:
     four floats (ζ_j's ``q_fp``) skips the array conversion: the same floats,
     the same arithmetic.
     """
-    if type(x) is tuple and len(x) == 4:
+    if type(x) is tuple and len(x) == 4 and all(type(c) is float for c in x):
         w, x1, y, z = x
-        if type(w) is float and type(x1) is float and type(y) is float and type(z) is float:
-            nrm = math.sqrt(w * w + x1 * x1 + y * y + z * z)
-            if not abs(nrm - 1.0) <= QUAT_NORM_TOL:  # (NaN compares False)
-                return None
-            return (w / nrm, x1 / nrm, y / nrm, z / nrm)
-    a = np.asarray(x, dtype=float)
-    if a.shape != (4,):
-        return None
-    w, x1, y, z = a.tolist()
+    else:
+        a = np.asarray(x, dtype=float)
+        if a.shape != (4,):
+            return None
+        w, x1, y, z = a.tolist()
     nrm = math.sqrt(w * w + x1 * x1 + y * y + z * z)
     if not abs(nrm - 1.0) <= QUAT_NORM_TOL:  # (NaN compares False)
         return None
@@ -147,7 +143,6 @@ class Controller:
             raise ValueError(f"agent index {index} out of range for n = {n} legs")
         self.params = params
         self._spatial = dynamics_spatial.spatial_constants(params)
-        self._kin = terms.FramesJacobian(params)
         self.backend = select_backend(backend)
         self._pin = self._make_pin()
         self.gains = gains
@@ -347,7 +342,7 @@ class Controller:
             theta = ref.q_d[7:].copy()  # θ_jᵈ for the peers
             theta[i] = x.theta[i]
         q = np.array((0.0, 0.0, 0.0, *x.quat_p, *theta.tolist()))  # [0₃, ᶠᵖ𝔮_p, θ] (4.24)
-        fr, J = self._kin(q, R_p)  # terms.frames_and_jacobian(p, q, R_p), constants precomputed
+        fr, J = terms.frames_and_jacobian(p, q, R_p)
         if mode is Mode.C:
             v = x.V.reshape(-1)
         else:

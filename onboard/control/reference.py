@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from onboard.control.config import ReferenceLimits
+from onboard.model.rotations import euler_zyx_to_quat
 
 Array = NDArray[np.float64]
 
@@ -93,13 +94,9 @@ def teleop_reference(
         theta_d[k], theta_dot_d[k], clipped = _clip_value_rate(theta_d[k], theta_dot_d[k], lo, hi)
         s3 = s3 or clipped
 
-    # ᶠᵖR_pᵈ = R_y(ϑᵈ) R_x(φᵈ): euler_zyx_to_quat(φᵈ, ϑᵈ, 0) (A.70), the same float operations
-    cr, sr = math.cos(phi_d / 2), math.sin(phi_d / 2)
-    cq, sq = math.cos(th_d / 2), math.sin(th_d / 2)
-    cy, sy = math.cos(0.0), math.sin(0.0)
     q_d = np.array([
         0.0, 0.0, 0.0,  # unknown position: desired value zero (4.3.1)
-        cr * cq * cy + sr * sq * sy, sr * cq * cy - cr * sq * sy, cr * sq * cy + sr * cq * sy, cr * cq * sy - sr * sq * cy,
+        *euler_zyx_to_quat(phi_d, th_d, 0.0).tolist(),  # ᶠᵖR_pᵈ = R_y(ϑᵈ) R_x(φᵈ) (A.70)
         *theta_d,
     ])
 

@@ -70,9 +70,15 @@ class AgentEstimator:
         ambiguity is resolved by rotation distance to the prediction
         (:func:`onboard.estimation.ippe.choose_ippe`).
         """
+        return self.correct(self.detector.detect(frame, self.prior_for(frame)))
+
+    def prior_for(self, frame: Frame) -> Array | None:
+        """The detector's prior for ``frame``: :meth:`prediction` at its capture stamp (None without one)."""
         stamp = frame.stamp_s if isinstance(frame, Frame) and isinstance(frame.stamp_s, (int, float)) else None
-        prior = self.prediction(stamp) if stamp is not None and np.isfinite(stamp) else None
-        det = self.detector.detect(frame, prior)
+        return self.prediction(stamp) if stamp is not None and np.isfinite(stamp) else None
+
+    def correct(self, det: MarkerDetection | None) -> str:
+        """Correct the EKF with a detection at its capture stamp (4.16); what happened (counted)."""
         if det is None:
             self.results["no_detection"] += 1
             return "no_detection"

@@ -171,8 +171,7 @@ class AgentCore:
         self.state = "link_down"
         self.alerts: set[str] = set()
         self.estimator_label = str(getattr(estimator, "label", type(estimator).__name__))
-        for part in (estimator, control):  # make stand-ins visible to the operator
-            label = str(getattr(part, "label", ""))
+        for label in (self.estimator_label, str(getattr(control, "label", ""))):  # stand-ins shown to the operator
             if "placeholder" in label.lower():
                 self.alerts.add(label.split(" (")[0])
         # counters (telemetry, tests)

@@ -208,22 +208,6 @@ class MarkerPose:
         if res in ("accepted", "initialized", "reinitialized"):
             self._detections.append(t)
 
-    def _correct(self, det: object) -> str:
-        """The second half of :meth:`AgentEstimator.on_frame`: correct the EKF with a detection (4.16)."""
-        est = self.est
-        if det is None:
-            est.results["no_detection"] += 1
-            return "no_detection"
-        est.last_detection = det  # type: ignore[assignment]
-        res = est.ekf.correct(det.stamp_s, det.z)  # type: ignore[attr-defined]
-        est.results[res] += 1
-        return res
-
-    def _prior(self, frame: Frame) -> Array | None:
-        """The first half of :meth:`AgentEstimator.on_frame`: the detector's prior for ``frame``."""
-        stamp = frame.stamp_s if isinstance(frame, Frame) and isinstance(frame.stamp_s, (int, float)) else None
-        return self.est.prediction(stamp) if stamp is not None and math.isfinite(stamp) else None
-
     def update(self, t: float, vehicle: VehicleState, frames: Sequence[Frame]) -> PoseFix | None:
         self.est.on_gyro(t, vehicle.gyro_flu if vehicle.t_imu > -math.inf else vehicle.omega_flu)
         if not self.threaded:
@@ -234,9 +218,9 @@ class MarkerPose:
                 self.worker = DetectionWorker(self.est.detector.detect, f"fpr-detect-{self.est.agent}")
             if self.worker is not None:
                 for _frame, det in self.worker.take():
-                    self._count(t, self._correct(det))
+                    self._count(t, self.est.correct(det))  # type: ignore[arg-type]
                 for frame in frames:
-                    self.worker.submit(frame, self._prior(frame))
+                    self.worker.submit(frame, self.est.prior_for(frame))
         while self._detections and t - self._detections[0] > 1.0:
             self._detections.popleft()
         out = self.est.output(t)

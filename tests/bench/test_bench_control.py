@@ -100,23 +100,6 @@ def _inputs(rng: np.random.Generator, k: int, idx: int) -> ControlInput:
                         mode=[Mode.AUTO, Mode.C, Mode.NC][(k // 3) % 3], law=[Law.PID, Law.IMPEDANCE][k % 2])
 
 
-def test_fused_frames_and_jacobian_equal_the_model() -> None:
-    """terms.FramesJacobian (issue 21) gives the floats of geometry.frames + kinematics.jacobian."""
-    from onboard.control.terms import FramesJacobian
-    from onboard.model.rotations import quat_to_rot
-
-    fj = FramesJacobian(PARAMS)
-    rng = np.random.default_rng(3)
-    for _ in range(50):
-        qp = quat_from_axis_angle(rng.normal(0, 1, 3), rng.normal(0, 0.5))
-        q = np.concatenate([[0.0, 0.0, 0.0], qp, rng.uniform(0.2, 1.4, 3)])
-        R_p = quat_to_rot(q[3:7])
-        (fa, Ja), (fb, Jb) = fj(q, R_p), frames_and_jacobian(PARAMS, q, R_p)
-        np.testing.assert_array_equal(Ja, Jb)
-        for name in ("R_l", "l_dir", "y_dir", "r_pb"):
-            np.testing.assert_array_equal(getattr(fa, name), getattr(fb, name))
-
-
 def test_pinocchio_control_step_equals_the_numpy_one() -> None:
     """The controller with Pinocchio's M, C: every output within 1e-12 of the numpy reference's."""
     from onboard.model import pinocchio_backend

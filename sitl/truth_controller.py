@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from onboard.control.setpoints import attitude_from_thrust
 from onboard.model import FPRModel
 from onboard.model.rotations import quat_conj, quat_mul, rot_to_quat
 
@@ -30,14 +31,10 @@ class ThrustAttitude:
 
 
 def thrust_attitude_setpoint(f: Array, leg_dir: Array, beta: float) -> ThrustAttitude:
-    """(3.36)–(3.38): magnitude, z along f, x by the leg/β rule."""
-    ft = float(np.linalg.norm(f))
-    z = f / ft if ft > 1e-9 else np.array([0.0, 0.0, 1.0])
-    xp = np.cross(leg_dir, z)
-    xp /= np.linalg.norm(xp)
-    a = beta - math.pi / 2
-    x = xp * math.cos(a) + np.cross(z, xp) * math.sin(a)  # xp ⟂ z: Rodrigues without the axial term
-    return ThrustAttitude(ft, rot_to_quat(np.column_stack([x, np.cross(z, x), z])))
+    """(3.36)–(3.38): magnitude, z along f, x by the leg/β rule — the agent's own
+    :func:`onboard.control.setpoints.attitude_from_thrust`."""
+    ft, R = attitude_from_thrust(f, leg_dir, beta)
+    return ThrustAttitude(ft, rot_to_quat(R))
 
 
 @dataclass

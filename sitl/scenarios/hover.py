@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from onboard.control.config import BatteryThrust
+from onboard.control.setpoints import normalised_thrust
 from onboard.model import FPRModel
 from onboard.model.rotations import quat_to_euler_zyx
 from sitl.autopilot.autopilot import Autopilot, MainMode, MavResult
@@ -80,8 +82,8 @@ def fly_hover(
         sps = ctl.setpoints(st.q, st.nu, q_d, dt)
         for i, ap in enumerate(autopilots):
             v = ap.battery.voltage_v if ap.battery is not None else 12.0
-            a_f, b_f = law[i]
-            ap.offboard_attitude(sps[i].quat, sps[i].thrust_n / max(1.0, a_f * v + b_f))
+            u_f, _ = normalised_thrust(sps[i].thrust_n, max(1.0, BatteryThrust(*law[i]).f_max(v)))  # (C.1, C.2)
+            ap.offboard_attitude(sps[i].quat, u_f)
         e = np.degrees(quat_to_euler_zyx(st.q[3:7]))
         res.times_s.append(t)
         res.rows.append(np.r_[st.q[0:3], e, np.degrees(st.q[7:])])

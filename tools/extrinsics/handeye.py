@@ -37,6 +37,8 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation, Slerp
 
+from onboard.estimation.transforms import hom
+
 Array = NDArray[np.float64]
 
 __all__ = [
@@ -66,14 +68,6 @@ class HandEyeError(ValueError):
 
 class ExcitationError(HandEyeError):
     """The motion does not rotate the body about every axis (one line naming the axis)."""
-
-
-def _hom(R: Array, t: Array) -> Array:
-    T = np.zeros(R.shape[:-2] + (4, 4))
-    T[..., :3, :3] = R
-    T[..., :3, 3] = t
-    T[..., 3, 3] = 1.0
-    return T
 
 
 def _mean_rotation(R: Array) -> Array:
@@ -179,8 +173,8 @@ def _closed_form(R_wb: Array, T_cm: Array) -> Array:
     R_w2c, t_w2c = T_cm[:, :3, :3], T_cm[:, :3, 3]
     R_b2w, t_b2w, R_g2c, t_g2c = cv2.calibrateRobotWorldHandEye(
         list(R_w2c), list(t_w2c.reshape(-1, 3, 1)), list(R_b2g), list(t_b2g.reshape(-1, 3, 1)))
-    X = np.linalg.inv(_hom(R_g2c, t_g2c.ravel()))  # ᵇT_C = (ᶜT_b)⁻¹
-    Z = np.linalg.inv(_hom(R_b2w, t_b2w.ravel()))  # ʷT_M = (ᴹT_w)⁻¹
+    X = np.linalg.inv(hom(R_g2c, t_g2c.ravel()))  # ᵇT_C = (ᶜT_b)⁻¹
+    Z = np.linalg.inv(hom(R_b2w, t_b2w.ravel()))  # ʷT_M = (ᴹT_w)⁻¹
     return np.concatenate((Rotation.from_matrix(X[:3, :3]).as_rotvec(), X[:3, 3],
                            Rotation.from_matrix(Z[:3, :3]).as_rotvec(), Z[:3, 3]))
 
@@ -213,8 +207,8 @@ def solve_pivot(R_wb: Array, T_cm: Array, x0: Array | None = None, sig_pos_m: fl
         if np.array_equal(new_used, used):
             break
         used = new_used
-    X = _hom(Rotation.from_rotvec(x[0:3]).as_matrix(), x[3:6])
-    Z = _hom(Rotation.from_rotvec(x[6:9]).as_matrix(), x[9:12])
+    X = hom(Rotation.from_rotvec(x[0:3]).as_matrix(), x[3:6])
+    Z = hom(Rotation.from_rotvec(x[6:9]).as_matrix(), x[9:12])
     return PivotFit(X, Z, ep, er, used)
 
 
@@ -264,7 +258,7 @@ def solve_marker(agents: list[int], joint_in_marker: list[Array], up_in_marker: 
     R = Rotation.from_rotvec(res.x[:3]).as_matrix()
     J = np.stack([joint_fn(a, th) for a, th in zip(agents, res.x[6:])])
     r_mm = np.linalg.norm(m @ R.T + res.x[3:6] - J, axis=1) * 1e3
-    return MarkerFit(_hom(R, res.x[3:6]), res.x[6:].copy(), r_mm)
+    return MarkerFit(hom(R, res.x[3:6]), res.x[6:].copy(), r_mm)
 
 
 # --- bootstrap and the whole calibration ----------------------------------------------------------------------
@@ -317,8 +311,8 @@ def bootstrap(R_wb: Array, T_cm: Array, fit: PivotFit, n: int = 100, seed: int =
         res = least_squares(_pivot_residuals, x0, args=(R_wb[s], R_cm, t_cm, 0.003, np.radians(0.5)),
                             method="lm", x_scale="jac")
         x = res.x
-        fits.append(PivotFit(_hom(Rotation.from_rotvec(x[0:3]).as_matrix(), x[3:6]),
-                             _hom(Rotation.from_rotvec(x[6:9]).as_matrix(), x[9:12]),
+        fits.append(PivotFit(hom(Rotation.from_rotvec(x[0:3]).as_matrix(), x[3:6]),
+                             hom(Rotation.from_rotvec(x[6:9]).as_matrix(), x[9:12]),
                              np.zeros(0), np.zeros(0), np.ones(0, bool)))
     return _interval(fit.body_T_cam, [f.body_T_cam for f in fits]), fits
 

@@ -502,6 +502,20 @@ class Recorder:
             why = f"disk full ({exc.strerror or exc})"
         else:
             why = f"{type(exc).__name__}: {exc}"
+        with self._lock:
+            last = self._stats.files[-1] if self._stats.files else None
+        # the alert first: whoever sees state "failed" also sees why
+        self.alerts.raise_(
+            Alert(
+                Severity.CRITICAL,
+                "recorder",
+                f"recording stopped: {why} writing {last}; flight commands unaffected",
+                key="recorder.failed",
+            )
+        )
+        with self._lock:
+            self._stats.state = "failed"
+            self._stats.error = why
         # whatever was still queued is lost: count it
         lost = 0
         while True:
@@ -512,15 +526,4 @@ class Recorder:
             if isinstance(item, tuple):
                 lost += 1
         with self._lock:
-            self._stats.state = "failed"
-            self._stats.error = why
             self._stats.dropped_after_failure += lost
-            last = self._stats.files[-1] if self._stats.files else None
-        self.alerts.raise_(
-            Alert(
-                Severity.CRITICAL,
-                "recorder",
-                f"recording stopped: {why} writing {last}; flight commands unaffected",
-                key="recorder.failed",
-            )
-        )

@@ -69,14 +69,14 @@ class Agent:
     z_int: float = 0.0
     streaming: bool = False
     t_last_sp: float = -math.inf
-    truth: list[tuple[float, float, float, float]] = field(default_factory=list)  #: t, z, roll, pitch [deg]
+    truth: list[tuple[float, float, float, float, float]] = field(default_factory=list)  #: t, z, roll, pitch [deg], PX4's z
 
     def tick(self, sim) -> None:
         t = sim.time_s
         st = self.link.poll(t)
         s = self.rig.plant.state()
         e = np.degrees(quat_to_euler_zyx(s.q[3:7]))
-        self.truth.append((t, float(s.q[2]), float(e[0]), float(e[1])))
+        self.truth.append((t, float(s.q[2]), float(e[0]), float(e[1]), float(st.p_enu[2])))
         if self.streaming:
             z, vz = st.p_enu[2], st.v_enu[2]  # PX4's estimate, as the agent would use
             m, g = self.rig.plant.mass, 9.80665
@@ -152,8 +152,12 @@ def _fly(rig: Px4Rig, link: TimedLink, rc_act: int, failsafe_mode: str) -> None:
         assert st.battery_v < 12.55  # the plant's sag under load, which PX4's own simulator would not show
         # offboard hold on SET_ATTITUDE_TARGET
         hold = np.array([r for r in agent.truth if r[0] > rig.sim.time_s - 2.0])
-        # on PX4's own height estimate: within 0.25 m, 0.1 m on average
-        assert np.all(np.abs(hold[:, 1] - 1.0) < 0.25) and abs(hold[:, 1].mean() - 1.0) < 0.1, hold[:, 1].min()
+        # the hold closes on PX4's own height estimate: within 0.25 m of 1 m, 0.1 m on average ...
+        assert np.all(np.abs(hold[:, 4] - 1.0) < 0.25) and abs(hold[:, 4].mean() - 1.0) < 0.1, hold[:, 4].min()
+        # ... and that estimate (EKF2 on baro + HIL GPS) is the plant's height to 0.2 m
+        assert np.all(np.abs(hold[:, 1] - hold[:, 4]) < 0.2), np.abs(hold[:, 1] - hold[:, 4]).max()
+        print(f"hold: PX4 z mean {hold[:, 4].mean():.3f} m, truth mean {hold[:, 1].mean():.3f} m, "
+              f"|truth - PX4| max {np.abs(hold[:, 1] - hold[:, 4]).max():.3f} m")
         assert np.sqrt(np.mean(hold[:, 2] ** 2)) < 2.0 and np.sqrt(np.mean(hold[:, 3] ** 2)) < 2.0
         # offboard loss: stop the stream
         agent.streaming = False

@@ -21,6 +21,7 @@ import math
 import signal
 import sys
 import time
+from dataclasses import dataclass
 
 import msgspec
 
@@ -31,6 +32,7 @@ from onboard.estimation.camera import CameraError, CameraSource
 from onboard.link.mavlink_link import MavLink
 from onboard.link.transport import TransportError
 from onboard.model import FPRModel, load_robot
+from onboard.estimation.config import EstimationConfig
 from onboard.runtime.config import AgentConfig, estimation_config, load_agent_config
 from onboard.runtime.control_law import HoverHoldControl
 from onboard.runtime.core import STATES, AgentCore
@@ -39,9 +41,10 @@ from onboard.runtime.loop import Clock, ManualClock, MonotonicClock, RateLoop
 from onboard.runtime.ports import ControlLaw, StateEstimator
 from onboard.runtime.realtime import limit_blas_threads, lock_memory, set_realtime
 from onboard.runtime.sensing import PlaceholderEstimator
+from onboard.runtime.standby import AgentLock, LockHeld, default_lock_path
 from onboard.runtime.types import LoopFigures
 
-__all__ = ["Agent", "build_agent", "main", "STATES"]
+__all__ = ["Agent", "AgentParts", "build_agent", "prepare_agent", "main", "STATES"]
 
 log = logging.getLogger("fpr.agent")
 
@@ -96,28 +99,52 @@ class Agent:
         self.driver.close()
 
 
-def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_control: bool = False) -> Agent:
-    """An agent from its config: model, estimator, control law, camera, link, bus."""
+@dataclass
+class AgentParts:
+    """An agent before it touches a device: model, estimator and control law built
+    (the slow part of a start: imports, detector, model), link, bus and camera not
+    opened. A warm standby holds these while it waits (:mod:`onboard.runtime.standby`)."""
+
+    cfg: AgentConfig
+    n_agents: int
+    estimator: StateEstimator
+    control: ControlLaw
+    camera: EstimationConfig | None
+    clock: Clock | None = None
+
+    def start(self) -> Agent:
+        """Open the camera, the link and the bus: the agent, ready to :meth:`Agent.run`."""
+        cfg, est_cfg = self.cfg, self.camera
+        camera: CameraSource | None = None
+        bus_camera = None
+        if est_cfg is not None:
+            from onboard.estimation.camera import QueueCamera, open_camera
+
+            # "sim": frames are pushed into the queue by an in-process simulator, or
+            # (device "bus") arrive from the real-time simulator process over zenoh
+            if est_cfg.camera.source == "sim" and est_cfg.camera.device == "bus":
+                from onboard.bus.camera import ZenohCamera
+
+                camera = bus_camera = ZenohCamera(cfg.agent)
+            else:
+                camera = QueueCamera(latest_only=True) if est_cfg.camera.source == "sim" else open_camera(est_cfg.camera)
+        agent = Agent(cfg, self.estimator, self.control, n_agents=self.n_agents, camera=camera, clock=self.clock)
+        if bus_camera is not None:  # subscribes on the agent's own zenoh session
+            bus_camera.attach(agent.bus.session, cfg.bus.robot)
+        return agent
+
+
+def prepare_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_control: bool = False) -> AgentParts:
+    """The parts of an agent from its config: model, estimator, control law."""
     params = load_robot(cfg.robot_config)
     estimator: StateEstimator
-    camera: CameraSource | None = None
-    bus_camera = None
     est_cfg = estimation_config(cfg)
     if est_cfg is None:
         estimator = PlaceholderEstimator(cfg.agent, math.radians(cfg.theta0_deg))
         log.warning("agent %d: no camera configured: using the %s", cfg.agent, PlaceholderEstimator.label)
     else:
-        from onboard.estimation.camera import QueueCamera, open_camera
         from onboard.runtime.sensing import MarkerPose, ZetaEstimator
 
-        # "sim": frames are pushed into the queue by an in-process simulator, or
-        # (device "bus") arrive from the real-time simulator process over zenoh
-        if est_cfg.camera.source == "sim" and est_cfg.camera.device == "bus":
-            from onboard.bus.camera import ZenohCamera
-
-            camera = bus_camera = ZenohCamera(cfg.agent)
-        else:
-            camera = QueueCamera(latest_only=True) if est_cfg.camera.source == "sim" else open_camera(est_cfg.camera)
         # the real-time loop detects markers in a worker thread (a frame's detection takes
         # milliseconds, a tick must not); on a simulator clock, in the loop (deterministic)
         pose = MarkerPose(params, cfg.agent, est_cfg, threaded=not isinstance(clock, ManualClock))
@@ -132,10 +159,12 @@ def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_contro
     else:
         control = HoverHoldControl(FPRModel(params), cfg.agent, cfg.battery.a_f, cfg.battery.b_f)
         log.warning("agent %d: using the %s", cfg.agent, HoverHoldControl.label)
-    agent = Agent(cfg, estimator, control, n_agents=params.n, camera=camera, clock=clock)
-    if bus_camera is not None:  # subscribes on the agent's own zenoh session
-        bus_camera.attach(agent.bus.session, cfg.bus.robot)
-    return agent
+    return AgentParts(cfg, params.n, estimator, control, est_cfg, clock)
+
+
+def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_control: bool = False) -> Agent:
+    """An agent from its config: model, estimator, control law, camera, link, bus."""
+    return prepare_agent(cfg, clock, placeholder_control).start()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -153,6 +182,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="use the placeholder hover-thrust controller instead of onboard.control")
     ap.add_argument("--rt-priority", type=int, default=None,
                     help="override realtime_priority (SCHED_FIFO 1..99, 0 = off)")
+    ap.add_argument("--standby", action="store_true",
+                    help="if another process commands this link, wait ready and take over the moment it dies "
+                         "(a warm standby: docs/failsafes.md); without it, a second process is refused")
     ap.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     args = ap.parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -169,11 +201,26 @@ def main(argv: list[str] | None = None) -> int:
         # priority is set before the bus opens, so zenoh's threads inherit it
         limit_blas_threads(cfg.blas_threads)
         set_realtime(cfg.realtime_priority)
-        agent = build_agent(cfg, placeholder_control=args.placeholder_control)
+        lock = AgentLock(cfg.lock_file or default_lock_path(cfg.link.url))
+        try:
+            lock.acquire()
+        except LockHeld as held:
+            if not args.standby:
+                raise LockHeld(f"agent {cfg.agent}: another process commands {cfg.link.url} ({held}); "
+                               "--standby waits to take over") from None
+            parts = prepare_agent(cfg, placeholder_control=args.placeholder_control)
+            log.info("agent %d: standby, ready: waiting for %s (%s)", cfg.agent, lock.path, held)
+            lock.acquire(wait=True)
+            t_over = time.monotonic()
+            agent = parts.start()
+            log.info("agent %d: standby taking over %s (link, bus, camera open in %.3f s)",
+                     cfg.agent, cfg.link.url, time.monotonic() - t_over)
+        else:
+            agent = build_agent(cfg, placeholder_control=args.placeholder_control)
         gc.freeze()  # startup objects out of the collector's way: shorter GC pauses in the loop
         if cfg.lock_memory:
             lock_memory()
-    except (ConfigError, BusError, TransportError, CameraError, OSError, ValueError) as exc:
+    except (ConfigError, BusError, TransportError, CameraError, LockHeld, OSError, ValueError) as exc:
         print(f"fpr-agent: {exc}", file=sys.stderr)
         return 2
     stop_at = None if args.duration is None else time.monotonic() + args.warmup + args.duration

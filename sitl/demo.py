@@ -109,6 +109,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                    "cut:agentJ-agentK@T[+D] (--netns), cut:mavlinkK@T+D; T in script seconds (sitl/demo_faults.py)")
     d.add_argument("--netns", action="store_true",
                    help="each process in its own network namespace on a private bridge (root; sitl/demo_netns.py)")
+    d.add_argument("--standby", action="store_true",
+                   help="a warm standby fpr-agent beside each agent (fpr-agent --standby): it takes over the moment "
+                   "the commanding one dies; a fault on agentK strikes the commanding one (docs/failsafes.md)")
     return d
 
 
@@ -260,9 +263,11 @@ def _network(args: argparse.Namespace, n: int, ports: Ports, out: Path, tapped: 
 def _fault_flight(args: argparse.Namespace, out: Path, n: int, faults: list[Any], phases: Phases, children: Children,
                   monitor: Monitor, blackbox: Any, netns: Any, checkpoint: Callable[[str], None]) -> int:
     """The flight of a fault run: inject at script times, stop once every quadrotor is disarmed, the end state."""
+    from sitl.demo_configs import agent_lock
     from sitl.demo_faults import Injector, TapFollower, analyse, summary
 
-    inj = Injector(faults, children, netns, children.procs.get("mavtap"))
+    locks = {f"agent{i}": agent_lock(out, i) for i in range(n)} if args.standby else {}
+    inj = Injector(faults, children, netns, children.procs.get("mavtap"), locks)
     follow = TapFollower(out / "mavtap.jsonl", n)
     gcs = children.procs["gcs"]
     children.expected_exit.add("gcs")  # its script may fail once the robot has landed on its own
@@ -392,8 +397,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         children.start("sim", sim)
         for i, p in enumerate(agent_cfgs):
             # --duration bounds an orphan's life should the demo itself be killed (SIGKILL)
-            children.start(f"agent{i}", hosts.prefix(f"agent{i}") + [py, "-m", "onboard.agent", "--config", str(p),
-                                                                      "--duration", str(life_s)])
+            argv = hosts.prefix(f"agent{i}") + [py, "-m", "onboard.agent", "--config", str(p), "--duration", str(life_s)]
+            children.start(f"agent{i}", argv + (["--standby"] if args.standby else []))
         if netns is not None:  # this thread, and zenoh's threads started from now on, join the monitor's namespace
             from sitl.demo_netns import enter
 
@@ -408,6 +413,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
             blackbox = BlackBox(monitor.bus, args.robot_name, out / "blackbox")
         # ---- stage: every agent ready
         _wait_ready(monitor, args.ready_timeout, checkpoint)
+        # the standbys once every agent commands its PX4 (holds its lock): the same program, the same config
+        for i, p in enumerate(agent_cfgs if args.standby else []):
+            children.start(f"agent{i}-standby", hosts.prefix(f"agent{i}") + [
+                py, "-m", "onboard.agent", "--config", str(p), "--duration", str(life_s), "--standby"])
         log.info("demo: all %d agents ready (%.1f s after start); starting the ground station", n, time.monotonic() - t_start)
         # ---- stage: the ground station plays the script and records
         gcs = children.start("gcs", hosts.prefix("gcs") + [py, "-m", "gcs.cli", "--config", str(gcs_cfg), "run",

@@ -46,7 +46,7 @@ from onboard.runtime.config import load_agent_config
 from sitl.config import SitlConfig
 from sitl.demo_ports import Ports
 
-__all__ = ["AGENT_TEMPLATE", "GCS_TEMPLATE", "Hosts", "RETRY_S", "write_configs"]
+__all__ = ["AGENT_TEMPLATE", "GCS_TEMPLATE", "Hosts", "RETRY_S", "agent_lock", "write_configs"]
 
 #: a lost (or not yet reachable) link is dialled again this often [s]
 RETRY_S = 0.2
@@ -110,7 +110,7 @@ def _template(name: str) -> tuple[Path, dict[str, Any]]:
     return path, raw
 
 
-def _agent(template: dict[str, Any], i: int, ports: Ports, robot_name: str, robot: Path, gains: Path,
+def _agent(out: Path, template: dict[str, Any], i: int, ports: Ports, robot_name: str, robot: Path, gains: Path,
            sitl: SitlConfig, hosts: Hosts, key: Path) -> dict[str, Any]:
     c = copy.deepcopy(template)
     c["agent"] = i
@@ -128,7 +128,13 @@ def _agent(template: dict[str, Any], i: int, ports: Ports, robot_name: str, robo
                          connect=[_ep(hosts.sim, ports.sim_bus)] + [_ep(hosts.agent(j), ports.agent_bus[j])
                                                                     for j in range(i)]))
     c["battery"] = {"a_f": sitl.battery.a_f[i], "b_f": sitl.battery.b_f[i]}
+    c["lock_file"] = str(agent_lock(out, i))
     return c
+
+
+def agent_lock(out: Path, i: int) -> Path:
+    """Agent ``i``'s lock file (onboard.runtime.standby): the one process commanding its PX4 holds it."""
+    return (out / "run" / f"agent{i}.lock").absolute()
 
 
 def write_configs(out: Path, ports: Ports, robot_name: str, robot: Path, n: int, sitl: SitlConfig,
@@ -149,7 +155,7 @@ def write_configs(out: Path, ports: Ports, robot_name: str, robot: Path, n: int,
     agents = []
     for i in range(n):
         p = cfg_dir / f"uav{i + 1}.yaml"
-        p.write_text(yaml.safe_dump(_agent(template, i, ports, robot_name, robot, gains.absolute(), sitl, hosts, key),
+        p.write_text(yaml.safe_dump(_agent(out, template, i, ports, robot_name, robot, gains.absolute(), sitl, hosts, key),
                                     sort_keys=False))
         load_agent_config(p)
         agents.append(p)

@@ -150,8 +150,12 @@ class Injector:
     children: Any                     # sitl.demo_processes.Children
     netns: Any = None                 # sitl.demo_netns.Netns (bus cuts)
     tap: subprocess.Popen | None = None
+    #: with warm standbys (``--standby``): agent name -> its lock file; a fault on the agent
+    #: strikes the process that holds the lock, i.e. the one commanding its PX4
+    locks: dict[str, Path] = field(default_factory=dict)
     events: list[dict[str, Any]] = field(default_factory=list)
     _actions: list[_Action] = field(default_factory=list)
+    _struck: dict[str, str] = field(default_factory=dict)   # fault text -> the child it struck
 
     def __post_init__(self) -> None:
         for f in self.faults:
@@ -179,7 +183,8 @@ class Injector:
                 except Exception as exc:  # noqa: BLE001 - a failed injection is reported, the run goes on
                     detail = f"FAILED: {exc}"
                 ev = {"fault": a.fault.text, "action": a.what, "target": a.fault.target, "script_s": round(t_script, 3),
-                      "planned_s": a.t_s, "t": time.time(), "mono": time.monotonic(), "detail": detail}
+                      "planned_s": a.t_s, "t": time.time(), "mono": time.monotonic(), "detail": detail,
+                      "child": self._struck.get(a.fault.text, a.fault.target)}
                 self.events.append(ev)
                 log.info("fault %s: %s %s at script %.2f s (%s)", a.fault.text, a.what, a.fault.target, t_script, detail)
 
@@ -197,7 +202,7 @@ class Injector:
                 return f"bridge ports of {x} and {y} isolated"
             self.netns.join()
             return "bridge ports joined"
-        name = f.target
+        name = self._struck.setdefault(f.text, self._commanding(f.target))
         if a.what == "kill":
             return f"SIGKILL pid {self.children.signal(name, signal.SIGKILL)}"
         if a.what == "stop":
@@ -209,6 +214,19 @@ class Injector:
             old.wait(5)
             return f"started again: pid {self.children.restart(name).pid}"
         raise AssertionError(a.what)
+
+
+    def _commanding(self, target: str) -> str:
+        """The child that commands ``target``'s PX4: the lock holder among ``target`` and its standby."""
+        lock = self.locks.get(target)
+        if lock is None:
+            return target
+        pid = lock.read_text().strip()
+        for name in (target, f"{target}-standby"):
+            p = self.children.procs.get(name)
+            if p is not None and str(p.pid) == pid:
+                return name
+        raise RuntimeError(f"{lock}: held by pid {pid or '?'}, neither {target} nor {target}-standby")
 
 
 class BlackBox:
@@ -390,25 +408,31 @@ def analyse(out: Path, robot: str, n: int, faults: list[Fault], events: list[dic
     zg = zeta_gaps or []
     res["zeta_gaps"] = [{"agent": i, "gap_s": round(b - a, 3), "at_s": _rel(a, script_t0_wall)} for i, a, b in zg
                         if b - a > 0.2]
-    # a restarted agent: how long its peers and its autopilot went without it (kill -> first ζ / setpoint of the new process)
-    for e in events:
-        if e["action"] != "restart":
+    # a killed agent that came back (restarted, or its standby took over): how long its peers and
+    # its autopilot went without it (kill -> the first ζ / setpoint of the process after it)
+    for kill in events:
+        if kill["action"] != "kill" or not kill["target"].startswith("agent"):
             continue
-        k = int(e["target"][5:])
-        kill = next((x for x in events if x["fault"] == e["fault"] and x["action"] == "kill"), None)
-        if kill is None:
-            continue
-        zeta_back = next((b for i, a, b in zg if i == k and a <= kill["t"] + 0.05 and b > e["t"]), None)
+        k = int(kill["target"][5:])
+        again = next((x for x in events if x["fault"] == kill["fault"] and x["action"] == "restart"), None)
+        zeta_back = next((b for i, a, b in zg if i == k and a <= kill["t"] + 0.05 and b > kill["t"]), None)
         sp_back = next((x["to_mono"] for x in tap if x.get("event") == "setpoint_gap" and x["i"] == k
-                        and x["to_mono"] > e["mono"]), None)
-        tele = [t for t, _m in topics.get(f"fpr/{robot}/agent/{k}/telemetry", []) if t > e["t"]]
+                        and x["to_mono"] > kill["mono"]), None)
+        if zeta_back is None and again is None:
+            continue  # gone for good
+        back = {"agent": k, "killed": kill.get("child", kill["target"]),
+                "zeta_outage_s": round(zeta_back - kill["t"], 3) if zeta_back else None,
+                "setpoint_outage_s": round(sp_back - kill["mono"], 3) if sp_back else None}
+        if again is None:
+            res.setdefault("takeovers", []).append(back)
+            continue
+        tele = [t for t, _m in topics.get(f"fpr/{robot}/agent/{k}/telemetry", []) if t > again["t"]]
         res.setdefault("restarts", []).append({
-            "agent": k, "restart_after_kill_s": round(e["t"] - kill["t"], 3),
-            "first_telemetry_after_start_s": round(tele[0] - e["t"], 3) if tele else None,
-            "first_zeta_after_start_s": round(zeta_back - e["t"], 3) if zeta_back else None,
-            "first_setpoint_after_start_s": round(sp_back - e["mono"], 3) if sp_back else None,
-            "zeta_outage_s": round(zeta_back - kill["t"], 3) if zeta_back else None,
-            "setpoint_outage_s": round(sp_back - kill["mono"], 3) if sp_back else None})
+            **back, "restart_after_kill_s": round(again["t"] - kill["t"], 3),
+            "first_telemetry_after_start_s": round(tele[0] - again["t"], 3) if tele else None,
+            "first_zeta_after_start_s": round(zeta_back - again["t"], 3) if zeta_back else None,
+            "first_setpoint_after_start_s": round(sp_back - again["mono"], 3) if sp_back and sp_back > again["mono"]
+            else None})
     gaps = [e for e in tap if e.get("event") == "setpoint_gap"]
     res["setpoint_gaps"] = [{"agent": e["i"], "gap_s": e["gap_s"],
                              "at_s": _rel(e["t"] - e["gap_s"], script_t0_wall)} for e in gaps if e["gap_s"] > 0.2]

@@ -200,6 +200,7 @@ class MavLink:
         self.tx_setpoints = 0
         self._t0: float | None = None
         self._t_hb = -math.inf
+        self._t_hello = -math.inf
         self._pending: dict[int, PendingCommand] = {}
         self._intervals_todo: dict[int, float] = {}
         self._params_todo: dict[str, tuple[float, int]] = {}
@@ -280,6 +281,8 @@ class MavLink:
             self.mav.heartbeat_send(
                 mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE
             )
+        if not st.detected and self.transport.can_send and now - self._t_hello >= 1.0:
+            self._hello(now)
         if st.alive:
             self._service_commands(now)
             self._service_requests(now)
@@ -574,11 +577,22 @@ class MavLink:
     # -- detection / loss ----------------------------------------------------
     def _on_detected(self, now: float) -> None:
         self._t_hb = -math.inf  # announce ourselves at once
-        for name, hz in self.cfg.streams_hz.items():
+        # the landed state first: an agent that starts in flight decides with it (runtime.core)
+        for name, hz in sorted(self.cfg.streams_hz.items(), key=lambda kv: kv[0] != "EXTENDED_SYS_STATE"):
             self._intervals_todo[STREAM_IDS[name]] = hz
         for p in self.cfg.params:
             if p not in self.state.params:
                 self._params_todo[p] = (-math.inf, 0)
+
+    def _hello(self, now: float) -> None:
+        """Ask for a HEARTBEAT (REQUEST_MESSAGE) rather than wait up to 1 s for PX4's 1 Hz one:
+        an agent that starts (or a standby that takes over) in flight knows at once whether
+        its PX4 is armed and in OFFBOARD (docs/failsafes.md, "Process supervision")."""
+        self._t_hello = now
+        params = (float(mav.MAVLINK_MSG_ID_HEARTBEAT),)
+        self._pending[mav.MAV_CMD_REQUEST_MESSAGE] = PendingCommand(mav.MAV_CMD_REQUEST_MESSAGE, params,
+                                                                    "REQUEST_MESSAGE HEARTBEAT", now)
+        self._send_command(mav.MAV_CMD_REQUEST_MESSAGE, params)
 
     def _on_lost(self, now: float) -> None:
         self.events.append(f"autopilot link lost (nothing for {self.cfg.timeout_s:g} s)")

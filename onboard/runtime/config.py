@@ -136,6 +136,9 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     command_key: str | None = None
     #: the agent's own envelope for teleop references (clamped beyond it)
     teleop_limits: TeleopLimits = msgspec.field(default_factory=TeleopLimits)
+    #: the lock file that makes one process command this link (onboard.runtime.standby);
+    #: None: ``$XDG_RUNTIME_DIR`` (or the temp dir) ``/fpr-agent-<link url>.lock``
+    lock_file: str | None = None
 
     def __post_init__(self) -> None:
         if not 0 <= self.agent <= 63:

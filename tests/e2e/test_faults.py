@@ -52,9 +52,11 @@ GCS_LOST_S = 5.0
 pytestmark = pytest.mark.slow
 
 
-def run_fault(out: Path, *faults: str, netns: bool = False, timeout_s: float = 240.0) -> tuple[int, str, str, dict[str, Any]]:
-    """One fault run of the demo; (exit code, stdout, stderr, faults.json)."""
-    argv = [sys.executable, "-m", "sitl.cli", "demo", "--out", str(out), "--no-report"]
+def run_fault(out: Path, *faults: str, netns: bool = False, standby: bool = False, px4: str | None = None,
+              timeout_s: float = 240.0) -> tuple[int, str, str, dict[str, Any]]:
+    """One fault run of the demo (on real PX4 SITL with ``px4``: a build); (exit code, stdout, stderr, faults.json)."""
+    argv = [sys.executable, "-m", "sitl.cli"] + (["--autopilot", "px4-sitl", "--px4", px4] if px4 else [])
+    argv += ["demo", "--out", str(out), "--no-report"] + (["--standby"] if standby else [])
     argv += ["--netns"] if netns else ["--port-base", str(port_base())]
     for f in faults:
         argv += ["--fault", f]
@@ -95,6 +97,38 @@ def test_agent_killed_for_good_the_robot_lands_as_one(tmp_path: Path) -> None:
     assert any("agent 1 lost" in (r["agents"][str(i)]["land_reason"] or "") for i in (0, 2)), r["agents"]
     # its own PX4 landed it (offboard loss -> AUTO.LAND), it was not left flying
     assert (r["autopilots_final"]["1"]["main_mode"], r["autopilots_final"]["1"]["sub_mode"]) == (4, 6), r["autopilots_final"]
+
+
+def _px4_build() -> str | None:
+    from sitl.hil.px4_sitl import default_build_spec
+
+    return default_build_spec()
+
+
+@pytest.mark.parametrize("autopilot", ["builtin", "px4"])
+def test_agent_killed_for_good_its_standby_takes_over_and_the_robot_flies_on(tmp_path: Path, autopilot: str) -> None:
+    """The kill above, with a warm standby beside every agent (``fpr-agent --standby``): the
+    kernel drops the dead one's lock, the standby opens the link, the bus and the camera and
+    resumes OFFBOARD before the peers count the agent lost: the robot flies on, level, and lands
+    when the script says."""
+    px4 = None
+    if autopilot == "px4":
+        px4 = _px4_build()
+        if px4 is None:
+            pytest.skip("no PX4 SITL build ($FPR_PX4 or ../shared/px4/px4_sitl.tar.gz)")
+    rc, out, err, r = run_fault(tmp_path / "demo", "kill:agent1@10", standby=True, px4=px4)
+    _show(f"kill -9 agent1, standby ({autopilot})", r)
+    print("takeover:", r.get("takeovers"))
+    _guarantees(r, "kill with standby")
+    assert rc == 0 and r["passed"], (rc, r["lines"], err[-2000:])
+    assert r["tilt_max_deg"] < 30.0, r["lines"]
+    (t,) = r["takeovers"]
+    assert t["agent"] == 1 and t["killed"] == "agent1", t
+    # back before the peers count it lost, and before its PX4's offboard-loss failsafe
+    assert t["zeta_outage_s"] is not None and t["zeta_outage_s"] < PEER_LOST_S, t
+    assert t["setpoint_outage_s"] is not None and t["setpoint_outage_s"] < PEER_LOST_S, t
+    # no failsafe: the robot landed when the script said, every agent for "land command"
+    assert not r["failsafe_landing"], {i: a.get("land_reason") for i, a in r["agents"].items()}
 
 
 def test_agent_stalled_1_2_s_is_flown_through(tmp_path: Path) -> None:

@@ -75,8 +75,6 @@ STATES = ("link_down", "ready", "armed", "offboard", "landing", "disarmed")
 #: MAV_LANDED_STATE in the air, taking off, landing
 _AIRBORNE = (LANDED_IN_AIR, 3, 4)
 _AUTO, _AUTO_LAND = 4, 6  # PX4 custom main mode AUTO, sub mode LAND
-#: an armed autopilot whose landed state is not known yet: wait this long for it [s]
-_LANDED_STATE_WAIT_S = 1.0
 #: a refusal shows among the telemetry's alerts this long after the last one [s]
 _REFUSAL_ALERT_S = 5.0
 #: the alert of an agent without a command key
@@ -217,7 +215,6 @@ class AgentCore:
         self._flight_t0: float | None = None
         self._ctrl_fail_since: float | None = None
         self._t_autopilot_land = -math.inf
-        self._t_link_up: float | None = None
         self._out = CoreOutputs()
 
     # -- state ---------------------------------------------------------------
@@ -312,15 +309,10 @@ class AgentCore:
             return
         self.alerts.discard("PX4 link down")
         if self.state == "link_down":
-            if self._t_link_up is None:
-                self._t_link_up = now
-            # armed: in flight or not? A restarted agent (or a standby taking over) armed in
-            # OFFBOARD resumes at once (what the one before it did); armed otherwise, it waits for
-            # EXTENDED_SYS_STATE, which may come after the first HEARTBEAT
+            # a restarted agent (or a standby taking over) that finds its PX4 armed in OFFBOARD
+            # resumes at once, what the one before it did, even before EXTENDED_SYS_STATE says
+            # whether it flies (that may come after the first HEARTBEAT)
             unknown = vs.landed_state == 0
-            if vs.armed and unknown and not vs.offboard and now - self._t_link_up < _LANDED_STATE_WAIT_S:
-                return
-            self._t_link_up = None
             airborne = vs.armed and (vs.landed_state in _AIRBORNE or (unknown and vs.offboard))
             if self.land_reason and airborne:
                 self._set_state(now, "landing", f"autopilot link up, {vs.mode}: still landing ({self.land_reason})")

@@ -121,7 +121,7 @@ class Rig:
 
 
 def make_rig(index=0, failsafe=None, estimator=None, start_peer=True, signed=True, agent_extra=None,
-             **peer_kw) -> Rig:
+             link_extra=None, **peer_kw) -> Rig:
     """``signed``: the agent has a command key and the rig's ground station signs with it."""
     robot = f"a{os.getpid()}x{free_tcp_port()}"
     udp = free_udp_port()
@@ -134,7 +134,8 @@ def make_rig(index=0, failsafe=None, estimator=None, start_peer=True, signed=Tru
         "telemetry_hz": 20.0,
         "link": {"url": f"udp://127.0.0.1:{udp}", "sysid": index + 1, "heartbeat_hz": 5.0, "timeout_s": 0.5,
                  "offboard_prestream_s": 0.3,
-                 "autopilot_pin_s": 0.2},  # the peer is alone on its port: lock it at once
+                 "autopilot_pin_s": 0.2,  # the peer is alone on its port: lock it at once
+                 **(link_extra or {})},
         "bus": {"robot": robot, "listen": [f"tcp/127.0.0.1:{port}"]},
         "failsafe": failsafe or {},
         **(agent_extra or {}),

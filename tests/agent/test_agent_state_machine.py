@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from tests.agent.harness import make_rig
+from tests.ports import free_udp_port
 
 
 @pytest.fixture
@@ -150,3 +152,28 @@ def test_land_when_px4_flies_outside_offboard_asks_px4_to_land(rig):
     assert any(c[0] == mav.MAV_CMD_NAV_LAND for c in peer.rx.commands) and peer.mode_name == "AUTO"
     peer.landed_state = mav.MAV_LANDED_STATE_ON_GROUND
     assert rig.tick_until(lambda: a.state == "disarmed")
+
+
+def test_agent_started_in_offboard_flight_asks_for_a_heartbeat_and_resumes_at_once():
+    """A new process (restart, or a standby taking over) beside a PX4 armed in OFFBOARD flight:
+    it asks for a HEARTBEAT (REQUEST_MESSAGE) instead of waiting for PX4's next one, and resumes
+    OFFBOARD before EXTENDED_SYS_STATE has said whether the vehicle flies."""
+    px4_port = free_udp_port()  # where PX4 is known (serial, or autopilot_address as in the field)
+    rig = make_rig(start_peer=False, heartbeat_hz=0.1, local_port=px4_port,  # PX4's own HEARTBEAT: every 10 s
+                   link_extra={"autopilot_address": f"127.0.0.1:{px4_port}"})
+    try:
+        a, peer = rig.agent, rig.peer
+        peer.armed, peer.main_mode, peer.landed_state = True, 6, mav.MAV_LANDED_STATE_IN_AIR
+        peer.rates_hz.pop(mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)  # the landed state: not streamed
+        peer._t_hb = peer._t_sp = time.monotonic()  # its periodic HEARTBEAT was just sent: the next in 10 s;
+        peer.offboard_loss_s = 2.0                   # the last setpoint of the process before: just now
+        peer.start()
+        assert rig.tick_until(lambda: a.state == "offboard", timeout=5.0), (a.state, a.link.state)
+        assert a.link.state.landed_state == 0  # resumed without it
+        assert (mav.MAV_CMD_REQUEST_MESSAGE, (float(mav.MAVLINK_MSG_ID_HEARTBEAT),)) in [
+            (c, p[:1]) for c, p in peer.rx.commands]
+        assert peer.heartbeats_sent == 1  # the requested one
+        assert a.link.drops["unexpected_ack"] == 0  # its answer was expected
+        assert rig.tick_until(lambda: a.core.setpoints_sent > 0)
+    finally:
+        rig.close()

@@ -5,7 +5,7 @@ port and sends to the companion's port (``mavlink start -u L -o R``), sysid
 S / component 1, MAVLink 2. It sends HEARTBEATs (PX4 autopilot, quadrotor,
 custom modes, armed flag), answers COMMAND_LONG with COMMAND_ACK
 (ARM_DISARM, DO_SET_MODE — OFFBOARD only while setpoints stream, like PX4 —,
-NAV_LAND, SET_MESSAGE_INTERVAL), PARAM_REQUEST_READ with PARAM_VALUE (INT32
+NAV_LAND, SET_MESSAGE_INTERVAL, REQUEST_MESSAGE), PARAM_REQUEST_READ with PARAM_VALUE (INT32
 byte-wise, like PX4), streams ATTITUDE_QUATERNION (echoing the last attitude
 setpoint: ideal tracking), HIGHRES_IMU, ODOMETRY (LOCAL_NED / BODY_FRD),
 BATTERY_STATUS, SYS_STATUS, EXTENDED_SYS_STATE, and leaves OFFBOARD for
@@ -117,6 +117,7 @@ class Px4Peer:
         }
         self._next: dict[int, float] = {}
         self._t_hb = 0.0
+        self.heartbeats_sent = 0
         self._t_sp = -math.inf
         self._t0 = time.monotonic()
         self._lock = threading.Lock()
@@ -200,12 +201,16 @@ class Px4Peer:
         except (TimeoutError, BlockingIOError, OSError):
             return
 
+    def _heartbeat(self, now: float) -> None:
+        self._t_hb = now
+        self.heartbeats_sent += 1
+        base = CUSTOM | (ARMED if self.armed else 0)
+        custom = (self.main_mode << 16) | (self.sub_mode << 24)
+        self.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, base, custom, mav.MAV_STATE_ACTIVE)
+
     def _periodic(self, now: float) -> None:
         if now - self._t_hb >= 1.0 / self.heartbeat_hz:
-            self._t_hb = now
-            base = CUSTOM | (ARMED if self.armed else 0)
-            custom = (self.main_mode << 16) | (self.sub_mode << 24)
-            self.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, base, custom, mav.MAV_STATE_ACTIVE)
+            self._heartbeat(now)
         if self.main_mode == 6 and now - self._t_sp > self.offboard_loss_s:
             self.main_mode, self.sub_mode = 4, 6  # failsafe: AUTO.LAND
         for mid, hz in self.rates_hz.items():
@@ -296,6 +301,15 @@ class Px4Peer:
             return mav.MAV_RESULT_ACCEPTED
         if c == mav.MAV_CMD_NAV_LAND:
             self.main_mode, self.sub_mode = 4, 6
+            return mav.MAV_RESULT_ACCEPTED
+        if c == mav.MAV_CMD_REQUEST_MESSAGE:  # PX4: the message once, now (HEARTBEAT included)
+            mid = int(m.param1)
+            if mid == mav.MAVLINK_MSG_ID_HEARTBEAT:
+                self._heartbeat(now)
+                return mav.MAV_RESULT_ACCEPTED
+            if mid not in self.rates_hz:
+                return mav.MAV_RESULT_DENIED
+            self._send_stream(mid, now)
             return mav.MAV_RESULT_ACCEPTED
         if c == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
             mid, us = int(m.param1), float(m.param2)

@@ -48,6 +48,9 @@ __all__ = ["Agent", "AgentParts", "build_agent", "prepare_agent", "main", "STATE
 
 log = logging.getLogger("fpr.agent")
 
+#: how often the loop writes its beat into the lock file [s]
+_BEAT_S = 0.02
+
 
 class Agent:
     """``fpr-agent``: the core, its driver and the Pi's ports; :meth:`run` loops :meth:`tick`."""
@@ -210,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
                                "--standby waits to take over") from None
             parts = prepare_agent(cfg, placeholder_control=args.placeholder_control)
             log.info("agent %d: standby, ready: waiting for %s (%s)", cfg.agent, lock.path, held)
-            lock.acquire(wait=True)
+            lock.acquire(wait=True, watchdog_s=cfg.standby_watchdog_s)
             t_over = time.monotonic()
             agent = parts.start()
             log.info("agent %d: standby taking over %s (link, bus, camera open in %.3f s)",
@@ -232,9 +235,13 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, _stop)
     t_start = time.monotonic()
     warm = {"pending": args.warmup > 0}
+    beat = {"t": -math.inf}
 
     def tick(now: float) -> None:
         agent.tick(now)
+        if now - beat["t"] >= _BEAT_S:  # alive, for a standby's watchdog (onboard.runtime.standby)
+            beat["t"] = now
+            lock.beat(now)
         if warm["pending"] and now - t_start >= args.warmup:
             warm["pending"] = False
             agent.loop.reset_stats()

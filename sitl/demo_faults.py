@@ -184,7 +184,7 @@ class Injector:
                     detail = f"FAILED: {exc}"
                 ev = {"fault": a.fault.text, "action": a.what, "target": a.fault.target, "script_s": round(t_script, 3),
                       "planned_s": a.t_s, "t": time.time(), "mono": time.monotonic(), "detail": detail,
-                      "child": self._struck.get(a.fault.text, a.fault.target)}
+                      "child": self._struck.get(a.fault.text, a.fault.target), "standby": bool(self.locks)}
                 self.events.append(ev)
                 log.info("fault %s: %s %s at script %.2f s (%s)", a.fault.text, a.what, a.fault.target, t_script, detail)
 
@@ -206,6 +206,8 @@ class Injector:
         if a.what == "kill":
             return f"SIGKILL pid {self.children.signal(name, signal.SIGKILL)}"
         if a.what == "stop":
+            if self.locks:  # its standby's watchdog kills it: an exit the run expects
+                self.children.expected_exit.add(name)
             return f"SIGSTOP pid {self.children.signal(name, signal.SIGSTOP)}"
         if a.what == "cont":
             return f"SIGCONT pid {self.children.signal(name, signal.SIGCONT)}"
@@ -409,9 +411,10 @@ def analyse(out: Path, robot: str, n: int, faults: list[Fault], events: list[dic
     res["zeta_gaps"] = [{"agent": i, "gap_s": round(b - a, 3), "at_s": _rel(a, script_t0_wall)} for i, a, b in zg
                         if b - a > 0.2]
     # a killed agent that came back (restarted, or its standby took over): how long its peers and
-    # its autopilot went without it (kill -> the first ζ / setpoint of the process after it)
-    for kill in events:
-        if kill["action"] != "kill" or not kill["target"].startswith("agent"):
+    # its autopilot went without it (kill or stop -> the first ζ / setpoint of the process after it)
+    for kill in events:  # a stop too, with a standby: its watchdog kills the stopped one
+        if kill["action"] not in ("kill", "stop") or not kill["target"].startswith("agent") or \
+                (kill["action"] == "stop" and not kill.get("standby")):
             continue
         k = int(kill["target"][5:])
         again = next((x for x in events if x["fault"] == kill["fault"] and x["action"] == "restart"), None)
@@ -420,7 +423,7 @@ def analyse(out: Path, robot: str, n: int, faults: list[Fault], events: list[dic
                         and x["to_mono"] > kill["mono"]), None)
         if zeta_back is None and again is None:
             continue  # gone for good
-        back = {"agent": k, "killed": kill.get("child", kill["target"]),
+        back = {"agent": k, "struck": kill.get("child", kill["target"]), "fault": kill["action"],
                 "zeta_outage_s": round(zeta_back - kill["t"], 3) if zeta_back else None,
                 "setpoint_outage_s": round(sp_back - kill["mono"], 3) if sp_back else None}
         if again is None:

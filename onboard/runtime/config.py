@@ -139,6 +139,9 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     #: the lock file that makes one process command this link (onboard.runtime.standby);
     #: None: ``$XDG_RUNTIME_DIR`` (or the temp dir) ``/fpr-agent-<link url>.lock``
     lock_file: str | None = None
+    #: a standby kills the agent it stands by if its loop has not ticked for this long
+    #: (stopped, deadlocked) and takes over; 0: only when it dies (docs/failsafes.md)
+    standby_watchdog_s: float = 0.5
 
     def __post_init__(self) -> None:
         if not 0 <= self.agent <= 63:
@@ -149,6 +152,8 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
             raise FieldError("telemetry_hz", self.telemetry_hz, "must be in (0, rate_hz]")
         if not 0 <= self.realtime_priority <= 99:
             raise FieldError("realtime_priority", self.realtime_priority, "must be in 0..99")
+        if not (self.standby_watchdog_s == 0 or 0.05 <= self.standby_watchdog_s <= 10):
+            raise FieldError("standby_watchdog_s", self.standby_watchdog_s, "must be 0 (off) or in 0.05..10 s")
         if not 1 <= self.blas_threads <= 64:
             raise FieldError("blas_threads", self.blas_threads, "must be in 1..64")
         if not (math.isfinite(self.theta0_deg) and 0 < self.theta0_deg < 90):

@@ -9,16 +9,30 @@ bus and the camera already built (imports, model, estimator, controller: about
 the instant the holder dies, however it dies (kill -9, a crash, the OOM
 killer), so the standby takes over within ``peer_lost_s`` and the robot flies
 through the loss of a process (docs/failsafes.md, "Process supervision").
+
+A holder that hangs without dying (stopped, deadlocked, stuck in a tick) keeps
+its lock; so the holder's loop *beats* — writes its monotonic time into the
+lock file at each tick — and a standby that sees the beat older than its
+watchdog time kills the holder (SIGKILL: it works on a stopped process too)
+and takes over.
 """
 
 from __future__ import annotations
 
 import errno
 import fcntl
+import logging
 import os
 import re
+import signal
 import tempfile
+import time
 from pathlib import Path
+
+log = logging.getLogger("fpr.agent")
+
+#: the lock file's one line, rewritten in place: "<pid> <monotonic time of the last beat>"
+_LINE = 40
 
 __all__ = ["AgentLock", "LockHeld", "default_lock_path"]
 
@@ -47,30 +61,74 @@ class AgentLock:
     def held(self) -> bool:
         return self._fd is not None
 
+    def _read(self) -> tuple[str, float | None]:
+        try:
+            parts = self.path.read_text().split()
+        except OSError:
+            return "?", None
+        try:
+            beat = float(parts[1]) if len(parts) > 1 else None
+        except ValueError:
+            beat = None
+        return (parts[0] if parts else "?"), beat
+
     def holder(self) -> str:
         """The pid written by the holder ("?" when it cannot be read)."""
-        try:
-            return self.path.read_text().strip() or "?"
-        except OSError:
-            return "?"
+        return self._read()[0]
 
-    def acquire(self, wait: bool = False) -> None:
+    def last_beat(self) -> float | None:
+        """The holder's last beat (``time.monotonic()``), None before its first."""
+        return self._read()[1]
+
+    def acquire(self, wait: bool = False, watchdog_s: float = 0.0, poll_s: float = 0.01) -> None:
         """Take the lock; without ``wait``, raise :class:`LockHeld` if another process
-        holds it; with ``wait``, block until the holder is gone."""
+        holds it; with ``wait``, until the holder is gone — or, with ``watchdog_s`` > 0,
+        until its beat is that old: then kill it (SIGKILL) and take over."""
         if self._fd is not None:
             return
+        while True:
+            try:
+                return self._try()
+            except LockHeld:
+                if not wait:
+                    raise
+            if watchdog_s > 0:
+                self._watch(watchdog_s)
+            time.sleep(poll_s)
+
+    def _try(self) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
             os.close(fd)
             if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
                 raise LockHeld(f"{self.path} is held by pid {self.holder()}") from None
             raise
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
         self._fd = fd
+        os.ftruncate(fd, 0)
+        self.beat(None)
+
+    def _watch(self, watchdog_s: float) -> None:
+        pid, beat = self._read()
+        if beat is None or not pid.isdigit() or int(pid) == os.getpid():
+            return
+        age = time.monotonic() - beat
+        if age > watchdog_s:
+            log.warning("standby: the agent holding %s (pid %s) has not ticked for %.2f s: killing it",
+                        self.path, pid, age)
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+    def beat(self, now: float | None) -> None:
+        """Write our pid and ``now`` (``time.monotonic()``; None: not ticking yet) into the file."""
+        if self._fd is None:
+            return
+        line = f"{os.getpid()}" + ("" if now is None else f" {now:.3f}")
+        os.pwrite(self._fd, line.ljust(_LINE - 1).encode() + b"\n", 0)
 
     def release(self) -> None:
         if self._fd is not None:

@@ -66,6 +66,41 @@ def test_a_second_lock_is_refused_with_the_holders_pid(tmp_path: Path) -> None:
         holder.kill()
 
 
+def test_the_watchdog_kills_a_holder_that_stops_beating_and_only_then(tmp_path: Path) -> None:
+    """A holder that beats (its loop ticks) is waited for; once it is stopped (SIGSTOP: alive,
+    lock held, no beat) the standby kills it and takes the lock."""
+    import threading
+
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import time
+        from onboard.runtime.standby import AgentLock
+        lock = AgentLock({str(tmp_path / "l.lock")!r})
+        lock.acquire()
+        print("held", flush=True)
+        while True:
+            lock.beat(time.monotonic())
+            time.sleep(0.02)
+    """)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        mine = AgentLock(tmp_path / "l.lock")
+        th = threading.Thread(target=mine.acquire, kwargs={"wait": True, "watchdog_s": 0.3}, daemon=True)
+        th.start()
+        th.join(1.5)
+        assert th.is_alive() and holder.poll() is None  # beating: waited for, not killed
+        assert AgentLock(tmp_path / "l.lock").last_beat() is not None
+        holder.send_signal(signal.SIGSTOP)
+        t_stop = time.monotonic()
+        th.join(10.0)
+        assert not th.is_alive() and mine.held
+        assert holder.wait(10) == -signal.SIGKILL
+        print(f"watchdog: lock taken {time.monotonic() - t_stop:.2f} s after the SIGSTOP")
+        assert mine.holder() == str(os.getpid()) and mine.last_beat() is None  # ours, not ticking yet
+        mine.release()
+    finally:
+        holder.kill()
+
+
 def test_a_second_agent_on_one_link_is_refused_and_a_standby_takes_over_when_it_is_killed(tmp_path: Path) -> None:
     udp, zport, robot = free_udp_port(), free_tcp_port(), f"sb{free_tcp_port()}"
     cfg = _config(tmp_path, udp, zport, robot)

@@ -123,12 +123,29 @@ def test_agent_killed_for_good_its_standby_takes_over_and_the_robot_flies_on(tmp
     assert rc == 0 and r["passed"], (rc, r["lines"], err[-2000:])
     assert r["tilt_max_deg"] < 30.0, r["lines"]
     (t,) = r["takeovers"]
-    assert t["agent"] == 1 and t["killed"] == "agent1", t
+    assert t["agent"] == 1 and t["struck"] == "agent1", t
     # back before the peers count it lost, and before its PX4's offboard-loss failsafe
     assert t["zeta_outage_s"] is not None and t["zeta_outage_s"] < PEER_LOST_S, t
     assert t["setpoint_outage_s"] is not None and t["setpoint_outage_s"] < PEER_LOST_S, t
     # no failsafe: the robot landed when the script said, every agent for "land command"
     assert not r["failsafe_landing"], {i: a.get("land_reason") for i, a in r["agents"].items()}
+
+
+def test_agent_stalled_3_s_its_standby_kills_it_takes_over_and_the_robot_flies_on(tmp_path: Path) -> None:
+    """SIGSTOP for 3 s (before: the robot landed tipped, 57–141°): the stopped agent keeps its
+    lock, but its loop stops beating; its standby's watchdog (``standby_watchdog_s`` 0.5 s) kills
+    it and takes over: flown through."""
+    rc, out, err, r = run_fault(tmp_path / "demo", "stop:agent1@10+3", standby=True)
+    _show("SIGSTOP agent1 3 s, standby", r)
+    print("takeover:", r.get("takeovers"))
+    _guarantees(r, "stop with standby")
+    assert rc == 0 and r["passed"] and r["tilt_max_deg"] < 30.0, (rc, r["lines"], err[-2000:])
+    (t,) = r["takeovers"]
+    assert t["agent"] == 1 and t["struck"] == "agent1" and t["fault"] == "stop", t
+    assert t["zeta_outage_s"] is not None and t["zeta_outage_s"] < PEER_LOST_S, t
+    assert not r["failsafe_landing"], {i: a.get("land_reason") for i, a in r["agents"].items()}
+    log = (tmp_path / "demo" / "logs" / "agent1-standby.log").read_text()
+    assert "has not ticked for" in log and "killing it" in log, log[-2000:]
 
 
 def test_agent_stalled_1_2_s_is_flown_through(tmp_path: Path) -> None:

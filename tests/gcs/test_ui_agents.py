@@ -172,7 +172,7 @@ def test_operator_keys_in_footer_and_palette(tmp_path: Path) -> None:
         async def scenario() -> None:
             app = OperatorApp(f.station, refresh_s=0.5)  # the pilot waits for idle after each key
             async with app.run_test(size=(160, 50)) as pilot:
-                await pilot.pause(0.2)
+                await _until(pilot, lambda: len(_footer(app)) >= 8)  # drawn (slower on a loaded machine)
                 foot = _footer(app)
                 for desc, key in {"arm": "^a", "offboard": "^o", "land": "^l", "disarm": "^d", "KILL": "^k",
                                   "controller": "^t", "reset": "^r", "quit": "^q"}.items():

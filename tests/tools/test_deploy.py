@@ -15,6 +15,7 @@ import shutil
 import signal
 import stat
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -93,6 +94,10 @@ def agent_cfg(d: Path, name: str, **content) -> str:
     return str(p)
 
 
+def _exec(unit: str) -> str:
+    return next(ln for ln in unit.splitlines() if ln.startswith("ExecStart=")).strip()
+
+
 def base_port() -> int:
     # ports base*10 + index, index 1..3
     return random.randint(2000, 6400)
@@ -121,6 +126,18 @@ def test_deploy_two_pis_then_rollback_one(tmp_path, sshd, wheel, site, capsys):
         assert f"--config {cur}/agent.yaml" in unit and "[Install]" in unit
         assert f"WorkingDirectory={cur}\n" in unit
         assert (rd[n] / "units" / "fpr-agent.service.enabled").exists()
+        # its warm standby: a second unit, the same program; both wait on the lock (--standby)
+        standby = (rd[n] / "units" / "fpr-agent-standby.service").read_text()
+        assert "Description=FPR onboard agent (standby)" in standby
+        assert _exec(unit) == _exec(standby) and _exec(unit).endswith(" --standby")
+        assert (rd[n] / "units" / "fpr-agent-standby.service.enabled").exists()
+        def logs() -> list[str]:
+            return [(rd[n] / "units" / f"{u}.log").read_text() for u in ("fpr-agent.service", "fpr-agent-standby.service")]
+        end = time.monotonic() + 10
+        while not all(t.strip() for t in logs()) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert sorted("alive on" in t for t in logs()) == [False, True], logs()  # one commands, one waits
+        assert any("standby, waiting" in t for t in logs()), logs()
     calls = (site / "calls.log").read_text()
     assert "daemon-reload" in calls and "restart" in calls
 
@@ -266,12 +283,17 @@ from onboard.bus.config import BusConfig
 from onboard.configfile import convert
 ap = argparse.ArgumentParser()
 ap.add_argument("--config", required=True)
+ap.add_argument("--standby", action="store_true")
 a = ap.parse_args()
+signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+if a.standby:  # the real agent's lock (onboard.runtime.standby): one of the two units commands
+    from onboard.runtime.standby import AgentLock
+    lock = AgentLock(a.config + ".lock")
+    lock.acquire(wait=True)
 data = yaml.safe_load(open(a.config))
 bus = Bus(convert(data["bus"], BusConfig, a.config)).open()
 bus.token(keys.agent_alive(bus.cfg.robot, data["agent"]))
 print("alive on", data["bus"]["listen"], flush=True)
-signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
 while True:
     time.sleep(1)
 '''

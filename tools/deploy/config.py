@@ -56,6 +56,14 @@ class ServiceOptions(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     commands: dict[str, str] = {}         # override / define daemon_reload, enable, restart, is_active
     exec_start: str = "{venv}/bin/fpr-agent --config {config}"
     description: str = "FPR onboard agent"
+    #: a warm standby beside the agent (docs/failsafes.md, "A warm standby"): a second
+    #: unit ``<unit_name>-standby.service``, both run with ``--standby`` (whichever starts
+    #: first commands; the other takes over the moment it dies)
+    standby: bool = True
+
+    @property
+    def standby_unit_name(self) -> str:
+        return self.unit_name.removesuffix(".service") + "-standby.service"
 
     def __post_init__(self) -> None:
         known = {"daemon_reload", "enable", "restart", "is_active"}

@@ -271,11 +271,20 @@ class _HostRun:
             raise StepFailed(step, f"`{cmd}` exited {code}: {tail[0]}")
         return out
 
-    def _svc(self, name: str) -> str | None:
+    def _units(self) -> list[tuple[str, str]]:
+        """(unit name, remote unit path): the agent's, and its standby's when configured."""
+        svc, p = self.cfg.service, self.p
+        out = [(svc.unit_name, p.unit_path)]
+        if svc.standby:
+            out.append((svc.standby_unit_name, f"{p.unit_dir}/{svc.standby_unit_name}"))
+        return out
+
+    def _svc(self, name: str, unit: tuple[str, str] | None = None) -> str | None:
         tpl = self.cfg.service.command(name)
         if not tpl:
             return None
-        return tpl.format(unit=shlex.quote(self.cfg.service.unit_name), unit_path=_q(self.p.unit_path),
+        unit_name, unit_path = unit or self._units()[0]
+        return tpl.format(unit=shlex.quote(unit_name), unit_path=_q(unit_path),
                           remote_dir=_q(self.p.remote_dir), name=self.host.name, index=self.host.index,
                           robot=self.cfg.robot, host=self.host.host)
 
@@ -348,19 +357,23 @@ class _HostRun:
                            f"{p.current} -> {p.rel}")
             self.res.activated = True
             step = "install unit"
-            unit = render_unit(c.service.description,
-                               c.service.exec_start.format(venv=f"{p.current}/venv", config=f"{p.current}/agent.yaml",
-                                                           current=p.current, robot=c.robot, index=self.host.index,
-                                                           name=self.host.name, host=self.host.host),
-                               p.current, c.service.manager != "systemctl")
+            exec_start = c.service.exec_start.format(venv=f"{p.current}/venv", config=f"{p.current}/agent.yaml",
+                                                     current=p.current, robot=c.robot, index=self.host.index,
+                                                     name=self.host.name, host=self.host.host)
+            units = self._units()
+            if c.service.standby:
+                exec_start += " --standby"
             await self._sh(step, f"mkdir -p {_q(p.unit_dir)}")
-            self._say(step, f"write {p.unit_path}")
-            await self.r.write_text(p.unit_path, unit)
+            for k, (_name, path) in enumerate(units):
+                self._say(step, f"write {path}")
+                await self.r.write_text(path, render_unit(c.service.description + (" (standby)" if k else ""),
+                                                          exec_start, p.current, c.service.manager != "systemctl"))
             for name in ("daemon_reload", "enable", "restart"):
                 step = name.replace("_", "-")
-                cmd = self._svc(name)
-                if cmd:
-                    await self._sh(step, cmd)
+                for unit in units[:1] if name == "daemon_reload" else units:
+                    cmd = self._svc(name, unit)
+                    if cmd:
+                        await self._sh(step, cmd)
             step = "liveliness"
             self._say(step, self.checker.describe(self.host))
             if isinstance(self.r, DryRunRemote):
@@ -369,10 +382,11 @@ class _HostRun:
                 ok, detail = await self.checker.check(self.host, self.r.run)
             if not ok:
                 raise StepFailed(step, detail)
-            if (cmd := self._svc("is_active")) and not isinstance(self.r, DryRunRemote):
-                code, out, err = await self.r.run(cmd)
-                if code != 0:
-                    raise StepFailed("is-active", f"`{cmd}` exited {code}: {(err or out).strip()}")
+            for unit in units:
+                if (cmd := self._svc("is_active", unit)) and not isinstance(self.r, DryRunRemote):
+                    code, out, err = await self.r.run(cmd)
+                    if code != 0:
+                        raise StepFailed("is-active", f"`{cmd}` exited {code}: {(err or out).strip()}")
             self.res.alive = True
             self.res.notes.append(detail)
             await self._prune()
@@ -395,9 +409,10 @@ class _HostRun:
         self._say("rollback", f"{p.current} -> {self.res.previous}")
         code, _, err = await self.r.run(
             f"ln -sfn {_q(self.res.previous)} {_q(p.current)}.new && mv -Tf {_q(p.current)}.new {_q(p.current)}")
-        cmd = self._svc("restart")
-        if code == 0 and cmd:
-            code, _, err = await self.r.run(cmd)
+        for unit in self._units():
+            cmd = self._svc("restart", unit)
+            if code == 0 and cmd:
+                code, _, err = await self.r.run(cmd)
         self.res.rolled_back = code == 0
         if code != 0:
             self._say("rollback", f"FAILED: {err.strip()}")

@@ -203,7 +203,6 @@ def main(argv: list[str] | None = None) -> int:
         # process set-up for a steady loop (onboard.runtime.realtime); the
         # priority is set before the bus opens, so zenoh's threads inherit it
         limit_blas_threads(cfg.blas_threads)
-        set_realtime(cfg.realtime_priority)
         lock = AgentLock(cfg.lock_file or default_lock_path(cfg.link.url))
         try:
             lock.acquire()
@@ -211,14 +210,18 @@ def main(argv: list[str] | None = None) -> int:
             if not args.standby:
                 raise LockHeld(f"agent {cfg.agent}: another process commands {cfg.link.url} ({held}); "
                                "--standby waits to take over") from None
+            # a standby prepares at normal priority: at the loop's SCHED_FIFO its imports
+            # would take the CPU from the agent it stands by (0.5 s stalls in the demo)
             parts = prepare_agent(cfg, placeholder_control=args.placeholder_control)
             log.info("agent %d: standby, ready: waiting for %s (%s)", cfg.agent, lock.path, held)
             lock.acquire(wait=True, watchdog_s=cfg.standby_watchdog_s)
             t_over = time.monotonic()
+            set_realtime(cfg.realtime_priority)
             agent = parts.start()
             log.info("agent %d: standby taking over %s (link, bus, camera open in %.3f s)",
                      cfg.agent, cfg.link.url, time.monotonic() - t_over)
         else:
+            set_realtime(cfg.realtime_priority)
             agent = build_agent(cfg, placeholder_control=args.placeholder_control)
         gc.freeze()  # startup objects out of the collector's way: shorter GC pauses in the loop
         if cfg.lock_memory:

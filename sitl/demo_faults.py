@@ -45,6 +45,8 @@ from typing import Any
 
 import msgspec
 
+from sitl.demo_mavtap import GAP_S as TAP_GAP_S
+
 log = logging.getLogger("fpr-sitl.demo")
 
 __all__ = ["CHECKS", "BlackBox", "Fault", "FaultError", "Injector", "analyse", "parse_fault"]
@@ -220,15 +222,17 @@ class Injector:
 
     def _commanding(self, target: str) -> str:
         """The child that commands ``target``'s PX4: the lock holder among ``target`` and its standby."""
+        from onboard.runtime.standby import AgentLock
+
         lock = self.locks.get(target)
         if lock is None:
             return target
-        pid = lock.read_text().strip()
+        pid = AgentLock(lock).holder()
         for name in (target, f"{target}-standby"):
             p = self.children.procs.get(name)
             if p is not None and str(p.pid) == pid:
                 return name
-        raise RuntimeError(f"{lock}: held by pid {pid or '?'}, neither {target} nor {target}-standby")
+        raise RuntimeError(f"{lock}: held by pid {pid}, neither {target} nor {target}-standby")
 
 
 class BlackBox:
@@ -421,11 +425,13 @@ def analyse(out: Path, robot: str, n: int, faults: list[Fault], events: list[dic
         zeta_back = next((b for i, a, b in zg if i == k and a <= kill["t"] + 0.05 and b > kill["t"]), None)
         sp_back = next((x["to_mono"] for x in tap if x.get("event") == "setpoint_gap" and x["i"] == k
                         and x["to_mono"] > kill["mono"]), None)
-        if zeta_back is None and again is None:
+        if zeta_back is None and again is None and not kill.get("standby"):
             continue  # gone for good
+        # None: no pause longer than the black box's ZETA_GAP_S / the tap's GAP_S was seen
         back = {"agent": k, "struck": kill.get("child", kill["target"]), "fault": kill["action"],
                 "zeta_outage_s": round(zeta_back - kill["t"], 3) if zeta_back else None,
-                "setpoint_outage_s": round(sp_back - kill["mono"], 3) if sp_back else None}
+                "setpoint_outage_s": round(sp_back - kill["mono"], 3) if sp_back else None,
+                "resolution_s": {"zeta": ZETA_GAP_S, "setpoint": TAP_GAP_S}}
         if again is None:
             res.setdefault("takeovers", []).append(back)
             continue
@@ -488,7 +494,9 @@ def _lines(r: dict[str, Any]) -> list[str]:
     def line(ok: bool, text: str) -> str:
         return f"{'PASS' if ok else 'FAIL'}  {text}"
 
-    out = [line(not r["split_end"] and r["split_in_air_s"] < 0.5,
+    failed = [f"{e['action']} {e['target']}: {e['detail']}" for e in r["events"] if str(e["detail"]).startswith("FAILED")]
+    out = [line(not failed, "every fault injected" if not failed else "not injected: " + "; ".join(failed)),
+           line(not r["split_end"] and r["split_in_air_s"] < 0.5,
                 f"no split: autopilots armed at the end {r['armed_end']}, {r['split_in_air_s']:.1f} s split in the air"),
            line(r["all_disarmed"] or (r["all_armed"] and r["flying_end"]),
                 "every quadrotor disarmed" if r["all_disarmed"] else

@@ -124,9 +124,12 @@ def test_agent_killed_for_good_its_standby_takes_over_and_the_robot_flies_on(tmp
     assert r["tilt_max_deg"] < 30.0, r["lines"]
     (t,) = r["takeovers"]
     assert t["agent"] == 1 and t["struck"] == "agent1", t
-    # back before the peers count it lost, and before its PX4's offboard-loss failsafe
-    assert t["zeta_outage_s"] is not None and t["zeta_outage_s"] < PEER_LOST_S, t
-    assert t["setpoint_outage_s"] is not None and t["setpoint_outage_s"] < PEER_LOST_S, t
+    # back before the peers count it lost, and before its PX4's offboard-loss failsafe (None:
+    # no pause longer than the black box's / the tap's resolution, 0.15 / 0.1 s)
+    for what in ("zeta_outage_s", "setpoint_outage_s"):
+        assert t[what] is None or t[what] < PEER_LOST_S, t
+    log = (tmp_path / "demo" / "logs" / "agent1-standby.log").read_text()
+    assert "standby taking over" in log and "link_down -> offboard" in log, log[-2000:]
     # no failsafe: the robot landed when the script said, every agent for "land command"
     assert not r["failsafe_landing"], {i: a.get("land_reason") for i, a in r["agents"].items()}
 
@@ -142,6 +145,7 @@ def test_agent_stalled_3_s_its_standby_kills_it_takes_over_and_the_robot_flies_o
     assert rc == 0 and r["passed"] and r["tilt_max_deg"] < 30.0, (rc, r["lines"], err[-2000:])
     (t,) = r["takeovers"]
     assert t["agent"] == 1 and t["struck"] == "agent1" and t["fault"] == "stop", t
+    # the watchdog's 0.5 s and the takeover: a pause the black box sees, shorter than peer_lost_s
     assert t["zeta_outage_s"] is not None and t["zeta_outage_s"] < PEER_LOST_S, t
     assert not r["failsafe_landing"], {i: a.get("land_reason") for i, a in r["agents"].items()}
     log = (tmp_path / "demo" / "logs" / "agent1-standby.log").read_text()

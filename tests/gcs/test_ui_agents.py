@@ -202,7 +202,7 @@ def test_kill_key_without_the_keyboard_source(tmp_path: Path) -> None:
         async def scenario() -> None:
             app = OperatorApp(f.station, refresh_s=0.05)
             async with app.run_test(size=(160, 50)) as pilot:
-                await pilot.pause(0.2)
+                await _until(pilot, lambda: "KILL" in _footer(app))  # drawn (slower on a loaded machine)
                 assert _footer(app)["KILL"] == "^k"
                 assert "controller (^t)" not in [t for _, t, _ in app.operator_commands()]
                 await pilot.press("ctrl+p")  # the palette's input has its own ctrl+k (delete to the end)

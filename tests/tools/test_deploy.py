@@ -159,7 +159,6 @@ def test_deploy_two_pis_then_rollback_one(tmp_path, sshd, wheel, site, capsys):
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{base}2"]))
-    import time
     deadline = time.monotonic() + 20
     found = False
     while not found and time.monotonic() < deadline:

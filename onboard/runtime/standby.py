@@ -26,6 +26,7 @@ import os
 import re
 import signal
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -80,27 +81,41 @@ class AgentLock:
         """The holder's last beat (``time.monotonic()``), None before its first."""
         return self._read()[1]
 
-    def acquire(self, wait: bool = False, watchdog_s: float = 0.0, poll_s: float = 0.01) -> None:
+    def acquire(self, wait: bool = False, watchdog_s: float = 0.0, watch_every_s: float = 0.05) -> None:
         """Take the lock; without ``wait``, raise :class:`LockHeld` if another process
-        holds it; with ``wait``, until the holder is gone — or, with ``watchdog_s`` > 0,
-        until its beat is that old: then kill it (SIGKILL) and take over."""
+        holds it; with ``wait``, block until the holder is gone (the kernel wakes us) —
+        and, with ``watchdog_s`` > 0, every ``watch_every_s`` read the holder's beat:
+        once it is that old, kill the holder (SIGKILL) and take over."""
         if self._fd is not None:
             return
-        while True:
-            try:
-                return self._try()
-            except LockHeld:
-                if not wait:
-                    raise
-            if watchdog_s > 0:
-                self._watch(watchdog_s)
-            time.sleep(poll_s)
+        try:
+            return self._lock(blocking=False)
+        except LockHeld:
+            if not wait:
+                raise
+        if watchdog_s <= 0:
+            return self._lock(blocking=True)
+        got = threading.Event()
+        failed: list[BaseException] = []
 
-    def _try(self) -> None:
+        def take() -> None:
+            try:
+                self._lock(blocking=True)
+            except BaseException as exc:  # noqa: BLE001 - handed to the waiting thread
+                failed.append(exc)
+            got.set()
+
+        threading.Thread(target=take, name="fpr-standby-lock", daemon=True).start()
+        while not got.wait(watch_every_s):
+            self._watch(watchdog_s)
+        if failed:
+            raise failed[0]
+
+    def _lock(self, blocking: bool) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
         except OSError as exc:
             os.close(fd)
             if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):

@@ -456,7 +456,11 @@ def run_campaign(
     bar = Progress(len(runs), len(done), enabled=progress)
     t0 = time.perf_counter()
     timeline: list[tuple[float, int]] = []
-    docs_f = client.scatter(docs, broadcast=True)  # once per worker, not once per run
+    # once per worker, not once per run; one object under a fresh key: a dict scattered as is
+    # takes its own keys ('robot', 'scenario', 'sitl') as data keys, and a campaign right after
+    # another one on the same client then raced the release of the first one's data
+    # (CI: "Could not find data: ['robot', 'scenario']", every run failed)
+    (docs_f,) = client.scatter([docs], broadcast=True, hash=False)
     futures = [
         client.submit(run_one, docs_f, list(spec.parameters), r, key=f"{spec.name}-run-{r.index}",
                       retries=spec.retries, pure=False)

@@ -137,7 +137,8 @@ class AgentConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     #: the agent's own envelope for teleop references (clamped beyond it)
     teleop_limits: TeleopLimits = msgspec.field(default_factory=TeleopLimits)
     #: the lock file that makes one process command this link (onboard.runtime.standby);
-    #: None: ``$XDG_RUNTIME_DIR`` (or the temp dir) ``/fpr-agent-<link url>.lock``
+    #: None: ``$XDG_RUNTIME_DIR`` (or the temp dir) ``/fpr-agent-<link url>.lock``. Keep it
+    #: out of a release folder: the agents of two releases must share it
     lock_file: str | None = None
     #: a standby kills the agent it stands by if its loop has not ticked for this long
     #: (stopped, deadlocked) and takes over; 0: only when it dies (docs/failsafes.md)

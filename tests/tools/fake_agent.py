@@ -1,8 +1,8 @@
 """Stand-in for fpr-agent in the deployment tests: declares the zenoh liveliness
 token the real agent declares, unless its config has ``theta0_deg: 13.0`` (the
 tests' way of shipping a config that makes the agent die at start). With
-``--standby`` it takes the real agent's lock (onboard.runtime.standby, on
-``<config>.lock``) and waits for it, as the real one does."""
+``--standby`` it takes the real agent's lock (onboard.runtime.standby, named
+after its endpoint as the real one's is after its link) and waits for it."""
 
 import argparse
 import json
@@ -24,10 +24,10 @@ if cfg.get("theta0_deg") == 13.0:
     print("refusing this config", flush=True)
     sys.exit(3)
 signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
-if a.standby:
-    from onboard.runtime.standby import AgentLock
+if a.standby:  # one lock per link, whatever the release (the real one: default_lock_path(link.url))
+    from onboard.runtime.standby import AgentLock, default_lock_path
 
-    lock = AgentLock(a.config + ".lock")
+    lock = AgentLock(default_lock_path(a.listen))
     print("standby, waiting", flush=True)
     lock.acquire(wait=True)
 conf = zenoh.Config()

@@ -148,8 +148,8 @@ def test_deploy_two_pis_then_rollback_one(tmp_path, sshd, wheel, site, capsys):
                                 "key": "fpr/test/agent/{index}/alive", "timeout_s": 4})
     assert main(["--config", str(cfg), "--wheel", str(wheel), "--release", "r2"]) == 1
     out = capsys.readouterr().out
-    assert "deployment of r2: INCOMPLETE" in out
-    assert "pi1: OK, running release r2" in out
+    assert "deployment of r2: INCOMPLETE" in out, out
+    assert "pi1: OK, running release r2" in out, out
     line = next(ln for ln in out.splitlines() if ln.strip().startswith("pi2:"))
     assert "ROLLED BACK to" in line and "r1" in line and "liveliness" in line
     assert os.readlink(rd["pi1"] / "current").endswith("r2")
@@ -285,11 +285,11 @@ ap.add_argument("--config", required=True)
 ap.add_argument("--standby", action="store_true")
 a = ap.parse_args()
 signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
-if a.standby:  # the real agent's lock (onboard.runtime.standby): one of the two units commands
-    from onboard.runtime.standby import AgentLock
-    lock = AgentLock(a.config + ".lock")
-    lock.acquire(wait=True)
 data = yaml.safe_load(open(a.config))
+if a.standby:  # the real agent's lock (onboard.runtime.standby): one of the two units commands
+    from onboard.runtime.standby import AgentLock, default_lock_path
+    lock = AgentLock(default_lock_path(data["bus"]["listen"][0]))
+    lock.acquire(wait=True)
 bus = Bus(convert(data["bus"], BusConfig, a.config)).open()
 bus.token(keys.agent_alive(bus.cfg.robot, data["agent"]))
 print("alive on", data["bus"]["listen"], flush=True)

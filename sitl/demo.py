@@ -414,9 +414,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         # ---- stage: every agent ready
         _wait_ready(monitor, args.ready_timeout, checkpoint)
         # the standbys once every agent commands its PX4 (holds its lock): the same program, the same config
-        for i, p in enumerate(agent_cfgs if args.standby else []):
-            children.start(f"agent{i}-standby", hosts.prefix(f"agent{i}") + [
-                py, "-m", "onboard.agent", "--config", str(p), "--duration", str(life_s), "--standby"])
+        for i in range(n if args.standby else 0):
+            children.start(f"agent{i}-standby", children.argv[f"agent{i}"])
         log.info("demo: all %d agents ready (%.1f s after start); starting the ground station", n, time.monotonic() - t_start)
         # ---- stage: the ground station plays the script and records
         gcs = children.start("gcs", hosts.prefix("gcs") + [py, "-m", "gcs.cli", "--config", str(gcs_cfg), "run",

@@ -66,11 +66,12 @@ class Agent:
         bus: Bus | None = None,
         camera: CameraSource | None = None,
         clock: Clock | None = None,
+        fallback: ControlLaw | None = None,
     ) -> None:
         self.cfg = cfg
         self.i = cfg.agent
         self.clock: Clock = clock or MonotonicClock()
-        self.core = AgentCore(cfg, n_agents, estimator, control)
+        self.core = AgentCore(cfg, n_agents, estimator, control, fallback=fallback)
         self.link = link if link is not None else MavLink(cfg.link)
         self.bus = bus if bus is not None else Bus(cfg.bus, clock=self.clock.now)
         self.bus.open()
@@ -114,6 +115,8 @@ class AgentParts:
     control: ControlLaw
     camera: EstimationConfig | None
     clock: Clock | None = None
+    #: the law flown while ``control`` raises (:meth:`DecentralizedControl.backup`)
+    fallback: ControlLaw | None = None
 
     def start(self) -> Agent:
         """Open the camera, the link and the bus: the agent, ready to :meth:`Agent.run`."""
@@ -131,7 +134,8 @@ class AgentParts:
                 camera = bus_camera = ZenohCamera(cfg.agent)
             else:
                 camera = QueueCamera(latest_only=True) if est_cfg.camera.source == "sim" else open_camera(est_cfg.camera)
-        agent = Agent(cfg, self.estimator, self.control, n_agents=self.n_agents, camera=camera, clock=self.clock)
+        agent = Agent(cfg, self.estimator, self.control, n_agents=self.n_agents, camera=camera, clock=self.clock,
+                      fallback=self.fallback)
         if bus_camera is not None:  # subscribes on the agent's own zenoh session
             bus_camera.attach(agent.bus.session, cfg.bus.robot)
         return agent
@@ -159,10 +163,12 @@ def prepare_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_cont
 
         control = DecentralizedControl(params, load_gains(cfg.gains_config), cfg.agent,
                                        BatteryThrust(cfg.battery.a_f, cfg.battery.b_f))
+        fallback: ControlLaw | None = control.backup()
     else:
         control = HoverHoldControl(FPRModel(params), cfg.agent, cfg.battery.a_f, cfg.battery.b_f)
+        fallback = None
         log.warning("agent %d: using the %s", cfg.agent, HoverHoldControl.label)
-    return AgentParts(cfg, params.n, estimator, control, est_cfg, clock)
+    return AgentParts(cfg, params.n, estimator, control, est_cfg, clock, fallback)
 
 
 def build_agent(cfg: AgentConfig, clock: Clock | None = None, placeholder_control: bool = False) -> Agent:

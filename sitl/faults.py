@@ -45,6 +45,8 @@ class Fault(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     #: ``agent`` with an end: the process is restarted then (a new one, as systemd's
     #: Restart=always), rather than continued (SIGCONT)
     restart: bool = False
+    #: ``controller``: the agent's fallback law raises too (a fault of what both share)
+    fallback_too: bool = False
 
     def __post_init__(self) -> None:
         check_finite("start_s", self.start_s)

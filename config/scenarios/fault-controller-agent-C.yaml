@@ -1,9 +1,8 @@
 # Agent 1's controller raises from 8 s on (issue 16: it sent no setpoint, its PX4
-# landed it alone, silently). Now it alerts, marks its zeta invalid (the peers go
-# NC), and after failsafe.controller_fail_s (1.5 s) the robot lands as one while
-# its PX4, which held the last setpoint, lands it at COM_OF_LOSS_T (2 s).
-# Not survivable level on this plant (docs/failsafes.md): the limit below is what
-# the issue asks, and this scenario fails it.
+# landed it alone, silently). Now it alerts, flies its fallback law (a second,
+# independent instance of the controller in NC, on the reference numpy model),
+# marks its zeta invalid (the peers go NC), and after failsafe.controller_fail_s
+# (1.5 s) the robot lands as one (docs/failsafes.md).
 name: fault-controller-agent-C
 kind: hover
 controller: C

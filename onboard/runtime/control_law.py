@@ -44,12 +44,20 @@ class DecentralizedControl:
 
     label = "onboard.control.Controller"
 
-    def __init__(self, params: RobotParams, gains: ControlGains, index: int, battery: BatteryThrust | None) -> None:
+    def __init__(self, params: RobotParams, gains: ControlGains, index: int, battery: BatteryThrust | None,
+                 backend: str | None = None) -> None:
         self.n = params.n
         self.index = index
-        self.ctrl = Controller(params, gains, index, battery)
+        self.ctrl = Controller(params, gains, index, battery, backend)
         self.last = None
         self._thrust = 0.0  # the own last command: ζ_i's f_t,i (4.36, 4.37)
+
+    def backup(self) -> "DecentralizedControl":
+        """A second, independent instance of this law for the agent's fallback
+        (:class:`onboard.runtime.core.AgentCore`): its own state (integral, observer)
+        and the reference numpy model instead of Pinocchio (docs/failsafes.md)."""
+        c = self.ctrl
+        return DecentralizedControl(c.params, c.gains, self.index, c.battery, backend="numpy")
 
     def reset(self) -> None:
         self.ctrl.reset()

@@ -40,6 +40,7 @@ core is made).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections import OrderedDict
@@ -79,6 +80,8 @@ _AUTO, _AUTO_LAND = 4, 6  # PX4 custom main mode AUTO, sub mode LAND
 _REFUSAL_ALERT_S = 5.0
 #: the alert of an agent without a command key
 NO_KEY_ALERT = "no command_key: every command and teleop refused"
+FALLBACK_ALERT = "flying the fallback law"
+FALLBACK_ERROR_ALERT = "fallback law error"
 
 
 @dataclass
@@ -155,10 +158,12 @@ class AgentCore:
 
     def __init__(
         self, cfg: AgentConfig, n_agents: int, estimator: StateEstimator, control: ControlLaw,
-        *, auth: CommandAuth | None = None,
+        *, auth: CommandAuth | None = None, fallback: ControlLaw | None = None,
     ) -> None:
         """``auth``: how commands and teleop are verified; default: with the key file
-        ``cfg.command_key`` (read here, once), or refusing everything without one."""
+        ``cfg.command_key`` (read here, once), or refusing everything without one.
+        ``fallback``: a second, independent law flown in NC while ``control`` raises
+        (docs/failsafes.md "A controller that raises"); None: no setpoint then."""
         self.cfg = cfg
         self.i = cfg.agent
         self.n = n_agents
@@ -166,6 +171,8 @@ class AgentCore:
             raise ValueError(f"agent index {self.i} out of range for a robot with {n_agents} legs")
         self.estimator = estimator
         self.control = control
+        self.fallback = fallback
+        self.on_fallback = False          #: the fallback law flies this quadrotor
         self.sup = Supervisor(cfg.failsafe, n_agents, self.i, math.radians(cfg.theta0_deg))
         self.touchdown = Touchdown(cfg.landing, cfg.failsafe.descent_rate_mps)
         self.state = "link_down"
@@ -176,6 +183,7 @@ class AgentCore:
                 self.alerts.add(label.split(" (")[0])
         # counters (telemetry, tests)
         self.controller_errors = 0
+        self.fallback_errors = 0
         self.estimator_errors = 0
         self.mismatched_info = 0
         self.setpoints_sent = 0
@@ -474,9 +482,7 @@ class AgentCore:
             return None
         try:
             sp = _checked(self.control.step(now, own, peers if self.comm_mode == "C" else [None] * self.n, ref, vs))
-            self._ctrl_fail_since = None
-            self.alerts.discard("controller error")
-        except Exception as exc:  # noqa: BLE001 - count, alert, no setpoint, ζ invalid
+        except Exception as exc:  # noqa: BLE001 - count, alert, ζ invalid, the fallback law (or no setpoint)
             self.controller_errors += 1
             self.alerts.add("controller error")
             if self.controller_errors == 1 or self.controller_errors % 100 == 0:
@@ -485,12 +491,42 @@ class AgentCore:
                 self._ctrl_fail_since = now
             if self.state == "offboard" and now - self._ctrl_fail_since >= self.cfg.failsafe.controller_fail_s:
                 self._land(now, "controller failing", failsafe=True)
-            return None
+            sp = self._fallback_step(now, own, ref, vs)
+            if sp is None:
+                return None
+        else:
+            if self._ctrl_fail_since is not None:
+                self._event("controller back: flying it again", logging.INFO)
+            self._ctrl_fail_since = None
+            self.on_fallback = False
+            self.alerts.difference_update(("controller error", FALLBACK_ALERT, FALLBACK_ERROR_ALERT))
         if self.state == "landing":
             sp = self.touchdown.shape(now, sp, vs)
         self.setpoints_sent += 1
         self._last_thrust = sp.thrust_n
         self.setpoint = sp
+        return sp
+
+    def _fallback_step(self, now: float, own: Estimate, ref: Reference, vs: VehicleState) -> Setpoint | None:
+        """The fallback law's setpoint while the controller raises: NC (the peers see
+        this agent's ζ invalid and fly NC too), from a fresh state; None if there is
+        none or it raises as well."""
+        if self.fallback is None:
+            return None
+        if not self.on_fallback:
+            self.on_fallback = True
+            self.fallback.reset()
+            self.alerts.add(FALLBACK_ALERT)
+            self._event("controller error: flying the fallback law (NC)")
+        try:
+            sp = _checked(self.fallback.step(now, own, [None] * self.n, dataclasses.replace(ref, comm_mode="NC"), vs))
+        except Exception as exc:  # noqa: BLE001 - no setpoint: its PX4 holds the last one
+            self.fallback_errors += 1
+            self.alerts.add(FALLBACK_ERROR_ALERT)
+            if self.fallback_errors == 1 or self.fallback_errors % 100 == 0:
+                log.exception("agent %d: fallback law failed too (%d): %s", self.i, self.fallback_errors, exc)
+            return None
+        self.alerts.discard(FALLBACK_ERROR_ALERT)
         return sp
 
     # -- commands ------------------------------------------------------------

@@ -251,16 +251,20 @@ def lockstep_agents(
             cfg.battery.a_f, cfg.battery.b_f)
         control: ControlLaw = (control_laws[i] if control_laws is not None
                                else DecentralizedControl(params, gains, i, battery))
+        fallback = control.backup() if isinstance(control, DecentralizedControl) else None
         port: AutopilotPort = (autopilot_ports[i] if autopilot_ports is not None
                                else LoopbackAutopilot(ap, frozen_battery=frozen_battery))
         if faults is not None:
             fc = faults
             if any(f.kind == "controller" and f.agent == i for f in fc.faults):
                 control = FailingLaw(control, lambda t: fc.on("controller", i, t))
+                if fallback is not None and any(f.kind == "controller" and f.agent == i and f.fallback_too
+                                                for f in fc.faults):
+                    fallback = FailingLaw(fallback, lambda t: fc.on("controller", i, t))
             if any(f.kind == "autopilot_link" and f.agent == i for f in fc.faults):
                 port = CutLink(port, lambda t: fc.since("autopilot_link", i, t), cfg.link.timeout_s)
         core = AgentCore(cfg, params.n, ZetaEstimator(params, i, pose), control,
-                         auth=CommandAuth(hub.command_key))
+                         auth=CommandAuth(hub.command_key), fallback=fallback)
         camera = None if cams is None else cams[i].sink
         return AgentDriver(core, port, hub.port(i), camera)
 

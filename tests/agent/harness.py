@@ -121,8 +121,10 @@ class Rig:
 
 
 def make_rig(index=0, failsafe=None, estimator=None, start_peer=True, signed=True, agent_extra=None,
-             link_extra=None, **peer_kw) -> Rig:
-    """``signed``: the agent has a command key and the rig's ground station signs with it."""
+             link_extra=None, control=None, fallback=None, **peer_kw) -> Rig:
+    """``signed``: the agent has a command key and the rig's ground station signs with it.
+    ``control``: wraps the rig's recording law (``control(law) -> law``); ``fallback``:
+    the agent's fallback law."""
     robot = f"a{os.getpid()}x{free_tcp_port()}"
     udp = free_udp_port()
     port = free_tcp_port()
@@ -149,7 +151,7 @@ def make_rig(index=0, failsafe=None, estimator=None, start_peer=True, signed=Tru
     params = load_robot(ROBOT_YAML)
     est = estimator or PlaceholderEstimator(index, math.radians(45))
     ctrl = RecordingController(HoverHoldControl(FPRModel(params), index, 8.02, -61.66))
-    agent = Agent(cfg, est, ctrl, n_agents=params.n)
+    agent = Agent(cfg, est, ctrl if control is None else control(ctrl), n_agents=params.n, fallback=fallback)
     peer = Px4Peer(remote_port=udp, sysid=index + 1, **peer_kw)
     if start_peer:
         peer.start()

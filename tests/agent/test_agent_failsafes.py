@@ -151,3 +151,48 @@ def test_bad_bus_payloads_are_counted_not_raised():
         assert a.core.controller_errors == 0
     finally:
         rig.close()
+
+
+def test_a_raising_controller_flies_the_fallback_law_and_says_so():
+    """Issue 16: a controller error never leaves the quadrotor without a setpoint while
+    the fallback law flies (NC, its own state); with the fallback raising too there is
+    none (its PX4 holds the last one); the controller back, it flies again."""
+    from onboard.model import FPRModel, load_robot
+    from onboard.runtime.control_law import HoverHoldControl
+    from sitl.faults import FailingLaw
+    from tests.agent.harness import ROBOT_YAML, RecordingController
+
+    broken = {"primary": False, "fallback": False}
+    backup = RecordingController(HoverHoldControl(FPRModel(load_robot(ROBOT_YAML)), 0, 8.02, -61.66))
+    rig = make_rig(control=lambda law: FailingLaw(law, lambda t: broken["primary"]),
+                   fallback=FailingLaw(backup, lambda t: broken["fallback"]))
+    try:
+        core = rig.agent.core
+        zeta = rig.gcs.inbox(keys.agent_info(rig.robot, 0), AgentInfo)
+
+        def alerts() -> list[str]:
+            t = rig.telemetry()
+            return t.alerts if t is not None else []
+
+        assert rig.tick_until(lambda: core.setpoints_sent > 5)
+        assert not backup.refs  # the fallback idles while the controller works
+        broken["primary"] = True
+        n0 = core.setpoints_sent
+        assert rig.tick_until(lambda: core.controller_errors >= 10)
+        assert core.setpoints_sent >= n0 + 9  # every tick still has a setpoint: the fallback's
+        assert backup.refs[-1].comm_mode == "NC" and backup.peers[-1] == [None] * 3
+        assert rig.tick_until(lambda: "flying the fallback law" in alerts() and "controller error" in alerts())
+        assert rig.tick_until(lambda: (z := zeta.latest(keys.agent_info(rig.robot, 0))) is not None
+                              and not z.msg.valid)  # the peers fly NC
+        broken["fallback"] = True
+        assert rig.tick_until(lambda: core.fallback_errors >= 3)
+        n1 = core.setpoints_sent
+        rig.ticks(0.2)
+        assert core.setpoints_sent == n1  # nothing left to fly: no setpoint
+        assert "fallback law error" in core.alerts
+        broken["primary"] = broken["fallback"] = False
+        assert rig.tick_until(lambda: core.setpoints_sent > n1 + 5 and not core.on_fallback)
+        assert rig.tick_until(lambda: not {"flying the fallback law", "fallback law error"} & set(alerts()))
+        assert rig.tick_until(lambda: (z := zeta.latest(keys.agent_info(rig.robot, 0))) is not None and z.msg.valid)
+    finally:
+        rig.close()

@@ -5,7 +5,9 @@ scenario``): each agent core on its own MAVLink link to its PX4, as on the robot
   agent disarms (issue 15: with real PX4 the agents never disarmed);
 * fault-kill-restart-agent-C: agent 1 killed in flight and restarted 0.8 s later;
   its PX4, which held the last setpoint (COM_OF_LOSS_T 2 s), is taken over again;
-* fault-peers-cut-C: no ζ between the agents: NC, then the robot lands as one.
+* fault-peers-cut-C: no ζ between the agents: NC, then the robot lands as one;
+* fault-controller-agent-C: agent 1's controller raises for good; it flies its
+  fallback law and the robot lands as one, level (before: 139°, a split).
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ import pytest
 from tests.px4.test_px4_cli import _configs, _fpr_sitl
 
 
-@pytest.mark.parametrize("name", ["land-C", "fault-kill-restart-agent-C", "fault-peers-cut-C"])
+@pytest.mark.parametrize("name", ["land-C", "fault-kill-restart-agent-C", "fault-peers-cut-C",
+                                  "fault-controller-agent-C"])
 def test_scenario_on_three_real_px4(name, px4_build, ports, tmp_path, no_px4_left) -> None:
     common, _ = _configs(tmp_path, ports)
     r = _fpr_sitl([*common, "--autopilot", "px4-sitl", "--px4", str(px4_build.root),
@@ -29,5 +32,5 @@ def test_scenario_on_three_real_px4(name, px4_build, ports, tmp_path, no_px4_lef
     m = out["rmse"]
     if name == "land-C":
         assert m["touchdown_speed_mps"] < 0.3 and m["landing_to_disarm_s"] < 10.0
-    if name == "fault-peers-cut-C":
+    if name in ("fault-peers-cut-C", "fault-controller-agent-C"):  # peer_lost_s / controller_fail_s
         assert m["others_landing_after_fault_s"] == pytest.approx(1.5, abs=0.15)

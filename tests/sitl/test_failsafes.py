@@ -24,7 +24,7 @@ from tests.sitl.conftest import ROBOT_YAML, ROOT, SITL_YAML
 
 #: the faults the robot cannot fly level through on this plant (docs/failsafes.md); their
 #: scenario files keep the issue's criteria (tilt < 30°), which they fail
-NOT_LEVEL = ("fault-kill-agent-C", "fault-controller-agent-C")
+NOT_LEVEL = ("fault-kill-agent-C", "fault-controller-both-agent-C")
 
 
 def _fly(name: str):
@@ -45,7 +45,7 @@ def test_a_quadrotor_out_of_control_for_good_lands_the_robot_as_one(name, monkey
     assert r.rmse["touchdown_speed_mps"] < 1.0
     # the others land within failsafe.peer_lost_s / controller_fail_s (1.5 s) + a tick or two
     assert r.rmse["others_landing_after_fault_s"] == pytest.approx(1.5, abs=0.15)
-    # measured 48° (kill) and 40° (controller); before this issue 99-180° and a split
+    # measured 48° (kill) and 40° (controller and fallback law); before this issue 99-180° and a split
     assert r.rmse["tilt_max_deg"] < 55.0
     assert not crit["tilt max [deg] at most"].passed  # the issue's 30° is not reached: say so
 

@@ -173,6 +173,10 @@ class AgentInfo(BusMessage):
     #: landing: this agent felt the ground (its descent stopped); the agents ramp
     #: their thrust down together once every fresh peer says so (onboard.runtime.landing)
     touchdown: bool = False
+    #: landing: its quadrotor is in its PX4's hands (AUTO.LAND: this agent is lost to it,
+    #: or one of its peers is): a peer that sees it hands its own to AUTO.LAND too
+    #: (failsafe.landing "autopilot", docs/failsafes.md)
+    autopilot_land: bool = False
 
     def _check(self) -> None:
         # finite is not enough: a forged v = 1e200 m/s made two controllers raise

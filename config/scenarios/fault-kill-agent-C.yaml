@@ -1,8 +1,9 @@
-# kill -9 of agent 1 in flight (its process stops: no zeta, no setpoint). The
-# other agents see its zeta silent for failsafe.peer_lost_s (1.5 s) and land the
-# robot as one, in NC, at the autopilots' MPC_LAND_SPEED; agent 1's own PX4 takes
-# over after COM_OF_LOSS_T (2 s) and lands its quadrotor at that same speed
-# (docs/failsafes.md). Issue 16 measured before: tilt 99-180 deg, impact 3.6 m/s.
+# kill -9 of agent 1 in flight, for good (its process stops, or its whole computer:
+# no zeta, no setpoint). Its PX4 takes the quadrotor into AUTO.LAND at COM_OF_LOSS_T
+# (0.3 s) and holds its corner (MPC_XY_P 2, MPC_XY_VEL_P_ACC 5); the other agents see
+# its zeta silent for failsafe.peer_lost_s (0.5 s) and hand theirs to AUTO.LAND too:
+# the robot lands as one (docs/failsafes.md). Issue 16 measured before: tilt
+# 99-180 deg, impact 3.6 m/s; the previous design (OFFBOARD descent): 48 deg.
 name: fault-kill-agent-C
 kind: hover
 controller: C

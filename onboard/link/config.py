@@ -39,14 +39,16 @@ class LinkConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     compid: int = 191                    # MAV_COMP_ID_ONBOARD_COMPUTER
     autopilot_compid: int = 1            # MAV_COMP_ID_AUTOPILOT1
     heartbeat_hz: float = 1.0
-    timeout_s: float = 1.0               # nothing valid from PX4 this long -> link lost
+    timeout_s: float = 0.5               # nothing valid from PX4 this long -> link lost (its PX4 lands it at COM_OF_LOSS_T: the robot follows, docs/failsafes.md)
     command_timeout_s: float = 0.3       # resend a command without ack after this
     command_retries: int = 5
     offboard_prestream_s: float = 0.5    # setpoints streamed before OFFBOARD is requested
     streams_hz: dict[str, float] = msgspec.field(default_factory=_default_streams)
     #: parameters read from the autopilot: battery scaling (App. C), and what the
-    #: robot-level failsafes follow (its land speed, its offboard-loss timeout)
-    params: list[str] = msgspec.field(default_factory=lambda: ["MC_BAT_SCALE_EN", "MPC_LAND_SPEED", "COM_OF_LOSS_T"])
+    #: robot-level failsafes follow (its land speed, its offboard-loss timeout, its
+    #: horizontal position gains for a failsafe AUTO.LAND)
+    params: list[str] = msgspec.field(default_factory=lambda: [
+        "MC_BAT_SCALE_EN", "MPC_LAND_SPEED", "COM_OF_LOSS_T", "MPC_XY_P", "MPC_XY_VEL_P_ACC"])
     #: MAVLink 2 signing (docs/security.md): a file holding the key shared with this
     #: vehicle's PX4 (onboard.link.signing.load_key); every frame we send is signed and
     #: every frame we read must be (unsigned, badly signed or replayed: dropped, counted).

@@ -104,6 +104,8 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     "MPC_LAND_SPEED": (0.0, 10.0),
     "COM_OF_LOSS_T": (0.0, 60.0),
     "MPC_THR_HOVER": (0.0, 1.0),
+    "MPC_XY_P": (0.0, 2.0),
+    "MPC_XY_VEL_P_ACC": (0.0, 15.0),
 }
 
 

@@ -81,6 +81,11 @@ _REFUSAL_ALERT_S = 5.0
 #: the alert of an agent without a command key
 NO_KEY_ALERT = "no command_key: every command and teleop refused"
 FALLBACK_ALERT = "flying the fallback law"
+#: failsafe.landing "autopilot": the PX4 parameters it rests on (docs/failsafes.md): a lost
+#: agent's PX4 takes over within COM_OF_LOSS_T (0.5 s tipped the robot), and holds its
+#: corner with position gains at the top of PX4's ranges
+MAX_OF_LOSS_T = 0.4
+MIN_XY_GAINS = {"MPC_XY_P": 2.0, "MPC_XY_VEL_P_ACC": 5.0}
 FALLBACK_ERROR_ALERT = "fallback law error"
 
 
@@ -207,6 +212,9 @@ class AgentCore:
         #: why this agent, and so the robot, is landing ("" when it is not)
         self.land_reason = ""
         self.failsafe = False             #: the landing is a failsafe (descent at the autopilot's land speed)
+        #: the landing is flown by the autopilot's AUTO.LAND (a quadrotor of the robot is in its
+        #: PX4's hands; failsafe.landing "autopilot")
+        self.autopilot_land = False
         # internal
         self._actions: list[_Action] = []
         self._acked: OrderedDict[tuple[int, int], CommandAck] = OrderedDict()
@@ -235,7 +243,7 @@ class AgentCore:
             if new == "landing":
                 self.touchdown.start(now)
             if new in ("ready", "disarmed"):
-                self.land_reason, self.failsafe = "", False
+                self.land_reason, self.failsafe, self.autopilot_land = "", False, False
                 self._flight_t0 = None
                 self.alerts = {a for a in self.alerts if not a.startswith("landing: ")}
             self.state = new
@@ -244,13 +252,21 @@ class AgentCore:
     def _event(self, text: str, level: int = logging.WARNING) -> None:
         log.log(level, "agent %d: %s", self.i, text)
 
-    def _land(self, now: float, reason: str, *, failsafe: bool) -> None:
-        """Land this agent (and, through ζ_i, the robot)."""
+    def _land(self, now: float, reason: str, *, failsafe: bool, autopilot: bool = False) -> None:
+        """Land this agent (and, through ζ_i, the robot). ``autopilot``: a quadrotor of the
+        robot is in its PX4's hands, so (failsafe.landing "autopilot") this one is handed to
+        its AUTO.LAND too, also when it was already landing in OFFBOARD."""
+        by_autopilot = autopilot and self.cfg.failsafe.landing == "autopilot"
         if not self.land_reason:
             self.land_reason, self.failsafe = reason, failsafe
             if failsafe:
                 self.alerts.add(f"landing: {reason}")
-                self._event(f"robot failsafe: {reason}: landing")
+                self._event(f"robot failsafe: {reason}: landing" + (" (AUTO.LAND)" if by_autopilot else ""))
+        elif by_autopilot and not self.autopilot_land:
+            self._event(f"{reason}: handing the landing to AUTO.LAND")
+        if by_autopilot and not self.autopilot_land:
+            self.autopilot_land, self.failsafe = True, True
+            self._t_autopilot_land = -math.inf  # ask at once
         if self.state not in ("landing", "link_down"):
             self._set_state(now, "landing", reason)
 
@@ -275,10 +291,10 @@ class AgentCore:
 
         own = self._estimate(now, inp)
         peers = self._fresh_peers(now, inp.peers)
-        if self.state == "offboard":
-            why = self._robot_failsafe(now, inp)
-            if why:
-                self._land(now, why, failsafe=True)
+        if self.state == "offboard" or (self.state == "landing" and not self.autopilot_land):
+            why, failsafe, autopilot = self._robot_failsafe(now, inp)
+            if why and (self.state == "offboard" or autopilot):
+                self._land(now, why, failsafe=failsafe, autopilot=autopilot)
         if self.state == "landing":
             self._autopilot_landing(now, vs)
         if self.state in ("ready", "armed", "disarmed"):
@@ -310,7 +326,7 @@ class AgentCore:
     def _track_link(self, now: float, vs: VehicleState) -> None:
         if not vs.alive:
             if self.state in ("offboard", "landing"):  # its offboard-loss failsafe will land it
-                self._land(now, "PX4 link lost", failsafe=True)
+                self._land(now, "PX4 link lost", failsafe=True, autopilot=True)
             if self.state != "link_down":
                 self._set_state(now, "link_down", "autopilot link lost: stopped commanding")
             self.alerts.add("PX4 link down")
@@ -330,7 +346,19 @@ class AgentCore:
                 self._set_state(now, "armed" if vs.armed else "ready", "autopilot link up")
         if vs.params.get("MC_BAT_SCALE_EN") == 1:
             self.alerts.add("MC_BAT_SCALE_EN=1: double battery compensation")
-        if vs.params.get("COM_OF_LOSS_T", math.inf) <= self.cfg.failsafe.peer_lost_s:
+        self._check_params(vs.params)
+
+    def _check_params(self, params: dict[str, float]) -> None:
+        """Alerts for PX4 parameters that break the failsafe design (docs/failsafes.md)."""
+        fs = self.cfg.failsafe
+        loss = params.get("COM_OF_LOSS_T", math.nan)
+        if fs.landing == "autopilot":
+            if loss > MAX_OF_LOSS_T:
+                self.alerts.add(f"COM_OF_LOSS_T > {MAX_OF_LOSS_T:g} s: a lost agent's leg swings before its PX4 holds it")
+            for name, least in MIN_XY_GAINS.items():
+                if params.get(name, math.inf) < least:
+                    self.alerts.add(f"{name} < {least:g}: a quadrotor in AUTO.LAND cannot hold its corner")
+        elif loss <= fs.peer_lost_s:
             self.alerts.add("COM_OF_LOSS_T <= peer_lost_s: a lost agent's PX4 would land alone first")
 
     def _track_autopilot(self, now: float, vs: VehicleState) -> None:
@@ -343,17 +371,23 @@ class AgentCore:
         elif self.state == "offboard" and not vs.offboard:
             self._event(f"PX4 left OFFBOARD (now {vs.mode})")
             if vs.landed_state in _AIRBORNE:  # its own failsafe (or a pilot) took over in flight
-                self._land(now, f"autopilot took over ({vs.mode})", failsafe=True)
+                self._land(now, f"autopilot took over ({vs.mode})", failsafe=True, autopilot=True)
             else:
                 self._set_state(now, "armed", f"PX4 mode {vs.mode}")
         elif self.state in ("ready", "disarmed") and vs.armed:
             self._set_state(now, "armed", "PX4 armed")
+        elif self.state == "armed" and vs.landed_state in _AIRBORNE and not vs.offboard:
+            # flying without an agent (its failsafe took over while this process was not there,
+            # e.g. a restart after COM_OF_LOSS_T): join the robot's landing, by AUTO.LAND
+            self._land(now, f"its PX4 flies it alone ({vs.mode})", failsafe=True, autopilot=True)
         if self.state == "landing" and self.touchdown.disarm_due(now, vs):
             self._actions.append(_Action(None, "disarm", self._request("disarm"), now, "disarmed"))
             self._event("touchdown: disarming", logging.INFO)
 
-    def _robot_failsafe(self, now: float, inp: CoreInputs) -> str:
-        """In flight: why the robot must land now ("" if it need not)."""
+    def _robot_failsafe(self, now: float, inp: CoreInputs) -> tuple[str, bool, bool]:
+        """In flight: why the robot must land now ("" if it need not), whether as a
+        failsafe, and whether a quadrotor is in its PX4's hands (a peer lost, or a peer
+        landing so): the robot then lands by AUTO.LAND (:meth:`_land`)."""
         fs = self.cfg.failsafe
         t0 = self._flight_t0 if self._flight_t0 is not None else now
         for j in range(self.n):
@@ -361,21 +395,25 @@ class AgentCore:
             if j == self.i:
                 continue
             if rec is not None and rec.msg.agent == j and now - rec.t_rx <= fs.peer_timeout_s and rec.msg.landing:
-                return f"agent {j} is landing"
+                return f"agent {j} is landing", True, rec.msg.autopilot_land
             heard = rec.t_rx if rec is not None else -math.inf
             if now - max(heard, t0) > fs.peer_lost_s:
-                return f"agent {j} lost (no zeta for {now - max(heard, t0):.1f} s)"
+                return f"agent {j} lost (no zeta for {now - max(heard, t0):.1f} s)", True, True
         tele = self._teleop  # only the ground station's (signed) teleop says it is there
         heard = tele.t_rx if tele is not None else -math.inf
         if now - max(heard, t0) > fs.gcs_lost_s:
-            return f"ground station lost (no teleop for {now - max(heard, t0):.1f} s)"
-        return ""
+            return f"ground station lost (no teleop for {now - max(heard, t0):.1f} s)", True, False
+        return "", False, False
 
     def _autopilot_landing(self, now: float, vs: VehicleState) -> None:
-        """Landing while the autopilot is not in OFFBOARD: make sure it lands this quadrotor."""
-        if not (vs.alive and vs.armed) or vs.offboard:
+        """Make sure the autopilot lands this quadrotor: in a failsafe landing flown by AUTO.LAND
+        (asked again every 0.5 s until it is in it), or whenever it is not in OFFBOARD."""
+        if not (vs.alive and vs.armed):
             return
-        if (vs.main_mode, vs.sub_mode) != (_AUTO, _AUTO_LAND) and now - self._t_autopilot_land >= 2.0:
+        if vs.offboard and not self.autopilot_land:
+            return
+        retry = 0.5 if self.autopilot_land else 2.0
+        if (vs.main_mode, vs.sub_mode) != (_AUTO, _AUTO_LAND) and now - self._t_autopilot_land >= retry:
             self._t_autopilot_land = now
             self._request("land")
             self._event(f"robot landing ({self.land_reason}): asking the autopilot ({vs.mode}) to land")
@@ -492,7 +530,9 @@ class AgentCore:
             if self.state == "offboard" and now - self._ctrl_fail_since >= self.cfg.failsafe.controller_fail_s:
                 self._land(now, "controller failing", failsafe=True)
             sp = self._fallback_step(now, own, ref, vs)
-            if sp is None:
+            if sp is None:  # nothing to fly: its PX4 takes over at COM_OF_LOSS_T; the robot lands now
+                if self.state in ("offboard", "landing"):
+                    self._land(now, "controller failing, no setpoint", failsafe=True, autopilot=True)
                 return None
         else:
             if self._ctrl_fail_since is not None:
@@ -656,7 +696,8 @@ class AgentCore:
             return msgspec.structs.replace(
                 own.zeta, agent=self.i, thrust_n=max(0.0, self._last_thrust),
                 valid=own.zeta.valid and not self.holding and self._ctrl_fail_since is None,
-                landing=bool(self.land_reason), touchdown=self.state == "landing" and self.touchdown.contact,
+                landing=bool(self.land_reason), autopilot_land=self.autopilot_land,
+                touchdown=self.state == "landing" and self.touchdown.contact,
                 stamp_s=now, seq=self._seq_info,
             )
         except (ValueError, TypeError, msgspec.ValidationError) as exc:  # an estimate that is not a valid ζ

@@ -20,6 +20,7 @@ thesis frames (FLU in ENU, collective thrust 0..1): from the MAVLink endpoint
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -520,7 +521,8 @@ class Autopilot:
                 self._disarm("Disarmed by auto preflight disarming")
 
     def _refresh_gains(self) -> None:
-        """Attitude/rate gains from the PX4-named parameters (MC_*_P = 1/τ, MC_*RATE_*)."""
+        """Attitude/rate and horizontal position gains from the PX4-named parameters
+        (MC_*_P = 1/τ, MC_*RATE_*, MPC_XY_P, MPC_XY_VEL_P_ACC)."""
         p = self.params
         self._tau = np.array([1.0 / max(1e-6, p.value(k)) for k in ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")])
         self._rate_max = np.array(self.cfg.autopilot.gains.rate_max)
@@ -528,6 +530,8 @@ class Autopilot:
         self.pid.kp = np.array([p.value(f"MC_{a}RATE_P") for a in axes])
         self.pid.ki = np.array([p.value(f"MC_{a}RATE_I") for a in axes])
         self.pid.kd = np.array([p.value(f"MC_{a}RATE_D") for a in axes])
+        self.posctl.gains = dataclasses.replace(self.posctl.gains, xy_p=p.value("MPC_XY_P"),
+                                                xy_vel_p=p.value("MPC_XY_VEL_P_ACC"))
         self._gains_version = p.version
 
     def _battery_scale(self) -> float:

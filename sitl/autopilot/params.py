@@ -41,6 +41,8 @@ class ParamTable:
             ("COM_DISARM_LAND", 2.0, REAL32),  # auto-disarm after landing [s] (<= 0: off)
             ("COM_DISARM_PRFLT", 10.0, REAL32),  # auto-disarm if no takeoff after arming [s] (<= 0: off)
             ("MPC_LAND_SPEED", ap.land_speed_mps, REAL32),  # AUTO.LAND descent speed [m/s] (PX4: 0.7)
+            ("MPC_XY_P", ap.xy_p, REAL32),  # horizontal position gain (PX4: 0.95)
+            ("MPC_XY_VEL_P_ACC", ap.xy_vel_p, REAL32),  # horizontal velocity gain (PX4: 1.8)
             ("MPC_TKO_SPEED", 1.5, REAL32),  # AUTO.TAKEOFF climb speed [m/s]
             ("MIS_TAKEOFF_ALT", 2.5, REAL32),  # AUTO.TAKEOFF height above home [m]
             ("RTL_RETURN_ALT", 60.0, REAL32),  # AUTO.RTL return height above home [m]

@@ -37,11 +37,14 @@ def px4_params(
     """
     p: dict[str, float] = {
         "MAV_SYS_ID": cfg.mavlink.sysid_base + instance,  # the agents expect sysid 1 + i
-        # offboard loss: COM_OF_LOSS_T (> the agents' peer_lost_s), then land at MPC_LAND_SPEED,
-        # the speed the other agents' failsafe descent reads from their own PX4 (docs/failsafes.md)
+        # offboard loss: COM_OF_LOSS_T (short: before the leg swings), then AUTO.LAND, which the
+        # other agents join (docs/failsafes.md)
         "COM_OF_LOSS_T": cfg.autopilot.offboard_loss_timeout_s,
         "COM_OBL_RC_ACT": 4,  # Land
         "MPC_LAND_SPEED": cfg.autopilot.land_speed_mps,
+        # in a failsafe AUTO.LAND every quadrotor holds its corner against its leg (docs/failsafes.md)
+        "MPC_XY_P": cfg.autopilot.xy_p,
+        "MPC_XY_VEL_P_ACC": cfg.autopilot.xy_vel_p,
         "COM_RC_IN_MODE": 1,  # no RC transmitter in the loop
         "COM_RCL_EXCEPT": 4,  # ignore RC loss in Offboard
         "NAV_RCL_ACT": 0,

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import msgspec
 
@@ -216,6 +216,11 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     #: faults of one part (an agent's process, its autopilot link, controller or
     #: marker, the links between agents, the ground station), sitl.faults.Fault
     faults: list[Fault] = msgspec.field(default_factory=list)
+    #: fields of the agents' config (onboard.runtime.config.AgentConfig), e.g.
+    #: ``{failsafe: {landing: offboard, peer_lost_s: 1.5}}``; validated when the agents start
+    agent: dict[str, Any] = msgspec.field(default_factory=dict)
+    #: override of the autopilots' COM_OF_LOSS_T (config/sitl.yaml autopilot.offboard_loss_timeout_s)
+    offboard_loss_timeout_s: float | None = None
     criteria: Criteria = msgspec.field(default_factory=Criteria)
 
     def __post_init__(self) -> None:
@@ -228,6 +233,8 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
             check_positive("battery_capacity_mah", self.battery_capacity_mah)
         if self.yaw_constant_deg is not None:
             check_finite("yaw_constant_deg", self.yaw_constant_deg)
+        if self.offboard_loss_timeout_s is not None:
+            check_positive("offboard_loss_timeout_s", self.offboard_loss_timeout_s)
         if any(i < 0 for i in self.occluded_agents):
             raise FieldError("occluded_agents", self.occluded_agents, "must be agent indices >= 0")
         if not self.duration_s > self.criteria.after_s:
@@ -370,6 +377,9 @@ def _sitl_config(sc: Scenario, cfg: SitlConfig) -> SitlConfig:
         )
     if sc.joint_offset is not None:
         cfg = msgspec.structs.replace(cfg, physics=msgspec.structs.replace(cfg.physics, joint_offset=sc.joint_offset))
+    if sc.offboard_loss_timeout_s is not None:
+        cfg = msgspec.structs.replace(cfg, autopilot=msgspec.structs.replace(
+            cfg.autopilot, offboard_loss_timeout_s=sc.offboard_loss_timeout_s))
     return cfg
 
 
@@ -467,6 +477,7 @@ def _fly_agents(sc: Scenario, model: FPRModel, cfg: SitlConfig, sim: Simulation,
         pose_noise_m=sc.pose_noise_m, pose_noise_deg=sc.pose_noise_deg, seed=sc.seed,
         occluded=lambda i, t: window(sc.occlusion, t) and (not sc.occluded_agents or i in sc.occluded_agents),
         frozen_battery=not sc.battery_regulation, camera_sim=camera_sim, faults=faults, autopilot_ports=links,
+        agent_overrides=sc.agent or None,
     )
     rate = sc.ground_station.teleop.rate_hz if sc.ground_station else sc.control_rate_hz
     reference = scenario_reference(sc, model, gains, rate)

@@ -95,7 +95,9 @@ def test_teleop_silence_holds_current_chi():
 
 def test_marker_loss_holds_then_descends():
     est = PlaceholderEstimator(0, math.radians(45), always_fresh=False)
-    rig = make_rig(estimator=est, failsafe={"marker_stale_s": 0.3, "descent_after_s": 0.8, "descent_rate_mps": 0.25})
+    # no peer publishes here: peer_lost_s long, so that the marker failsafe acts first
+    rig = make_rig(estimator=est, failsafe={"marker_stale_s": 0.3, "descent_after_s": 0.8, "descent_rate_mps": 0.25,
+                                            "peer_lost_s": 60.0})
     try:
         a = rig.agent
         marker = {"on": True, "s": 0}

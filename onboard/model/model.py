@@ -185,6 +185,14 @@ class FPRModel:
         """``g(q)`` by the static model (2.86–2.91)."""
         return statics.gravity_static(self.params, self.frames(q))
 
+    def hover_forces(self, q: ArrayLike) -> Array:
+        """The quadrotors' thrust vectors holding the robot still at ``q``, (n, 3) in F_0:
+        the least-norm ``f`` with ``Jᵀ f = g(q)`` (2.28 at rest), as the controller's
+        allocation ``[Jᵀ]†`` (4.27) shares it."""
+        qa = checked_q(q, self.params.n)
+        f = np.linalg.lstsq(self.jacobian(qa).T, self.gravity(qa), rcond=None)[0]
+        return f.reshape(self.params.n, 3)
+
     def inverse_dynamics(self, q: ArrayLike, nu: ArrayLike, nu_dot: ArrayLike) -> Array:
         """``τ = M ν̇ + c`` (2.25), by recursive Newton–Euler."""
         return dynamics_rne.rne(

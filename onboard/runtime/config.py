@@ -43,6 +43,13 @@ def _positive(obj: msgspec.Struct, *names: str) -> None:
             raise FieldError(name, v, "must be a finite number > 0")
 
 
+#: failsafe.landing "autopilot": the PX4 parameters it rests on (docs/failsafes.md): a lost
+#: agent's PX4 takes over within COM_OF_LOSS_T (0.5 s tipped the robot), and holds its
+#: corner with position gains at the top of PX4's ranges
+MAX_OF_LOSS_T = 0.4
+MIN_XY_GAINS = {"MPC_XY_P": 2.0, "MPC_XY_VEL_P_ACC": 5.0}
+
+
 class FailsafeConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     """Timeouts of the agent's failsafes (all on the agent's own clock)."""
 

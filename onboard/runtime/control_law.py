@@ -127,9 +127,7 @@ class HoverHoldControl:
         f = self._cache.get(key)
         if f is None:
             q = make_q([0.0, 0.0, 0.0], euler_zyx_to_quat(roll, pitch, 0.0), list(theta))
-            J = self.model.jacobian(q)
-            g = self.model.gravity(q)
-            f = np.linalg.lstsq(J.T, g, rcond=None)[0]  # Jᵀ f = g (2.28 at rest)
+            f = self.model.hover_forces(q).ravel()
             if len(self._cache) > 256:
                 self._cache.clear()
             self._cache[key] = f

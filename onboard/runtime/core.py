@@ -50,7 +50,7 @@ import msgspec
 
 from onboard.auth import CommandAuth
 from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck, Teleop
-from onboard.runtime.config import AgentConfig, TeleopLimits
+from onboard.runtime.config import MAX_OF_LOSS_T, MIN_XY_GAINS, AgentConfig, TeleopLimits
 from onboard.runtime.failsafe import Supervisor
 from onboard.runtime.landing import Touchdown
 from onboard.runtime.ports import ControlLaw, StateEstimator
@@ -81,11 +81,6 @@ _REFUSAL_ALERT_S = 5.0
 #: the alert of an agent without a command key
 NO_KEY_ALERT = "no command_key: every command and teleop refused"
 FALLBACK_ALERT = "flying the fallback law"
-#: failsafe.landing "autopilot": the PX4 parameters it rests on (docs/failsafes.md): a lost
-#: agent's PX4 takes over within COM_OF_LOSS_T (0.5 s tipped the robot), and holds its
-#: corner with position gains at the top of PX4's ranges
-MAX_OF_LOSS_T = 0.4
-MIN_XY_GAINS = {"MPC_XY_P": 2.0, "MPC_XY_VEL_P_ACC": 5.0}
 FALLBACK_ERROR_ALERT = "fallback law error"
 
 

@@ -23,7 +23,7 @@ def test_a_gone_agent_is_started_again_at_once_and_never_given_up_on(user_unit: 
     u = _sections(render_unit("FPR agent", "/opt/fpr/current/venv/bin/fpr-agent --config a.yaml", "/opt/fpr/current",
                               user_unit))
     assert u["Service"]["Restart"] == "always"          # a kill, a crash or a clean exit alike
-    assert u["Service"]["RestartSec"] == "100ms"        # back before peer_lost_s (1.5 s) is spent waiting
+    assert u["Service"]["RestartSec"] == "100ms"        # a crashed agent back as soon as it can (a warm standby is sooner)
     assert u["Unit"]["StartLimitIntervalSec"] == "0"    # [Unit]: no "5 starts in 10 s, then failed for good"
     assert "StartLimitIntervalSec" not in u["Service"] and "StartLimitInterval" not in u["Service"]
 

@@ -53,7 +53,7 @@ _TELEM2, _ETHERNET = 102, 1000
 _INT32, _REAL32 = 6, 9
 #: the values of the HIL table (sitl.hil.params) that real flight uses unchanged
 _SHARED = ("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "COM_RCL_EXCEPT", "NAV_DLL_ACT", "MC_BAT_SCALE_EN",
-           "MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")
+           "MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P", "MPC_XY_P", "MPC_XY_VEL_P_ACC")
 #: MAVLink 2 framing around a payload: 10-byte header + 2-byte checksum; signature 13
 _MAV2_FRAME, _MAV2_SIGNATURE = 12, 13
 
@@ -125,6 +125,26 @@ def _link_kind(url: str, opts: FlightOptions) -> tuple[str, object]:
     return "telem2-default", u   # a loopback SITL url: the field link is not configured yet
 
 
+def _check_failsafe_design(fs, base: dict[str, float], source: str) -> None:
+    """The agents' failsafe timeouts against PX4's (docs/failsafes.md): ``ValueError`` naming
+    the field when a lost agent's quadrotor would be left alone."""
+    from onboard.runtime.config import MAX_OF_LOSS_T, MIN_XY_GAINS
+
+    loss, where = base["COM_OF_LOSS_T"], "config/sitl.yaml autopilot.offboard_loss_timeout_s"
+    if fs.landing == "autopilot":
+        if loss > MAX_OF_LOSS_T:
+            raise ValueError(f"{source}: field 'failsafe.landing' = autopilot needs PX4's COM_OF_LOSS_T <= "
+                             f"{MAX_OF_LOSS_T:g} s, got {loss:g} s ({where}): a lost agent's leg swings first")
+        for name, least in MIN_XY_GAINS.items():
+            if base[name] < least:
+                raise ValueError(f"{source}: field 'failsafe.landing' = autopilot needs {name} >= {least:g}, got "
+                                 f"{base[name]:g} (config/sitl.yaml autopilot): AUTO.LAND cannot hold a corner")
+    elif loss <= fs.peer_lost_s:
+        raise ValueError(f"{source}: field 'failsafe.peer_lost_s' = {fs.peer_lost_s:g}: with failsafe.landing "
+                         f"offboard it must be below PX4's COM_OF_LOSS_T {loss:g} s ({where}), "
+                         "else a lost agent's PX4 lands alone before the others notice")
+
+
 def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: str = "agent config") -> list[Param]:
     """The parameter table of one quadrotor for real flight.
 
@@ -138,10 +158,7 @@ def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: st
     fs, link = agent.failsafe, agent.link
     if not 1 <= link.sysid <= 250:
         raise ValueError(f"{source}: field 'link.sysid' = {link.sysid}: PX4's MAV_SYS_ID must be 1..250")
-    if base["COM_OF_LOSS_T"] <= fs.peer_lost_s:
-        raise ValueError(f"{source}: field 'failsafe.peer_lost_s' = {fs.peer_lost_s:g}: must be below PX4's "
-                         f"COM_OF_LOSS_T {base['COM_OF_LOSS_T']:g} s (config/sitl.yaml autopilot.offboard_loss_timeout_s), "
-                         "else a lost agent's PX4 lands alone before the others notice")
+    _check_failsafe_design(fs, base, source)
     p: list[Param] = [Param("MAV_SYS_ID", link.sysid,
                             "the system id the agent talks to (its `link.sysid`); one per quadrotor, so that "
                             "QGroundControl and the MAVLink routing tell them apart")]
@@ -210,8 +227,12 @@ def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: st
 
 
 _SHARED_WHY = {
-    "COM_OF_LOSS_T": "{v:g} s: longer than the agents' `failsafe.peer_lost_s` ({peer:g} s), so the other agents lead "
-                     "the landing that a lost agent's PX4 then joins (docs/failsafes.md); as in SITL/HIL",
+    "COM_OF_LOSS_T": "{v:g} s: a quadrotor whose agent is gone goes into AUTO.LAND before its leg swings (0.5 s "
+                     "tipped the robot); the other agents follow after `failsafe.peer_lost_s` ({peer:g} s) "
+                     "(docs/failsafes.md); as in SITL/HIL",
+    "MPC_XY_P": "{v:g}, the top of PX4's range (default 0.95): in a failsafe AUTO.LAND every quadrotor holds its "
+                "corner against the pull of its leg (docs/failsafes.md); unused in OFFBOARD flight; as in SITL/HIL",
+    "MPC_XY_VEL_P_ACC": "{v:g}, the top of PX4's range (default 1.8), for the same reason as MPC_XY_P",
     "COM_OBL_RC_ACT": "offboard lost: Land (4), not Hold: a quadrotor whose agent is gone must not keep one corner up",
     "COM_RCL_EXCEPT": "RC loss ignored in OFFBOARD (4): one receiver out of range must not land one quadrotor "
                       "alone; the kill switch works while the RC link does",
@@ -281,8 +302,8 @@ def checklist(tables: dict[str, list[Param]], notes: list[str]) -> str:
             "4. Check in Parameters that each value below is set (QGroundControl lists what it skipped).",
             "5. Kill switch: arm on the bench (propellers off), flip the switch: the motors must stop on every "
             "quadrotor at once.",
-            "6. Start the agent: it alerts if `MC_BAT_SCALE_EN` = 1 or `COM_OF_LOSS_T` <= `peer_lost_s` "
-            "(`fpr-gcs` shows alerts).",
+            "6. Start the agent: it alerts if `MC_BAT_SCALE_EN` = 1, or if `COM_OF_LOSS_T`, `MPC_XY_P` or "
+            "`MPC_XY_VEL_P_ACC` break its failsafe design (`fpr-gcs` shows alerts).",
             "", "## Parameters", "",
             "| parameter | " + " | ".join(names) + " | why |",
             "|---|" + "---|" * len(names) + "---|"]

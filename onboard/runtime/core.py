@@ -23,14 +23,18 @@ What it does each step, in order:
    flight, a peer landing, a peer lost (ζ silent ``peer_lost_s``), the ground
    station lost (``gcs_lost_s``), the marker lost, the own controller failing,
    the own autopilot taking over or its link lost — each makes this agent land
-   and say so in ζ_i, so the robot lands as one; the landing: a descent, then
-   a PX4-detectable touchdown (:mod:`onboard.runtime.landing`);
+   and say so in ζ_i, so the robot lands as one. When a quadrotor of the robot
+   is in its PX4's hands (a peer lost, this agent's link lost or its autopilot
+   taking over, nothing left to send), every agent hands its own to AUTO.LAND
+   (``failsafe.landing`` "autopilot"): every PX4 holds its corner; otherwise the
+   landing is a descent in OFFBOARD, then a PX4-detectable touchdown
+   (:mod:`onboard.runtime.landing`);
 5. control (the plugged :class:`~onboard.runtime.ports.ControlLaw`) → the
-   setpoint for the autopilot; if it fails, no setpoint (the autopilot holds
-   the last one, then lands at COM_OF_LOSS_T), ζ_i marked invalid (the peers
-   stop counting on it: NC), an alert, and the robot lands after
-   ``controller_fail_s`` — never silently (docs/failsafes.md: measured safer
-   than a static hover-thrust fallback);
+   setpoint for the autopilot; if it raises, the fallback law (a second,
+   independent instance, NC) flies, ζ_i is marked invalid (the peers stop
+   counting on it: NC), an alert, and the robot lands after
+   ``controller_fail_s`` — never silently; with no setpoint at all the robot
+   lands at once, by AUTO.LAND (docs/failsafes.md);
 6. ζ_i to the peers and, at ``telemetry_hz``, the telemetry.
 
 Time is the ``now`` argument (monotonic or simulator seconds); nothing here
@@ -163,7 +167,7 @@ class AgentCore:
         """``auth``: how commands and teleop are verified; default: with the key file
         ``cfg.command_key`` (read here, once), or refusing everything without one.
         ``fallback``: a second, independent law flown in NC while ``control`` raises
-        (docs/failsafes.md "A controller that raises"); None: no setpoint then."""
+        (docs/failsafes.md, fault table); None: no setpoint then."""
         self.cfg = cfg
         self.i = cfg.agent
         self.n = n_agents

@@ -21,6 +21,7 @@ only) after ``after_s``, and the others of :class:`Criteria`.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -235,6 +236,17 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
             check_finite("yaw_constant_deg", self.yaw_constant_deg)
         if self.offboard_loss_timeout_s is not None:
             check_positive("offboard_loss_timeout_s", self.offboard_loss_timeout_s)
+        if self.agent:
+            from onboard.runtime.config import AgentConfig
+
+            try:
+                msgspec.convert({"agent": 0, "gains_config": None, **self.agent}, AgentConfig, strict=False)
+            except msgspec.ValidationError as exc:  # name the field inside the override
+                m = re.search(r"at `\$(?P<path>[^`]*)`", str(exc))
+                inner, cause = (m.group("path") if m else ""), exc.__cause__ or exc.__context__
+                if isinstance(cause, FieldError):
+                    raise FieldError(f"agent{inner}.{cause.field}", cause.value, cause.reason) from None
+                raise FieldError(f"agent{inner}", self.agent, str(exc).split(" - at ")[0].replace("`", "'")) from None
         if any(i < 0 for i in self.occluded_agents):
             raise FieldError("occluded_agents", self.occluded_agents, "must be agent indices >= 0")
         if not self.duration_s > self.criteria.after_s:

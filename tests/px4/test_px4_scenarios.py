@@ -32,5 +32,7 @@ def test_scenario_on_three_real_px4(name, px4_build, ports, tmp_path, no_px4_lef
     m = out["rmse"]
     if name == "land-C":
         assert m["touchdown_speed_mps"] < 0.3 and m["landing_to_disarm_s"] < 10.0
-    if name in ("fault-peers-cut-C", "fault-controller-agent-C"):  # peer_lost_s / controller_fail_s
+    if name == "fault-peers-cut-C":  # peer_lost_s
+        assert m["others_landing_after_fault_s"] == pytest.approx(0.5, abs=0.15)
+    if name == "fault-controller-agent-C":  # controller_fail_s
         assert m["others_landing_after_fault_s"] == pytest.approx(1.5, abs=0.15)

@@ -3,8 +3,11 @@ scenario``): each agent core on its own MAVLink link to its PX4, as on the robot
 
 * land-C: the landing ends in a touchdown PX4's land detector sees, and every
   agent disarms (issue 15: with real PX4 the agents never disarmed);
-* fault-kill-restart-agent-C: agent 1 killed in flight and restarted 0.8 s later;
-  its PX4, which held the last setpoint (COM_OF_LOSS_T 2 s), is taken over again;
+* fault-kill-agent-C: agent 1 killed for good (or its whole computer): its PX4 takes
+  it into AUTO.LAND at COM_OF_LOSS_T (0.3 s), the others hand theirs to AUTO.LAND
+  after peer_lost_s (0.5 s): the robot lands level (before: 94°);
+* fault-kill-restart-agent-C: agent 1 killed in flight and restarted 0.8 s later,
+  after its PX4 took it into AUTO.LAND: the new process joins the landing;
 * fault-peers-cut-C: no ζ between the agents: NC, then the robot lands as one;
 * fault-controller-agent-C: agent 1's controller raises for good; it flies its
   fallback law and the robot lands as one, level (before: 139°, a split).
@@ -19,7 +22,7 @@ import pytest
 from tests.px4.test_px4_cli import _configs, _fpr_sitl
 
 
-@pytest.mark.parametrize("name", ["land-C", "fault-kill-restart-agent-C", "fault-peers-cut-C",
+@pytest.mark.parametrize("name", ["land-C", "fault-kill-agent-C", "fault-kill-restart-agent-C", "fault-peers-cut-C",
                                   "fault-controller-agent-C"])
 def test_scenario_on_three_real_px4(name, px4_build, ports, tmp_path, no_px4_left) -> None:
     common, _ = _configs(tmp_path, ports)
@@ -32,7 +35,7 @@ def test_scenario_on_three_real_px4(name, px4_build, ports, tmp_path, no_px4_lef
     m = out["rmse"]
     if name == "land-C":
         assert m["touchdown_speed_mps"] < 0.3 and m["landing_to_disarm_s"] < 10.0
-    if name == "fault-peers-cut-C":  # peer_lost_s
+    if name in ("fault-peers-cut-C", "fault-kill-agent-C"):  # peer_lost_s
         assert m["others_landing_after_fault_s"] == pytest.approx(0.5, abs=0.15)
-    if name == "fault-controller-agent-C":  # controller_fail_s
-        assert m["others_landing_after_fault_s"] == pytest.approx(1.5, abs=0.15)
+    if name == "fault-controller-agent-C":  # controller_fail_s + its zeta over real UDP in wall-clock time
+        assert m["others_landing_after_fault_s"] == pytest.approx(1.5, abs=0.3)

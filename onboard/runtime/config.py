@@ -48,6 +48,28 @@ def _positive(obj: msgspec.Struct, *names: str) -> None:
 #: corner with position gains at the top of PX4's ranges
 MAX_OF_LOSS_T = 0.4
 MIN_XY_GAINS = {"MPC_XY_P": 2.0, "MPC_XY_VEL_P_ACC": 5.0}
+#: the PX4 parameters :func:`failsafe_design_problems` reads
+DESIGN_PARAMS = ("COM_OF_LOSS_T", *MIN_XY_GAINS)
+
+
+def failsafe_design_problems(fs: "FailsafeConfig", px4: dict[str, float]) -> list[tuple[str, str]]:
+    """Where PX4's parameters ``px4`` break the agents' failsafe design (docs/failsafes.md):
+    (agent config field, why) pairs; the agent raises them as alerts, ``fpr-deploy
+    px4-params`` refuses the first. A parameter not in ``px4`` is not judged."""
+    loss = px4.get("COM_OF_LOSS_T", math.nan)
+    out: list[tuple[str, str]] = []
+    if fs.landing == "autopilot":
+        if loss > MAX_OF_LOSS_T:
+            out.append(("failsafe.landing", f"COM_OF_LOSS_T {loss:g} s > {MAX_OF_LOSS_T:g} s: "
+                                            "a lost agent's leg swings before its PX4 holds it"))
+        for name, least in MIN_XY_GAINS.items():
+            if px4.get(name, math.inf) < least:
+                out.append(("failsafe.landing", f"{name} {px4[name]:g} < {least:g}: "
+                                                "a quadrotor in AUTO.LAND cannot hold its corner"))
+    elif loss <= fs.peer_lost_s:
+        out.append(("failsafe.peer_lost_s", f"COM_OF_LOSS_T {loss:g} s <= peer_lost_s {fs.peer_lost_s:g} s: "
+                                            "a lost agent's PX4 would land alone first"))
+    return out
 
 
 class FailsafeConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):

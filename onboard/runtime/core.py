@@ -54,7 +54,7 @@ import msgspec
 
 from onboard.auth import CommandAuth
 from onboard.messages import AgentInfo, AgentTelemetry, Command, CommandAck, Teleop
-from onboard.runtime.config import MAX_OF_LOSS_T, MIN_XY_GAINS, AgentConfig, TeleopLimits
+from onboard.runtime.config import DESIGN_PARAMS, AgentConfig, TeleopLimits, failsafe_design_problems
 from onboard.runtime.failsafe import Supervisor
 from onboard.runtime.landing import Touchdown
 from onboard.runtime.ports import ControlLaw, StateEstimator
@@ -229,6 +229,8 @@ class AgentCore:
         self._last_thrust = 0.0
         self._flight_t0: float | None = None
         self._ctrl_fail_since: float | None = None
+        self._design_seen: tuple[float | None, ...] | None = None  # PX4's failsafe parameters last judged
+        self._design_alerts: set[str] = set()
         self._t_autopilot_land = -math.inf
         self._out = CoreOutputs()
 
@@ -290,7 +292,8 @@ class AgentCore:
 
         own = self._estimate(now, inp)
         peers = self._fresh_peers(now, inp.peers)
-        if self.state == "offboard" or (self.state == "landing" and not self.autopilot_land):
+        escalate = self.state == "landing" and not self.autopilot_land and self.cfg.failsafe.landing == "autopilot"
+        if self.state == "offboard" or escalate:
             why, failsafe, autopilot = self._robot_failsafe(now, inp)
             if why and (self.state == "offboard" or autopilot):
                 self._land(now, why, failsafe=failsafe, autopilot=autopilot)
@@ -348,17 +351,15 @@ class AgentCore:
         self._check_params(vs.params)
 
     def _check_params(self, params: dict[str, float]) -> None:
-        """Alerts for PX4 parameters that break the failsafe design (docs/failsafes.md)."""
-        fs = self.cfg.failsafe
-        loss = params.get("COM_OF_LOSS_T", math.nan)
-        if fs.landing == "autopilot":
-            if loss > MAX_OF_LOSS_T:
-                self.alerts.add(f"COM_OF_LOSS_T > {MAX_OF_LOSS_T:g} s: a lost agent's leg swings before its PX4 holds it")
-            for name, least in MIN_XY_GAINS.items():
-                if params.get(name, math.inf) < least:
-                    self.alerts.add(f"{name} < {least:g}: a quadrotor in AUTO.LAND cannot hold its corner")
-        elif loss <= fs.peer_lost_s:
-            self.alerts.add("COM_OF_LOSS_T <= peer_lost_s: a lost agent's PX4 would land alone first")
+        """Alerts for PX4 parameters that break the failsafe design (docs/failsafes.md);
+        judged again only when one of them changes (this runs every tick)."""
+        seen = tuple(params.get(k) for k in DESIGN_PARAMS)
+        if seen == self._design_seen:
+            return
+        self._design_seen = seen
+        self.alerts.difference_update(self._design_alerts)
+        self._design_alerts = {why for _field, why in failsafe_design_problems(self.cfg.failsafe, params)}
+        self.alerts.update(self._design_alerts)
 
     def _track_autopilot(self, now: float, vs: VehicleState) -> None:
         """Follow what the autopilot does on its own (failsafes, auto-disarm)."""

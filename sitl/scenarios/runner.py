@@ -21,7 +21,6 @@ only) after ``after_s``, and the others of :class:`Criteria`.
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -31,7 +30,7 @@ import numpy as np
 
 from gcs.teleop.config import TeleopConfig
 from gcs.teleop.script import ScriptStep
-from onboard.configfile import ConfigError, FieldError, check_finite, load, check_nonneg, check_positive
+from onboard.configfile import ConfigError, FieldError, check_finite, check_nonneg, check_positive, convert, load
 from onboard.control import load_gains
 from onboard.control.config import ControlGains, Law
 from onboard.messages import Teleop
@@ -239,14 +238,10 @@ class Scenario(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
         if self.agent:
             from onboard.runtime.config import AgentConfig
 
-            try:
-                msgspec.convert({"agent": 0, "gains_config": None, **self.agent}, AgentConfig, strict=False)
-            except msgspec.ValidationError as exc:  # name the field inside the override
-                m = re.search(r"at `\$(?P<path>[^`]*)`", str(exc))
-                inner, cause = (m.group("path") if m else ""), exc.__cause__ or exc.__context__
-                if isinstance(cause, FieldError):
-                    raise FieldError(f"agent{inner}.{cause.field}", cause.value, cause.reason) from None
-                raise FieldError(f"agent{inner}", self.agent, str(exc).split(" - at ")[0].replace("`", "'")) from None
+            try:  # convert's one line names the field inside the override
+                convert({"agent": 0, "gains_config": None, **self.agent}, AgentConfig, "the override")
+            except ConfigError as exc:
+                raise FieldError("agent", self.agent, str(exc).replace("`", "'")) from None
         if any(i < 0 for i in self.occluded_agents):
             raise FieldError("occluded_agents", self.occluded_agents, "must be agent indices >= 0")
         if not self.duration_s > self.criteria.after_s:

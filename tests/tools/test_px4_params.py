@@ -133,10 +133,8 @@ def test_stream_budget_is_the_agents_streams_in_mavlink2_frames():
 
 
 @pytest.mark.parametrize("change, args, needle", [
-    ({"failsafe__peer_lost_s": 2.5}, (), "field 'failsafe.peer_lost_s' = 2.5: with failsafe.landing offboard it "
-     "must be below PX4's COM_OF_LOSS_T 2 s"),
-    ({"failsafe__landing": "autopilot"}, (), "field 'failsafe.landing' = autopilot needs PX4's COM_OF_LOSS_T <= 0.4 s, "
-     "got 2 s"),
+    ({"failsafe__peer_lost_s": 2.5}, (), "field 'failsafe.peer_lost_s' = 2.5: COM_OF_LOSS_T 2 s <= peer_lost_s 2.5 s"),
+    ({"failsafe__landing": "autopilot"}, (), "field 'failsafe.landing' = autopilot: COM_OF_LOSS_T 2 s > 0.4 s"),
     ({"link__url": "serial:///dev/ttyAMA0:57600"}, (), "field 'link.streams_hz': the agent's streams need"),
     ({"link__url": "serial:///dev/ttyAMA0:921600"}, ("--link", "ethernet"), "--link ethernet, but the agent's link.url"),
     ({}, ("--kill-channel", "3"), "--kill-channel 3: must be 5..18"),

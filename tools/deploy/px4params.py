@@ -126,23 +126,14 @@ def _link_kind(url: str, opts: FlightOptions) -> tuple[str, object]:
 
 
 def _check_failsafe_design(fs, base: dict[str, float], source: str) -> None:
-    """The agents' failsafe timeouts against PX4's (docs/failsafes.md): ``ValueError`` naming
-    the field when a lost agent's quadrotor would be left alone."""
-    from onboard.runtime.config import MAX_OF_LOSS_T, MIN_XY_GAINS
+    """The agents' failsafe design against PX4's parameters (``failsafe_design_problems``,
+    the rules the agent alerts on): ``ValueError`` naming the field of the first breach."""
+    from onboard.runtime.config import failsafe_design_problems
 
-    loss, where = base["COM_OF_LOSS_T"], "config/sitl.yaml autopilot.offboard_loss_timeout_s"
-    if fs.landing == "autopilot":
-        if loss > MAX_OF_LOSS_T:
-            raise ValueError(f"{source}: field 'failsafe.landing' = autopilot needs PX4's COM_OF_LOSS_T <= "
-                             f"{MAX_OF_LOSS_T:g} s, got {loss:g} s ({where}): a lost agent's leg swings first")
-        for name, least in MIN_XY_GAINS.items():
-            if base[name] < least:
-                raise ValueError(f"{source}: field 'failsafe.landing' = autopilot needs {name} >= {least:g}, got "
-                                 f"{base[name]:g} (config/sitl.yaml autopilot): AUTO.LAND cannot hold a corner")
-    elif loss <= fs.peer_lost_s:
-        raise ValueError(f"{source}: field 'failsafe.peer_lost_s' = {fs.peer_lost_s:g}: with failsafe.landing "
-                         f"offboard it must be below PX4's COM_OF_LOSS_T {loss:g} s ({where}), "
-                         "else a lost agent's PX4 lands alone before the others notice")
+    for field, why in failsafe_design_problems(fs, base)[:1]:
+        value = getattr(fs, field.split(".", 1)[1])
+        shown = f"{value:g}" if isinstance(value, float) else value
+        raise ValueError(f"{source}: field '{field}' = {shown}: {why} (PX4's values: config/sitl.yaml autopilot)")
 
 
 def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: str = "agent config") -> list[Param]:
@@ -227,9 +218,9 @@ def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: st
 
 
 _SHARED_WHY = {
-    "COM_OF_LOSS_T": "{v:g} s: a quadrotor whose agent is gone goes into AUTO.LAND before its leg swings (0.5 s "
-                     "tipped the robot); the other agents follow after `failsafe.peer_lost_s` ({peer:g} s) "
-                     "(docs/failsafes.md); as in SITL/HIL",
+    "COM_OF_LOSS_T": "{v:g} s: with the agents' `failsafe.landing: offboard` longer than their "
+                     "`failsafe.peer_lost_s` ({peer:g} s), so the others lead the landing a lost agent's PX4 joins; "
+                     "with `autopilot` 0.3 s, before its leg swings (docs/failsafes.md); as in SITL/HIL",
     "MPC_XY_P": "{v:g}, the top of PX4's range (default 0.95): in a failsafe AUTO.LAND every quadrotor holds its "
                 "corner against the pull of its leg (docs/failsafes.md); unused in OFFBOARD flight; as in SITL/HIL",
     "MPC_XY_VEL_P_ACC": "{v:g}, the top of PX4's range (default 1.8), for the same reason as MPC_XY_P",

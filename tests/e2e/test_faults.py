@@ -171,8 +171,10 @@ def test_ground_station_killed_the_robot_lands_after_gcs_lost_s(tmp_path: Path) 
     assert rc == 0, (out[-2000:], err[-1000:])
     reasons = [a.get("land_reason") or "" for a in r["agents"].values()]
     assert any(x.startswith("ground station lost") for x in reasons), reasons
+    # counted from the last teleop sample, which left the GCS up to one period (50 Hz, 20 ms)
+    # before the kill: CI saw 4.995 s
     for i, a in r["agents"].items():
-        assert GCS_LOST_S <= a["landing_after_fault_s"] <= GCS_LOST_S + 0.6, (i, a)
+        assert GCS_LOST_S - 0.05 <= a["landing_after_fault_s"] <= GCS_LOST_S + 0.6, (i, a)
     assert r["tilt_max_deg"] < 30.0, r["lines"]
     _guarantees(r, "kill gcs")
 

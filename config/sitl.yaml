@@ -21,7 +21,7 @@ battery:                     # true f_max = a_f V + b_f (C.2), Table C.1; one pe
   initial_charge: 1.0
 autopilot:
   rate_hz: 250               # attitude + rate loops (3.39-3.40)
-  offboard_loss_timeout_s: 2.0   # COM_OF_LOSS_T: > the agents' peer_lost_s (1.5 s); 0.3 for failsafe.landing autopilot (docs/failsafes.md)
+  offboard_loss_timeout_s: 0.3   # COM_OF_LOSS_T: short, before a lost agent's leg swings (docs/failsafes.md)
   land_speed_mps: 0.5        # MPC_LAND_SPEED: AUTO.LAND descent; the agents' failsafe descent follows it
   xy_p: 2.0                  # MPC_XY_P, MPC_XY_VEL_P_ACC: the top of PX4's ranges, so that in a
   xy_vel_p: 5.0              # failsafe AUTO.LAND every quadrotor holds its corner (docs/failsafes.md)

@@ -159,10 +159,10 @@ class AutopilotConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
 
     rate_hz: float = 250.0  #: attitude/rate loop rate (sec. 3.3.3)
     gains: AttitudeGains = msgspec.field(default_factory=AttitudeGains)
-    #: COM_OF_LOSS_T: longer than the agents' failsafe.peer_lost_s (1.5 s), so that the
-    #: agents of the other quadrotors lead a robot's failsafe descent; 0.3 s for the agents'
-    #: failsafe.landing "autopilot" (docs/failsafes.md)
-    offboard_loss_timeout_s: float = 2.0
+    #: COM_OF_LOSS_T: short, so that a quadrotor whose agent is gone is held by its own
+    #: AUTO.LAND before its leg swings (0.5 s was too long, docs/failsafes.md); the other
+    #: agents hand theirs to AUTO.LAND after failsafe.peer_lost_s (0.5 s)
+    offboard_loss_timeout_s: float = 0.3
     #: MPC_LAND_SPEED: AUTO.LAND descent [m/s]; the agents' failsafe descent reads it
     land_speed_mps: float = 0.5
     #: MPC_XY_P, MPC_XY_VEL_P_ACC: PX4's horizontal position and velocity gains, at the top

@@ -21,7 +21,7 @@ link:
   url: udp://127.0.0.1:14541     # PX4 SITL onboard link: sends to 14540 + i
   sysid: 2                       # the vehicle's MAV_SYS_ID (ours is the same)
   heartbeat_hz: 1.0
-  timeout_s: 1.0                  # nothing from PX4 this long: link lost, stop commanding
+  timeout_s: 0.5                  # nothing from PX4 this long: link lost, stop commanding (its PX4 lands it)
   offboard_prestream_s: 0.5       # PX4 needs the setpoint stream before OFFBOARD
   streams_hz:                     # requested with MAV_CMD_SET_MESSAGE_INTERVAL
     ATTITUDE_QUATERNION: 100.0
@@ -51,6 +51,6 @@ failsafe:
   descent_after_s: 3.0            # still stale: controlled descent
   descent_rate_mps: 0.3
   offboard_wait_s: 2.0
-  peer_lost_s: 1.5                # a peer silent this long in flight: lost, the robot lands
-  landing: offboard               # a lost quadrotor joined by an OFFBOARD descent; "autopilot" (every PX4's AUTO.LAND,
-                                  # level) with peer_lost_s 0.5, link.timeout_s 0.5, COM_OF_LOSS_T 0.3: docs/failsafes.md
+  peer_lost_s: 0.5                # a peer silent this long in flight: lost, the robot lands
+  landing: autopilot              # failsafe landing by every PX4's AUTO.LAND (needs a horizontal position on PX4;
+                                  # else offboard + peer_lost_s 1.5 + COM_OF_LOSS_T 2: docs/failsafes.md)

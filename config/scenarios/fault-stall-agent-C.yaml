@@ -11,8 +11,6 @@ climb_m: 0.75
 climb_time_s: 3.0
 faults:
   - {kind: agent, agent: 1, start_s: 8.0, end_s: 9.2}
-agent: {failsafe: {landing: autopilot, peer_lost_s: 0.5}, link: {timeout_s: 0.5}}   # the AUTO.LAND design (docs/failsafes.md)
-offboard_loss_timeout_s: 0.3
 criteria:
   after_s: 5.0
   tilt_max_deg: 30.0

@@ -39,7 +39,7 @@ class LinkConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     compid: int = 191                    # MAV_COMP_ID_ONBOARD_COMPUTER
     autopilot_compid: int = 1            # MAV_COMP_ID_AUTOPILOT1
     heartbeat_hz: float = 1.0
-    timeout_s: float = 1.0               # nothing valid from PX4 this long -> link lost
+    timeout_s: float = 0.5               # nothing valid from PX4 this long -> link lost (its PX4 lands it at COM_OF_LOSS_T: the robot follows, docs/failsafes.md)
     command_timeout_s: float = 0.3       # resend a command without ack after this
     command_retries: int = 5
     offboard_prestream_s: float = 0.5    # setpoints streamed before OFFBOARD is requested

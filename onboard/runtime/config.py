@@ -83,19 +83,17 @@ class FailsafeConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     descent_rate_mps: float = 0.3     # platform descent speed while landing
     offboard_wait_s: float = 2.0      # how long an OFFBOARD request waits for the setpoint stream
     #: robot-level failsafes (docs/failsafes.md): a peer silent this long in flight is lost ->
-    #: the robot lands as one; below the autopilots' COM_OF_LOSS_T (2 s) with landing
-    #: "offboard"; 0.5 s (COM_OF_LOSS_T 0.3 s) with landing "autopilot"
-    peer_lost_s: float = 1.5
+    #: the robot lands as one; above a warm standby's takeover (ζ back after 0.23-0.28 s),
+    #: and soon after the lost quadrotor's own AUTO.LAND (COM_OF_LOSS_T 0.3 s)
+    peer_lost_s: float = 0.5
     gcs_lost_s: float = 5.0           # no teleop this long in flight -> the robot lands (PX4's data-link loss)
     #: the controller failing this long -> the robot lands (meanwhile the fallback law, ζ invalid)
     controller_fail_s: float = 1.5
-    #: how the robot lands when a quadrotor is in its PX4's hands: "offboard" — the agents
-    #: descend in OFFBOARD at MPC_LAND_SPEED (a lost leg swings: 44-94°); "autopilot" — every
-    #: agent hands its quadrotor to its own PX4's AUTO.LAND, as the lost one's PX4 does: level
-    #: (5-13° lockstep), but it needs a horizontal position on PX4, MPC_XY_P 2,
-    #: MPC_XY_VEL_P_ACC 5, COM_OF_LOSS_T 0.3 s, peer_lost_s 0.5 s, link.timeout_s 0.5 s, and
-    #: loops that never stall 0.3 s (docs/failsafes.md)
-    landing: Literal["autopilot", "offboard"] = "offboard"
+    #: how the robot lands in a failsafe: "autopilot" — every agent hands its quadrotor to
+    #: its own PX4's AUTO.LAND, as the lost one's PX4 does (needs a horizontal position on
+    #: PX4 and MPC_XY_P 2, MPC_XY_VEL_P_ACC 5); "offboard" — the agents descend in OFFBOARD
+    #: at MPC_LAND_SPEED (a PX4 without a horizontal position: a lost leg swings, 48-94°)
+    landing: Literal["autopilot", "offboard"] = "autopilot"
 
     def __post_init__(self) -> None:
         _positive(self, *(f for f in self.__struct_fields__ if f != "landing"))

@@ -10,14 +10,11 @@ box (the ground truth) and each autopilot's own armed state
 
 What is asserted is what the design promises (docs/failsafes.md):
 
-- kill -9 of one agent for good: not flyable level on this plant (lockstep: 48°
-  built-in, 94° PX4), so the guarantees — no split, every quadrotor disarmed,
-  the others landing within peer_lost_s (1.5 s) + 0.5 s, touchdown < 2 m/s
-  (it lands tipped: 0.23–0.84 m/s measured; the lone landing's impact before
-  was 3.6 m/s); the tilt is printed, not bounded;
-- SIGSTOP of one agent for 1.2 s (< peer_lost_s): flown through — no failsafe
-  landing, the commanded landing at 24 s, tilt < 30° throughout (lockstep: 4°),
-  touchdown < 0.5 m/s, every quadrotor disarmed;
+- kill -9 of one agent for good: its PX4 takes it into AUTO.LAND at COM_OF_LOSS_T
+  (0.3 s), the others hand theirs to AUTO.LAND within peer_lost_s (0.5 s) + 0.5 s:
+  tilt < 30° (before the design: 99–180°; the OFFBOARD descent: 51–82°),
+  touchdown < 1 m/s, no split, every quadrotor disarmed;
+- SIGSTOP of one agent for 1.2 s (> COM_OF_LOSS_T): the same landing, level;
 - kill -9 of the ground station: every agent lands gcs_lost_s (5 s) later
   (within 0.6 s), at least one says "ground station lost" in its telemetry
   (the others follow its ζ "landing"), tilt < 30°, touchdown < 1 m/s, all disarmed;
@@ -27,6 +24,9 @@ What is asserted is what the design promises (docs/failsafes.md):
   other and land (peer_lost_s), the third with them; tilt < 30°, touchdown
   < 1 m/s, all disarmed.
 
+A kill -9 and a SIGSTOP 3 s with a warm standby (``--standby``): the kill is flown
+through (the standby is back before COM_OF_LOSS_T), the SIGSTOP lands level (its
+watchdog's 0.5 s is longer than COM_OF_LOSS_T; the standby joins the landing).
 SIGSTOP for 3 s and a restart after 0.8 s run with ``FPR_FAULTS_ALL=1`` (CI
 time); ``python -m tests.e2e.fault_table`` runs them all, repeatedly, for the
 docs' figures. Real time on a shared 2-core machine: one run at a time.
@@ -46,7 +46,8 @@ import pytest
 from .helpers import port_base
 
 ROOT = Path(__file__).resolve().parents[2]
-PEER_LOST_S = 1.5
+PEER_LOST_S = 0.5
+COM_OF_LOSS_T = 0.3
 GCS_LOST_S = 5.0
 
 pytestmark = pytest.mark.slow
@@ -66,12 +67,6 @@ def run_fault(out: Path, *faults: str, netns: bool = False, standby: bool = Fals
     return p.returncode, p.stdout, p.stderr, json.loads(res_path.read_text())
 
 
-#: touchdown bound of a fault the robot cannot fly level (docs/failsafes.md): it lands
-#: tipped, the structure settles when the thrust goes (measured 0.23–2.04 m/s; before the
-#: design, the lone landing's impact was 3.6 m/s)
-TIPPED_TOUCHDOWN_MPS = 3.0
-
-
 def _guarantees(r: dict[str, Any], why: str, touchdown_mps: float = 1.0) -> None:
     """What every fault run must end in: one robot, landed and disarmed, softly."""
     assert not r["split_end"] and r["split_in_air_s"] < 0.5, (why, r["armed_end"], r["split_in_air_s"], r["lines"])
@@ -86,17 +81,25 @@ def _show(name: str, r: dict[str, Any]) -> None:
           f"{ {i: a.get('land_reason') for i, a in r['agents'].items()} }")
 
 
-def test_agent_killed_for_good_the_robot_lands_as_one(tmp_path: Path) -> None:
-    _rc, _out, _err, r = run_fault(tmp_path / "demo", "kill:agent1@10")
-    _show("kill -9 agent1", r)
-    _guarantees(r, "kill", TIPPED_TOUCHDOWN_MPS)
+def _joined_in_auto_land(r: dict[str, Any], lost: int = 1) -> None:
+    """Agent ``lost``'s PX4 took it into AUTO.LAND; every other agent handed its own to
+    AUTO.LAND within peer_lost_s + 0.5 s; the robot landed level."""
     assert r["failsafe_landing"]
-    for i in (0, 2):
-        a = r["agents"][str(i)]
-        assert a["landing_after_fault_s"] is not None and a["landing_after_fault_s"] <= PEER_LOST_S + 0.5, (i, a)
-    assert any("agent 1 lost" in (r["agents"][str(i)]["land_reason"] or "") for i in (0, 2)), r["agents"]
-    # its own PX4 landed it (offboard loss -> AUTO.LAND), it was not left flying
-    assert (r["autopilots_final"]["1"]["main_mode"], r["autopilots_final"]["1"]["sub_mode"]) == (4, 6), r["autopilots_final"]
+    for i, a in r["agents"].items():
+        if int(i) != lost:
+            assert a["landing_after_fault_s"] is not None and a["landing_after_fault_s"] <= PEER_LOST_S + 0.5, (i, a)
+    assert any(f"agent {lost} lost" in (a["land_reason"] or "") for a in r["agents"].values()), r["agents"]
+    for i, ap in r["autopilots_final"].items():  # every PX4 landed its quadrotor (AUTO.LAND: 4, 6)
+        assert (ap["main_mode"], ap["sub_mode"]) == (4, 6), (i, r["autopilots_final"])
+    assert r["tilt_max_deg"] < 30.0, r["lines"]
+
+
+def test_agent_killed_for_good_the_robot_lands_as_one(tmp_path: Path) -> None:
+    rc, _out, err, r = run_fault(tmp_path / "demo", "kill:agent1@10")
+    _show("kill -9 agent1", r)
+    _guarantees(r, "kill")
+    _joined_in_auto_land(r)
+    assert rc == 0 and r["passed"], (rc, r["lines"], err[-2000:])
 
 
 def _px4_build() -> str | None:
@@ -126,43 +129,40 @@ def test_agent_killed_for_good_its_standby_takes_over_and_the_robot_flies_on(tmp
     assert t["agent"] == 1 and t["struck"] == "agent1", t
     # back before the peers count it lost, and before its PX4's offboard-loss failsafe (None:
     # no pause longer than the black box's / the tap's resolution, 0.15 / 0.1 s)
-    for what in ("zeta_outage_s", "setpoint_outage_s"):
-        assert t[what] is None or t[what] < PEER_LOST_S, t
+    assert t["zeta_outage_s"] is None or t["zeta_outage_s"] < PEER_LOST_S, t
+    assert t["setpoint_outage_s"] is None or t["setpoint_outage_s"] < COM_OF_LOSS_T, t
     log = (tmp_path / "demo" / "logs" / "agent1-standby.log").read_text()
     assert "standby taking over" in log and "link_down -> offboard" in log, log[-2000:]
     # no failsafe: the robot landed when the script said, every agent for "land command"
     assert not r["failsafe_landing"], {i: a.get("land_reason") for i, a in r["agents"].items()}
 
 
-def test_agent_stalled_3_s_its_standby_kills_it_takes_over_and_the_robot_flies_on(tmp_path: Path) -> None:
+def test_agent_stalled_3_s_its_standby_kills_it_and_joins_the_landing(tmp_path: Path) -> None:
     """SIGSTOP for 3 s (before: the robot landed tipped, 57–141°): the stopped agent keeps its
-    lock, but its loop stops beating; its standby's watchdog (``standby_watchdog_s`` 0.5 s) kills
-    it and takes over: flown through."""
+    lock, but its loop stops beating; its PX4 takes it into AUTO.LAND at COM_OF_LOSS_T (0.3 s),
+    the others follow; its standby's watchdog (``standby_watchdog_s`` 0.5 s) kills it, takes
+    over and joins the landing: level, one robot."""
     rc, out, err, r = run_fault(tmp_path / "demo", "stop:agent1@10+3", standby=True)
     _show("SIGSTOP agent1 3 s, standby", r)
     print("takeover:", r.get("takeovers"))
     _guarantees(r, "stop with standby")
-    assert rc == 0 and r["passed"] and r["tilt_max_deg"] < 30.0, (rc, r["lines"], err[-2000:])
+    assert rc == 0 and r["passed"], (rc, r["lines"], err[-2000:])
+    _joined_in_auto_land(r)
     (t,) = r["takeovers"]
     assert t["agent"] == 1 and t["struck"] == "agent1" and t["fault"] == "stop", t
-    # the watchdog's 0.5 s and the takeover: a pause the black box sees, shorter than peer_lost_s
-    assert t["zeta_outage_s"] is not None and t["zeta_outage_s"] < PEER_LOST_S, t
-    assert not r["failsafe_landing"], {i: a.get("land_reason") for i, a in r["agents"].items()}
     log = (tmp_path / "demo" / "logs" / "agent1-standby.log").read_text()
     assert "has not ticked for" in log and "killing it" in log, log[-2000:]
+    assert "flies it alone (AUTO.LAND)" in log, log[-2000:]  # it joined the landing, it did not take off again
 
 
-def test_agent_stalled_1_2_s_is_flown_through(tmp_path: Path) -> None:
+def test_agent_stalled_1_2_s_the_robot_lands_as_one(tmp_path: Path) -> None:
     rc, out, err, r = run_fault(tmp_path / "demo", "stop:agent1@10+1.2")
     _show("SIGSTOP agent1 1.2 s", r)
     assert rc == 0, (out[-2000:], err[-1000:])
     gap = [g for g in r["setpoint_gaps"] if g["agent"] == 1 and 9.5 < g["at_s"] < 11.0]
     assert gap and 1.1 <= gap[0]["gap_s"] <= 1.6, r["setpoint_gaps"]  # the stall really happened
-    assert not r["failsafe_landing"], {i: a.get("land_reason") for i, a in r["agents"].items()}
-    assert 23.5 <= r["landing_start_s"] <= 25.0, r["landing_start_s"]  # the commanded land at 24 s
-    assert r["tilt_max_deg"] < 30.0, r["lines"]
     _guarantees(r, "stop 1.2 s")
-    assert r["touchdown_speed_mps"] < 0.5, r["touchdown_speed_mps"]
+    _joined_in_auto_land(r)
 
 
 def test_ground_station_killed_the_robot_lands_after_gcs_lost_s(tmp_path: Path) -> None:
@@ -208,10 +208,8 @@ def test_one_agent_link_cut_teleop_still_reaches_every_agent(tmp_path: Path) -> 
 def test_agent_stalled_3_s_the_robot_lands_as_one(tmp_path: Path) -> None:
     _rc, _out, _err, r = run_fault(tmp_path / "demo", "stop:agent1@10+3")
     _show("SIGSTOP agent1 3 s", r)
-    _guarantees(r, "stop 3 s", TIPPED_TOUCHDOWN_MPS)
-    assert r["failsafe_landing"]
-    for i in (0, 2):
-        assert r["agents"][str(i)]["landing_after_fault_s"] <= PEER_LOST_S + 0.5, r["agents"]
+    _guarantees(r, "stop 3 s")
+    _joined_in_auto_land(r)
 
 
 @pytest.mark.skipif(not os.environ.get("FPR_FAULTS_ALL"), reason="CI time: FPR_FAULTS_ALL=1 runs it "
@@ -220,4 +218,5 @@ def test_agent_restarted_no_split(tmp_path: Path) -> None:
     _rc, _out, _err, r = run_fault(tmp_path / "demo", "restart:agent1@10+0.8")
     _show("kill -9 agent1 + restart 0.8 s", r)
     print("restart:", r.get("restarts"))
-    _guarantees(r, "restart", TIPPED_TOUCHDOWN_MPS)
+    _guarantees(r, "restart")
+    _joined_in_auto_land(r)

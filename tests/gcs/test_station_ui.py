@@ -217,9 +217,8 @@ def test_cli_command_reports_missing_agent_and_unknown_agent(tmp_path: Path) -> 
     ep = f"tcp/127.0.0.1:{port}"
     # the CLI listens; test peers connect (retrying) once it is up
     cfgp = tmp_path / "gcs.yaml"
-    cfgp.write_text(f"bus: {{robot: t, listen: ['{ep}']}}\nfleet: {{timeout_s: 2.0}}\n")
-    # --wait 4: on a loaded 2-core machine the test's peers were not yet routed after 2 s (CI, session 6)
-    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "--config", str(cfgp), "command", "arm", "--wait", "4.0"],
+    cfgp.write_text(f"bus: {{robot: t, listen: ['{ep}']}}\nfleet: {{timeout_s: 1.0}}\n")
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "--config", str(cfgp), "command", "arm", "--wait", "2.0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     time.sleep(0.5)
     agents = []

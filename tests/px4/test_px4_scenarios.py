@@ -3,10 +3,10 @@ scenario``): each agent core on its own MAVLink link to its PX4, as on the robot
 
 * land-C: the landing ends in a touchdown PX4's land detector sees, and every
   agent disarms (issue 15: with real PX4 the agents never disarmed);
-* fault-kill-agent-C (A): agent 1 killed for good (or its whole computer): its PX4 takes
+* fault-kill-agent-C: agent 1 killed for good (or its whole computer): its PX4 takes
   it into AUTO.LAND at COM_OF_LOSS_T (0.3 s), the others hand theirs to AUTO.LAND
   after peer_lost_s (0.5 s): the robot lands level (before: 94°);
-* fault-peers-cut-C (A): no ζ between the agents: NC, then every PX4's AUTO.LAND after peer_lost_s;
+* fault-peers-cut-C: no ζ between the agents: NC, then every PX4's AUTO.LAND after peer_lost_s;
 * fault-controller-agent-C: agent 1's controller raises for good; it flies its
   fallback law and the robot lands as one, level (before: 139°, a split).
 """
@@ -20,7 +20,7 @@ import pytest
 from tests.px4.test_px4_cli import _configs, _fpr_sitl
 
 
-# fault-kill-restart-agent-C (A) is flown in lockstep on the built-in autopilot
+# fault-kill-restart-agent-C is flown in lockstep on the built-in autopilot
 # (tests/sitl); on real PX4 it failed 1 run of 6 in session 6, cause not captured:
 # not in CI until that is understood (`fpr-sitl --autopilot px4-sitl scenario` flies it)
 @pytest.mark.parametrize("name", ["land-C", "fault-kill-agent-C", "fault-peers-cut-C", "fault-controller-agent-C"])

@@ -97,8 +97,8 @@ def test_shipped_agents_every_name_type_and_value_is_px4s(tmp_path, px4_meta, ca
             assert typ == {"Int32": 6, "Float": 9}[meta["type"]], f"{name}: QGC would refuse type {typ}"
             _check_value(name, value, meta)
         assert params["MC_BAT_SCALE_EN"][0] == 0 and params["COM_OBL_RC_ACT"][0] == 4
-        assert params["COM_OF_LOSS_T"][0] > 1.5 and params["COM_FAIL_ACT_T"][0] == 0
-        # an AUTO.LAND holds its corner (docs/failsafes.md)
+        # the failsafe design (docs/failsafes.md): AUTO.LAND soon, holding the corner
+        assert 0 < params["COM_OF_LOSS_T"][0] <= 0.4 and params["COM_FAIL_ACT_T"][0] == 0
         assert params["MPC_XY_P"][0] == 2.0 and params["MPC_XY_VEL_P_ACC"][0] == 5.0
         assert params["GF_ACTION"][0] == 5 and params["GF_MAX_HOR_DIST"][0] > 0 and params["RC_MAP_KILL_SW"][0] == 5
         # step 1: written for the factory system id, only what must be there before the reboot
@@ -133,8 +133,8 @@ def test_stream_budget_is_the_agents_streams_in_mavlink2_frames():
 
 
 @pytest.mark.parametrize("change, args, needle", [
-    ({"failsafe__peer_lost_s": 2.5}, (), "field 'failsafe.peer_lost_s' = 2.5: COM_OF_LOSS_T 2 s <= peer_lost_s 2.5 s"),
-    ({"failsafe__landing": "autopilot"}, (), "field 'failsafe.landing' = autopilot: COM_OF_LOSS_T 2 s > 0.4 s"),
+    ({"failsafe__landing": "offboard"}, (), "field 'failsafe.peer_lost_s' = 0.5: COM_OF_LOSS_T 0.3 s <= "
+     "peer_lost_s 0.5 s"),
     ({"link__url": "serial:///dev/ttyAMA0:57600"}, (), "field 'link.streams_hz': the agent's streams need"),
     ({"link__url": "serial:///dev/ttyAMA0:921600"}, ("--link", "ethernet"), "--link ethernet, but the agent's link.url"),
     ({}, ("--kill-channel", "3"), "--kill-channel 3: must be 5..18"),

@@ -325,8 +325,8 @@ class Autopilot:
             self._pos_sp = np.array([home[0], home[1], max(p[2], float(home[2]) + self.params.value("RTL_RETURN_ALT"))])
         else:  # Hold and the position/altitude modes: here, braking to the current position
             self._pos_sp = p.copy()
-        if self._flying:
-            self.posctl.reset()
+        if self._flying:  # from the hover thrust learned so far (in OFFBOARD too: line ~420)
+            self.posctl.reset(self._hover_thrust)
 
     def land(self) -> None:
         """AUTO.LAND: descend at MPC_LAND_SPEED under vertical-speed control; the land detector

@@ -207,6 +207,23 @@ def _wait_ready(monitor: Monitor, timeout_s: float, checkpoint: Callable[[str], 
     raise DemoError("ready", f"not ready after {timeout_s:.0f} s: {'; '.join(why)}")
 
 
+def _wait_standbys(children: Children, n: int, timeout_s: float, checkpoint: Callable[[str], None]) -> None:
+    """Until every standby says it is prepared (its log's "standby, ready"); DemoError if one exits or after
+    ``timeout_s``."""
+    end = time.monotonic() + timeout_s
+    waiting = [f"agent{i}-standby" for i in range(n)]
+    while waiting:
+        checkpoint("start-up")
+        for name in list(waiting):
+            if children.procs[name].poll() is not None:
+                raise DemoError("ready", f"{name} exited ({children.procs[name].returncode}): {children.tail(name)}")
+            if "standby, ready" in (children.log_dir / f"{name}.log").read_text(errors="replace"):
+                waiting.remove(name)
+        if waiting and time.monotonic() > end:
+            raise DemoError("ready", f"standbys not prepared after {timeout_s:.0f} s: {', '.join(waiting)}")
+        time.sleep(0.1)
+
+
 @dataclass
 class _Net:
     """Where the processes run: their bus addresses, their namespaces (``--netns``), the MAVLink tap."""
@@ -416,6 +433,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         # the standbys once every agent commands its PX4 (holds its lock): the same program, the same config
         for i in range(n if args.standby else 0):
             children.start(f"agent{i}-standby", children.argv[f"agent{i}"])
+        if args.standby:  # their imports starve the agents on a small machine: take off once they are done
+            _wait_standbys(children, n, args.ready_timeout, checkpoint)
         log.info("demo: all %d agents ready (%.1f s after start); starting the ground station", n, time.monotonic() - t_start)
         # ---- stage: the ground station plays the script and records
         gcs = children.start("gcs", hosts.prefix("gcs") + [py, "-m", "gcs.cli", "--config", str(gcs_cfg), "run",

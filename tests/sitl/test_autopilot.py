@@ -159,3 +159,18 @@ def test_a_dead_autopilot_stops_its_rotors_and_the_world_goes_on() -> None:
     assert rig.plant.rotor_thrusts(2).sum() < 0.5  # motor lag 30 ms: spun down
     assert rig.plant.rotor_thrusts(1).sum() < 0.5
     assert rig.plant.rotor_thrusts(0).sum() > 5.0
+
+
+def test_auto_land_after_offboard_starts_from_the_hover_thrust_it_flew() -> None:
+    """The offboard-loss AUTO.LAND takes over at the thrust the quadrotor hovered at in
+    OFFBOARD (learned while it flew), not at ``MPC_THR_HOVER`` 0.5: before, the robot first
+    climbed (+5.5 cm in the first 0.3 s here; ~0.2 m and 17-26° tilt in the real-time kill)."""
+    rig = make_rig()
+    fly_hover(rig.sim, rig.autopilots, rig.model, duration_s=5.0)  # then the stream stops
+    aps = rig.autopilots
+    assert all(abs(a.thrust_u - 0.5) > 0.1 for a in aps)  # the robot's hover share (0.30-0.31) is not PX4's default
+    z0 = rig.plant.state().q[2]
+    rig.sim.run(rig.cfg.autopilot.offboard_loss_timeout_s + 0.02)
+    assert all(a.main_mode == MainMode.AUTO and a.sub_mode == SubMode.LAND for a in aps)
+    rig.sim.run(0.3)
+    assert rig.plant.state().q[2] < z0  # it descends at once (measured -8.7 cm)

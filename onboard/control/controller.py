@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from onboard.control import allocation, terms
 from onboard.control.config import BatteryThrust, ControlGains, Law
-from onboard.control.impedance import ImpedanceLaw, contact_force_estimate, desired_wrench
+from onboard.control.impedance import ImpedanceLaw, desired_wrench
 from onboard.control.interface import (
     ControlInput,
     ControlInputError,
@@ -40,13 +40,14 @@ from onboard.control.interface import (
 )
 from onboard.control.observers import WrenchObserver, make_observer
 from onboard.control.pid import PidLaw
-from onboard.control.reference import teleop_reference
-from onboard.control.setpoints import saturate_thrusts, setpoint
-from onboard.control.tracking import tracking_error
+from onboard.control.reference import reference_f
+from onboard.control.setpoints import saturate_f, setpoint_f
+from onboard.control.tracking import _orientation_error
 from onboard.model import dynamics_spatial
+from onboard.model.geometry import Frames
 from onboard.model.model import select_backend
 from onboard.model.params import RobotParams
-from onboard.model.rotations import QUAT_NORM_TOL, body_z_f, quat_to_rot, yaw_f
+from onboard.model.rotations import QUAT_NORM_TOL, body_z_f, yaw_f
 
 Array = NDArray[np.float64]
 
@@ -60,16 +61,28 @@ E = TypeVar("E", Mode, Law)
 
 class _Parsed(NamedTuple):
     quat_p: Quat  #: normalised ᶠᵖ𝔮_p
-    chi_d: Array
-    chi_d_dot: Array
-    theta: Array  #: (n,) θ_j (0 where missing)
-    V: Array  #: (n, 3) ᶠᵖv_j (0 where missing)
+    chi_d: list[float]  #: χᵈ (6+n) as plain floats
+    chi_d_dot: list[float]
+    theta: list[float]  #: (n,) θ_j (0 where missing)
+    v: list[float]  #: (3n,) ᶠᵖv_j stacked (0 where missing)
     quats: list[Quat | None]  #: normalised ᶠᵖ𝔮_j (plain floats) or None
     thrust: list[float | None]
     wrench_d: Array | None
     mode: Mode
     law: Law | None
     peers_ok: bool  #: every agent's ζ_j is present
+
+
+def _floats(x: object, size: int) -> list[float] | None:
+    """``x`` as ``size`` plain floats (a tuple of floats as is, else through numpy), or None."""
+    if type(x) is tuple and len(x) == size:
+        for c in x:
+            if type(c) is not float:
+                break
+        else:
+            return list(x)
+    a = np.asarray(x, dtype=float)
+    return a.tolist() if a.shape == (size,) else None
 
 
 def _unit_quat(x: object, name: str) -> Array:
@@ -87,9 +100,11 @@ def _normalised(x: object) -> Quat | None:
     four floats (ζ_j's ``q_fp``) skips the array conversion: the same floats,
     the same arithmetic.
     """
-    if type(x) is tuple and len(x) == 4 and all(type(c) is float for c in x):
-        w, x1, y, z = x
-    else:
+    fast = type(x) is tuple and len(x) == 4
+    if fast:
+        w, x1, y, z = x  # type: ignore[misc]
+        fast = type(w) is float and type(x1) is float and type(y) is float and type(z) is float
+    if not fast:
         a = np.asarray(x, dtype=float)
         if a.shape != (4,):
             return None
@@ -143,6 +158,7 @@ class Controller:
             raise ValueError(f"agent index {index} out of range for n = {n} legs")
         self.params = params
         self._spatial = dynamics_spatial.spatial_constants(params)
+        self._legs = terms.LegConstants(params)
         self.backend = select_backend(backend)
         self._pin = self._make_pin()
         self.gains = gains
@@ -202,52 +218,59 @@ class Controller:
         agents = inp.agents
         if len(agents) != n:
             return None
-        vs: list[object] = [_ZERO_V] * n
-        th: list[object] = [0.0] * n
+        v: list[float] = []
+        th: list[float] = []
         quats: list[Quat | None] = [None] * n
         thrust: list[float | None] = [None] * n
-        scalars = [inp.t, inp.contact_force, 0.0 if inp.yaw_local is None else inp.yaw_local]
-        scalars.append(0.0 if inp.battery_v is None else inp.battery_v)
         present = 0
         try:
+            flat = [float(inp.t), float(inp.contact_force)]  # every number that must be finite
+            if inp.yaw_local is not None:
+                flat.append(float(inp.yaw_local))
+            if inp.battery_v is not None:
+                flat.append(float(inp.battery_v))
             for j, a in enumerate(agents):
                 if a is None:
+                    v += _ZERO_V
+                    th.append(0.0)
                     continue
                 present += 1
-                vs[j] = a.v_fp_mps
-                th[j] = a.theta_rad
+                vj = _floats(a.v_fp_mps, 3)
+                thj = a.theta_rad
+                if type(thj) is not float:
+                    ta = np.asarray(thj, dtype=float)
+                    if ta.shape != ():
+                        return None
+                    thj = float(ta)
                 quats[j] = qj = _normalised(a.q_fp)
-                if qj is None:
+                if vj is None or qj is None:
                     return None
+                v += vj
+                th.append(thj)
                 thrust[j] = ft = float(a.thrust_n)
-                scalars.append(ft)
-            V = np.array(vs, dtype=float)  # one conversion for all rows
-            theta = np.array(th, dtype=float)
-            quat_p = np.asarray(inp.quat_p, dtype=float)
-            chi_d = np.asarray(inp.chi_d, dtype=float)
-            chi_d_dot = np.asarray(inp.chi_d_dot, dtype=float)
+                flat.append(ft)
+            chi_d = _floats(inp.chi_d, 6 + n)
+            chi_d_dot = _floats(inp.chi_d_dot, 6 + n)
+            qp = _normalised(inp.quat_p)  # a non-finite entry fails its norm test
             wrench_d = None if inp.wrench_d is None else np.asarray(inp.wrench_d, dtype=float)
-            sc = np.array(scalars, dtype=float)
         except (TypeError, ValueError, AttributeError):
             return None
-        if V.shape != (n, 3) or theta.shape != (n,):
-            return None
-        if quats[self.index] is None or quat_p.shape != (4,) or chi_d.shape != (6 + n,) or chi_d_dot.shape != (6 + n,):
+        if quats[self.index] is None or qp is None or chi_d is None or chi_d_dot is None:
             return None
         if wrench_d is not None and (wrench_d.shape != (6 + n,) or not np.isfinite(wrench_d).all()):
             return None
-        flat = np.concatenate((V.reshape(-1), theta, quat_p, chi_d, chi_d_dot, sc))
-        if not math.isfinite(float(flat.sum())) and not np.isfinite(flat).all():
+        flat += v
+        flat += th
+        flat += chi_d
+        flat += chi_d_dot
+        if not math.isfinite(sum(flat)) and not all(map(math.isfinite, flat)):
             return None  # a finite sum proves every term finite; an infinite one may be overflow
-        qp = _normalised(quat_p)
-        if qp is None:
-            return None
         try:
             mode = _enum(Mode, inp.mode)
             law = None if inp.law is None else _enum(Law, inp.law)
         except ValueError:
             return None
-        return _Parsed(qp, chi_d, chi_d_dot, theta, V, quats, thrust, wrench_d, mode, law, present == n)
+        return _Parsed(qp, chi_d, chi_d_dot, th, v, quats, thrust, wrench_d, mode, law, present == n)
 
     def _explain(self, inp: ControlInput) -> None:
         """Detailed validation: raise :class:`ControlInputError` naming the bad field."""
@@ -321,16 +344,22 @@ class Controller:
 
     # ------------------------------------------------------------------
     def step(self, inp: ControlInput) -> ControlOutput:
-        """One control step; raises :class:`ControlInputError` on malformed input."""
+        """One control step; raises :class:`ControlInputError` on malformed input.
+
+        Scalar and 3-vector work runs on plain floats, the 9x9 algebra in numpy;
+        the results equal the array functions named in the comments
+        (``tests/control/test_fast_paths.py``, docs/performance.md).
+        """
         p, n, i = self.params, self.n, self.index
         x = self._check(inp)
         dt = self._dt(float(inp.t))
 
         # 1. Reference (4.26) at the measured roll/pitch of the platform.
-        R_p = quat_to_rot(x.quat_p)  # (A.60)
-        roll = math.atan2(R_p[2, 1], R_p[2, 2])  # (4.21)
-        pitch = -math.asin(max(-1.0, min(1.0, R_p[2, 0])))
-        ref = teleop_reference(x.chi_d, x.chi_d_dot, roll, pitch, self.gains.reference)
+        Rf = _rot_f(x.quat_p)  # R_p (A.60), row-major floats
+        roll = math.atan2(Rf[7], Rf[8])  # (4.21)
+        pitch = -math.asin(max(-1.0, min(1.0, Rf[6])))
+        q_d_l, nu_d_l, nu_d_dot_l, ref_saturated = reference_f(x.chi_d, x.chi_d_dot, roll, pitch, self.gains.reference)
+        nu_d = np.array(nu_d_l)
 
         # 2. Scheme and state (4.24, 4.31–4.32).
         wanted = x.mode
@@ -339,21 +368,27 @@ class Controller:
         if mode is Mode.C:
             theta = x.theta
         else:
-            theta = ref.q_d[7:].copy()  # θ_jᵈ for the peers
+            theta = q_d_l[7:]  # θ_jᵈ for the peers
             theta[i] = x.theta[i]
-        q = np.array((0.0, 0.0, 0.0, *x.quat_p, *theta.tolist()))  # [0₃, ᶠᵖ𝔮_p, θ] (4.24)
-        fr, J = terms.frames_and_jacobian(p, q, R_p)
+        qw, qx, qy, qz = x.quat_p
+        q = np.array((0.0, 0.0, 0.0, qw, qx, qy, qz, *theta))  # [0₃, ᶠᵖ𝔮_p, θ] (4.24)
+        J, l_dir, R_l = terms.jacobian_f(self._legs, Rf, theta, self._pin is None)  # (2.8, 2.20)
         if mode is Mode.C:
-            v = x.V.reshape(-1)
+            v = np.array(x.v)
         else:
-            v = J @ ref.nu_d  # ᶠᵖvᵈ = J νᵈ (4.32)
-            v[3 * i : 3 * i + 3] = x.V[i]
+            v = J @ nu_d  # ᶠᵖvᵈ = J νᵈ (4.32)
+            v[3 * i : 3 * i + 3] = x.v[3 * i : 3 * i + 3]
         nu, singular_fkm = allocation.forward_kinematics(J, v)  # (2.21)
+        R_p = None if self._pin is not None and x.law is not Law.IMPEDANCE else np.array(Rf).reshape(3, 3)
         if self._pin is None:
-            tm = terms.dynamics_terms(p, fr, J, nu, self._spatial)
+            R_la = np.array(R_l).reshape(n, 3, 3)
+            l_dir_a = R_la[:, :, 0]
+            fr = Frames(R_p=R_p, R_l=R_la, r_pa=p.r_pa, l_dir=l_dir_a, y_dir=R_la[:, :, 1], r_pb=p.r_pa + p.l * l_dir_a)
+            M, C = dynamics_spatial.inertia_coriolis(p, fr, nu, self._spatial)
         else:
-            M, C = self._pin.inertia_coriolis(q, nu)
-            tm = terms.terms_from(p, fr, J, nu, M, C)
+            M, C = self._pin.inertia_coriolis_pin(np.array((0.0, 0.0, 0.0, qx, qy, qz, qw, *theta)), nu)
+        g = p.g * M[:, 2]  # gravity wrench (terms.terms_from)
+        c = C @ nu + g  # Cν + g (2.25)
 
         # 3. Observer (4.35) with the applied wrench rebuilt from attitudes/thrusts (4.37).
         if dt > 0.0 or self._first:
@@ -364,64 +399,59 @@ class Controller:
                 if qj is not None and ft is not None:
                     zx, zy, zz = body_z_f(qj)
                     f_app[3 * j : 3 * j + 3] = (zx * ft, zy * ft, zz * ft)  # ᶠᵖR_j [0, 0, f_t,j] (4.37)
-            beta = tm.Ct_nu - tm.g + J.T @ np.array(f_app)  # Cᵀν − g + τ (3.6)
-            self.observer.update(dt, tm.M @ nu, beta)  # first call: 𝒫(t₀)
+            beta = C.T @ nu - g + J.T @ np.array(f_app)  # Cᵀν − g + τ (3.6)
+            self.observer.update(dt, M @ nu, beta)  # first call: 𝒫(t₀)
         tau_e_hat = self.observer.estimate
 
         # 4. Law (4.27–4.28 or 4.33–4.34).
-        eps = tracking_error(q, ref.q_d)  # (4.29)
+        e0, e1, _ = _orientation_error(x.quat_p, q_d_l[3:7])
+        eps = np.array([0.0, 0.0, 0.0, e0, e1, 0.0, *[b - a for a, b in zip(theta, q_d_l[7:])]])  # (4.29)
         law = x.law if x.law is not None else self.gains.law
         if law is Law.PID:
-            u = self.pid.accel(eps, nu, ref.nu_d, ref.nu_d_dot, dt, self._saturated_prev)
-            tau = tm.M @ u + tm.c  # (4.27)
+            u = self.pid.accel(eps, nu, nu_d, np.array(nu_d_dot_l), dt, self._saturated_prev)
+            tau = M @ u + c  # (4.27)
         else:
+            if R_p is None:
+                R_p = np.array(Rf).reshape(3, 3)
             tau_e_d = desired_wrench(R_p, inp.contact_force, x.wrench_d, n)  # (3.43–3.44)
-            u = self.impedance.accel(eps, nu, ref.nu_d, ref.nu_d_dot, tau_e_hat, tau_e_d)
-            tau = tm.M @ u + tm.c - tau_e_hat  # (4.33)
+            u = self.impedance.accel(eps, nu, nu_d, np.array(nu_d_dot_l), tau_e_hat, tau_e_d)
+            tau = M @ u + c - tau_e_hat  # (4.33)
         f_raw, singular = allocation.distribute(J, tau)  # (3.32)
 
         # 5. Saturation of every agent's thrust, own setpoint.
-        f_all, sat = saturate_thrusts(f_raw.reshape(n, 3), p.thrust_max, p.tilt_max)
+        fl = f_raw.tolist()
+        f_rows, sat = saturate_f([fl[k : k + 3] for k in range(0, 3 * n, 3)], p.thrust_max, p.tilt_max)
         f_max, batt_clamped = self._f_max(inp.battery_v)
-        leg_dir = R_p @ fr.l_dir[i]  # unit A_iB_i in F_Fp
+        lx, ly, lz = l_dir[i]  # unit A_iB_i in F_p, then in F_Fp: R_p ᵖl_i
+        leg_dir = (Rf[0] * lx + Rf[1] * ly + Rf[2] * lz, Rf[3] * lx + Rf[4] * ly + Rf[5] * lz,
+                   Rf[6] * lx + Rf[7] * ly + Rf[8] * lz)
         own_quat = x.quats[i]
         assert own_quat is not None
-        sp = setpoint(f_all[i], leg_dir, p.beta, yaw_f(own_quat), inp.yaw_local, f_max)
-
-        f_all[i] = sp.f
-        f_flat = f_all.reshape(-1)
+        thrust, u_f, quat, quat_fp, yaw, f_own, u_f_clipped = setpoint_f(
+            f_rows[i], leg_dir, p.beta, yaw_f(own_quat), inp.yaw_local, f_max
+        )
+        f_rows[i] = f_own
+        f_flat = np.array(f_rows).reshape(-1)
         self._last_f = f_flat.copy()
-        self._last_thrust = sp.thrust
-        saturated_any = bool(sat.any())
+        self._last_thrust = thrust
+        saturated_any = any(sat)
         self._saturated_prev = saturated_any
         self._first = False
-        return ControlOutput(
-            t=inp.t,
-            agent=i,
-            mode=mode,
-            law=law,
-            fallback=fallback,
-            thrust=sp.thrust,
-            u_f=sp.u_f,
-            f_max=f_max,
-            quat=sp.quat,
-            quat_fp=sp.quat_fp,
-            yaw=sp.yaw,
-            f_own=sp.f,
-            f=f_flat,
-            f_raw=f_raw,
-            saturated=bool(sat[i]),
-            saturated_any=saturated_any,
-            u_f_clipped=sp.u_f_clipped,
-            battery_clamped=batt_clamped,
-            reference_saturated=ref.saturated,
-            singular=singular or singular_fkm,
-            tau=tau,
-            tau_e_hat=tau_e_hat.copy(),
-            contact_force_est=contact_force_estimate(R_p, tau_e_hat),
-            q=q,
-            nu=nu,
-            q_d=ref.q_d,
-            nu_d=ref.nu_d,
-            eps=eps,
+        fe0, fe1, fe2 = tau_e_hat[0:3].tolist()
+        return ControlOutput._fast(
+            inp.t, i, mode, law, fallback, thrust, u_f, f_max, np.array(quat), np.array(quat_fp), yaw,
+            np.array(f_own), f_flat, f_raw, sat[i], saturated_any, u_f_clipped, batt_clamped, ref_saturated,
+            singular or singular_fkm, tau, tau_e_hat.copy(),
+            -(Rf[2] * fe0 + Rf[5] * fe1 + Rf[8] * fe2),  # −(R_pᵀ f̂_p,e)_z (3.45)
+            q, nu, np.array(q_d_l), nu_d, eps,
         )
+
+
+def _rot_f(q: Quat) -> tuple[float, ...]:
+    """R(q) (A.60) of a unit quaternion as 9 floats, row-major (as :func:`quat_to_rot`)."""
+    q0, q1, q2, q3 = q
+    return (
+        q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2),
+        2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1),
+        2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3,
+    )

@@ -8,7 +8,7 @@ Agents are indexed from 0 (agent ``i`` is quadrotor ``i + 1`` of the thesis).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import Enum
 from typing import Sequence
 
@@ -99,12 +99,24 @@ class ControlOutput:
     nu_d: Array  #: (6+n,)
     eps: Array  #: (6+n,) tracking error (4.29)
 
+    @classmethod
+    def _fast(cls, *values: object) -> ControlOutput:
+        """``cls(*values)`` (all fields, in order) without the frozen ``__init__``'s 28
+        ``object.__setattr__`` calls: the slots are filled directly (the step's path)."""
+        o = object.__new__(cls)
+        for slot, v in zip(_OUTPUT_SLOTS, values, strict=True):
+            slot.__set__(o, v)
+        return o
+
     @property
     def any_flag(self) -> bool:
         """Something was clipped, saturated or singular on this step."""
         return bool(
             self.saturated_any or self.u_f_clipped or self.battery_clamped or self.reference_saturated or self.singular
         )
+
+
+_OUTPUT_SLOTS = tuple(getattr(ControlOutput, f.name) for f in fields(ControlOutput))
 
 
 def as_vector(x: object, size: int, name: str) -> Array:

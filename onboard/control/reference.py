@@ -37,11 +37,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from onboard.control.config import ReferenceLimits
-from onboard.model.rotations import euler_zyx_to_quat
+from onboard.model.rotations import euler_zyx_to_quat_f
 
 Array = NDArray[np.float64]
 
-__all__ = ["Reference", "approach_command", "make_chi", "teleop_reference"]
+__all__ = ["Reference", "approach_command", "make_chi", "reference_f", "teleop_reference"]
 
 # Indices into χ (4.25).
 V, YAW_RATE, PITCH, ROLL, THETA = slice(0, 3), 3, 4, 5, 6
@@ -78,8 +78,15 @@ def teleop_reference(
     ``chi_d`` and ``chi_d_dot`` are (6+n,) arrays in the order of (4.25)
     (see :func:`make_chi`); they are assumed finite (checked by the caller).
     """
-    n = chi_d.shape[0] - 6
-    chi, chi_dot = chi_d.tolist(), chi_d_dot.tolist()  # plain floats: scalar math below
+    q_d, nu_d, nu_d_dot, saturated = reference_f(chi_d.tolist(), chi_d_dot.tolist(), roll, pitch, limits)
+    return Reference(q_d=np.array(q_d), nu_d=np.array(nu_d), nu_d_dot=np.array(nu_d_dot), saturated=saturated)
+
+
+def reference_f(
+    chi: list[float], chi_dot: list[float], roll: float, pitch: float, limits: ReferenceLimits
+) -> tuple[list[float], list[float], list[float], bool]:
+    """:func:`teleop_reference` on plain floats: ``(qᵈ, νᵈ, ν̇ᵈ, saturated)`` as lists (4.26)."""
+    n = len(chi) - 6
     rp = limits.roll_pitch_max
     phi_d, phi_dot_d, s1 = _clip_value_rate(chi[ROLL], chi_dot[ROLL], -rp, rp)
     th_d, th_dot_d, s2 = _clip_value_rate(chi[PITCH], chi_dot[PITCH], -rp, rp)
@@ -94,11 +101,8 @@ def teleop_reference(
         theta_d[k], theta_dot_d[k], clipped = _clip_value_rate(theta_d[k], theta_dot_d[k], lo, hi)
         s3 = s3 or clipped
 
-    q_d = np.array([
-        0.0, 0.0, 0.0,  # unknown position: desired value zero (4.3.1)
-        *euler_zyx_to_quat(phi_d, th_d, 0.0).tolist(),  # ᶠᵖR_pᵈ = R_y(ϑᵈ) R_x(φᵈ) (A.70)
-        *theta_d,
-    ])
+    # unknown position: desired value zero (4.3.1); ᶠᵖR_pᵈ = R_y(ϑᵈ) R_x(φᵈ) (A.70)
+    q_d = [0.0, 0.0, 0.0, *euler_zyx_to_quat_f(phi_d, th_d, 0.0), *theta_d]
 
     # D(φ, ϑ) (A.78) and Ḋ (A.82) at the measured roll/pitch, desired rates.
     sp, cp = math.sin(roll), math.cos(roll)
@@ -112,9 +116,9 @@ def teleop_reference(
         -e0 * cp * e1 + (-e1 * st * cp - e0 * ct * sp) * e2 + ct * cp * psi_ddot_d,
     )
 
-    nu_d = np.array(chi[V] + list(w) + theta_dot_d)
-    nu_d_dot = np.array(chi_dot[V] + list(wd) + [0.0] * n)  # leg accelerations stay zero
-    return Reference(q_d=q_d, nu_d=nu_d, nu_d_dot=nu_d_dot, saturated=s1 or s2 or s3)
+    nu_d = [*chi[V], *w, *theta_dot_d]
+    nu_d_dot = [*chi_dot[V], *wd, *([0.0] * n)]  # leg accelerations stay zero
+    return q_d, nu_d, nu_d_dot, s1 or s2 or s3
 
 
 def approach_command(

@@ -37,8 +37,10 @@ __all__ = [
     "normalised_thrust",
     "quat_from_rotation",
     "rebase_yaw",
+    "saturate_f",
     "saturate_thrusts",
     "setpoint",
+    "setpoint_f",
 ]
 
 _TINY = 1e-9
@@ -54,11 +56,20 @@ def saturate_thrusts(f: Array, f_max: float, tilt_max: float) -> tuple[Array, Ar
 
     Returns ``(f_sat, saturated)`` with ``saturated`` a boolean (n,) array.
     """
-    out = np.array(f, dtype=float)
-    sat = np.zeros(out.shape[0], dtype=bool)
+    out, sat = saturate_f(np.asarray(f, dtype=float).tolist(), f_max, tilt_max)
+    return np.array(out, dtype=float).reshape(-1, 3), np.array(sat, dtype=bool)
+
+
+def saturate_f(
+    f: list[list[float]], f_max: float, tilt_max: float
+) -> tuple[list[tuple[float, float, float]], list[bool]]:
+    """:func:`saturate_thrusts` on plain floats: rows ``(fx, fy, fz)`` in, ``(f_sat, saturated)`` lists out."""
     st, ct = math.sin(tilt_max), math.cos(tilt_max)
     tan_max = st / ct
-    for k, (fx, fy, fz) in enumerate(out.tolist()):
+    out: list[tuple[float, float, float]] = []
+    sat: list[bool] = []
+    for fx, fy, fz in f:
+        s = False
         fxy = math.hypot(fx, fy)
         if fxy > tan_max * fz:  # tilt γ = atan2(|f_xy|, f_z) beyond γ_max (also f_z <= 0)
             # Projection onto the boundary ray: |f| cos(γ − γ_max) = f_z cos γ_max + |f_xy| sin γ_max;
@@ -69,14 +80,14 @@ def saturate_thrusts(f: Array, f_max: float, tilt_max: float) -> tuple[Array, Ar
             else:
                 fx = fy = 0.0
             fz = length * ct
-            sat[k] = True
+            s = True
         mag = math.sqrt(fx * fx + fy * fy + fz * fz)
         if mag > f_max:
             r = f_max / mag
             fx, fy, fz = fx * r, fy * r, fz * r
-            sat[k] = True
-        if sat[k]:
-            out[k] = (fx, fy, fz)
+            s = True
+        out.append((fx, fy, fz))
+        sat.append(s)
     return out, sat
 
 
@@ -115,12 +126,19 @@ def quat_from_rotation(R: Array) -> Array:
 def _attitude(f: Array, leg_dir: Array, beta: float) -> tuple[float, Vec3, Vec3, Vec3]:
     """``(f_t, x, y, z)``: thrust and the columns of R (3.36–3.38), see :func:`attitude_from_thrust`."""
     fx, fy, fz = np.asarray(f, dtype=float).tolist()
+    lx, ly, lz = np.asarray(leg_dir, dtype=float).tolist()
+    return _attitude_f(fx, fy, fz, lx, ly, lz, beta)
+
+
+def _attitude_f(
+    fx: float, fy: float, fz: float, lx: float, ly: float, lz: float, beta: float
+) -> tuple[float, Vec3, Vec3, Vec3]:
+    """:func:`_attitude` on plain floats."""
     ft = math.sqrt(fx * fx + fy * fy + fz * fz)
     if ft > _TINY:
         z = (fx / ft, fy / ft, fz / ft)  # (3.36)
     else:
         z = (0.0, 0.0, 1.0)
-    lx, ly, lz = np.asarray(leg_dir, dtype=float).tolist()
     xp = (ly * z[2] - lz * z[1], lz * z[0] - lx * z[2], lx * z[1] - ly * z[0])  # x' = l × z (3.37)
     nx = math.sqrt(xp[0] ** 2 + xp[1] ** 2 + xp[2] ** 2)
     if nx < 1e-6:  # leg along the thrust: any x ⟂ z will do; take e_x ⟂ z
@@ -210,7 +228,28 @@ def setpoint(
 
     ``yaw_local=None`` means the local frame is F_Fp itself (no re-basing).
     """
-    ft, x, y, z = _attitude(f_sat, leg_dir, beta)  # R = [x, y, z] (3.36–3.38)
+    fx, fy, fz = np.asarray(f_sat, dtype=float).tolist()
+    lx, ly, lz = np.asarray(leg_dir, dtype=float).tolist()
+    thrust, u_f, quat, quat_fp, yaw, f_cmd, clipped = setpoint_f(
+        (fx, fy, fz), (lx, ly, lz), beta, yaw_fp, yaw_local, f_max
+    )
+    return Setpoint(
+        thrust=thrust,
+        u_f=u_f,
+        f_max=f_max,
+        quat=np.array(quat),
+        quat_fp=np.array(quat_fp),
+        yaw=yaw,
+        f=np.array(f_cmd),
+        u_f_clipped=clipped,
+    )
+
+
+def setpoint_f(
+    f_sat: Vec3, leg_dir: Vec3, beta: float, yaw_fp: float, yaw_local: float | None, f_max: float
+) -> tuple[float, float, Quat, Quat, float, Vec3, bool]:
+    """:func:`setpoint` on plain floats: ``(thrust, u_f, quat, quat_fp, yaw, f, u_f_clipped)``."""
+    ft, x, y, z = _attitude_f(*f_sat, *leg_dir, beta)  # R = [x, y, z] (3.36–3.38)
     u_f, clipped = normalised_thrust(ft, f_max)
     thrust = u_f * f_max
     quat_fp = _quat_of_columns(x, y, z)
@@ -219,14 +258,4 @@ def setpoint(
         quat, yaw = quat_fp, yaw_fp_d
     else:
         quat, yaw = _rebase_yaw(quat_fp, yaw_fp_d, yaw_fp, yaw_local)
-    f_cmd = np.array((z[0] * thrust, z[1] * thrust, z[2] * thrust))
-    return Setpoint(
-        thrust=thrust,
-        u_f=u_f,
-        f_max=f_max,
-        quat=np.array(quat),
-        quat_fp=np.array(quat_fp),
-        yaw=yaw,
-        f=f_cmd,
-        u_f_clipped=clipped,
-    )
+    return thrust, u_f, quat, quat_fp, yaw, (z[0] * thrust, z[1] * thrust, z[2] * thrust), clipped

@@ -118,8 +118,11 @@ class PinocchioFPR:
     def inertia_coriolis(self, q: Array, nu: Array) -> tuple[Array, Array]:
         """``(M, C)`` with ``Ṁ = C + Cᵀ`` (2.64–2.85): Pinocchio's Coriolis matrix is the
         same factorisation as Echeandia & Wensing's (2.84), equal to rounding."""
+        return self.inertia_coriolis_pin(q[self._perm], nu)
+
+    def inertia_coriolis_pin(self, qp: Array, nu: Array) -> tuple[Array, Array]:
+        """:meth:`inertia_coriolis` with Pinocchio's configuration ``qp`` (:meth:`pin_q`)."""
         model, data = self.model, self.data
-        qp = q[self._perm]
         M = self._crba(model, data, qp).copy()
         Mf = M.reshape(-1)
         Mf[self._lower_flat] = Mf[self._upper_flat]

@@ -133,16 +133,19 @@ def quat_from_axis_angle(axis: ArrayLike, angle: float) -> Array:
 
 def euler_zyx_to_quat(roll: float, pitch: float, yaw: float) -> Array:
     """Quaternion of ZYX Euler angles, ``qz(yaw) ∘ qy(pitch) ∘ qx(roll)`` (A.70)."""
+    return np.array(euler_zyx_to_quat_f(roll, pitch, yaw))
+
+
+def euler_zyx_to_quat_f(roll: float, pitch: float, yaw: float) -> Quat:
+    """:func:`euler_zyx_to_quat` as plain floats (A.70)."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ]
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
     )
 
 

@@ -35,6 +35,7 @@ docs' figures. Real time on a shared 2-core machine: one run at a time.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -69,9 +70,10 @@ def run_fault(out: Path, *faults: str, netns: bool = False, standby: bool = Fals
 
 def _guarantees(r: dict[str, Any], why: str, touchdown_mps: float = 1.0) -> None:
     """What every fault run must end in: one robot, landed and disarmed, softly."""
+    assert r.get("z_max_m", 0.0) - r.get("z_ground_m", 0.0) > 0.3, (why, "the robot never took off", r["lines"])
     assert not r["split_end"] and r["split_in_air_s"] < 0.5, (why, r["armed_end"], r["split_in_air_s"], r["lines"])
     assert r["all_disarmed"], (why, r["autopilots_final"], r["lines"])
-    assert r["touchdown_speed_mps"] < touchdown_mps, (why, r["touchdown_speed_mps"], r["lines"])
+    assert r.get("touchdown_speed_mps", math.inf) < touchdown_mps, (why, r.get("touchdown_speed_mps"), r["lines"])
 
 
 def _show(name: str, r: dict[str, Any]) -> None:

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from onboard.model.rotations import rot_to_quat
+
 Array = NDArray[np.float64]
 
 __all__ = ["PositionGains", "PositionController", "attitude_from_thrust"]
@@ -51,22 +53,7 @@ def attitude_from_thrust(f: Array, yaw: float) -> Array:
     nx = float(np.linalg.norm(x))
     x = x / nx if nx > 1e-9 else np.array([math.cos(yaw), math.sin(yaw), 0.0])
     y = np.cross(z, x)
-    r = np.column_stack([x, y, z])
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
-        q = [(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s]
-    elif r[1, 1] > r[2, 2]:
-        s = math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
-        q = [(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s]
-    else:
-        s = math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
-        q = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
-    qa = np.array(q)
-    return qa / np.linalg.norm(qa)
+    return rot_to_quat(np.column_stack([x, y, z]))
 
 
 @dataclass

@@ -10,7 +10,7 @@ Pure numpy/scipy. Public API::
 Modules: ``thrust_set`` (ATS, Table 5.1), ``models`` (Jᵀ/g(q) default, paper,
 paper-literal), ``polytope`` (slices, the exact H-rep of the AWS, any n),
 ``facets`` (its facet enumeration, output-sensitive for the all-edge pattern;
-margins as running minima), ``four`` (n = 4 in one vectorised pass),
+margins as running minima), ``four`` (n = 4 through the kernel of the thrust-plane map),
 ``margins`` (ζ, ζ_f, ζ_τ), ``batch`` (vectorised sweeps), ``api``, ``maps``
 (roll/pitch maps), ``sets`` (projections and static sets for plots), ``gaws``
 (the paper's ``A_t W⁻¹`` pipeline for n = 3, a cross-check), ``lp`` (LP

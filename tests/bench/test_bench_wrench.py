@@ -32,16 +32,22 @@ def params_n(n: int) -> RobotParams:
     return RobotParams.from_config(msgspec.structs.replace(cfg, n_legs=n, quadrotors=qc))
 
 
-@pytest.mark.parametrize("n", [3, 4, 6])
+@pytest.mark.parametrize("n", [3, 4, 6, 8])
 def test_bench_capacity_margin(benchmark, n: int) -> None:
+    """ζ, ζ_f, ζ_τ of one configuration (issue 21 targets: n = 4 ≤ 1 ms, 6 ≤ 5 ms, 8 ≤ 20 ms;
+    printed, not asserted). n = 8 (seconds) only with --benchmark-enable or FPR_BENCH_WRENCH_N8=1."""
+    import os
+
+    if n == 8 and benchmark.disabled and os.environ.get("FPR_BENCH_WRENCH_N8") != "1":
+        pytest.skip("n = 8 takes seconds: --benchmark-enable or FPR_BENCH_WRENCH_N8=1")
     p = params_n(n)
     default_thrust_set(p)  # build the ATS once (cached)
     q = make_q([0, 0, 0], INCLINED, np.radians(np.linspace(35, 50, n)))
-    if n == 6:
-        benchmark.pedantic(capacity_margin, args=(p, q), rounds=3, iterations=1)
+    if n >= 6:
+        m = benchmark.pedantic(capacity_margin, args=(p, q), rounds={6: 3, 8: 1}[n], iterations=1)
     else:
         m = benchmark(capacity_margin, p, q)
-        assert m.feasible
+    assert m.feasible
 
 
 @pytest.mark.parametrize("n", [3, 4])
@@ -118,6 +124,25 @@ def test_margins_per_configuration_before_after_same_run(capsys) -> None:
         lines.append(f"n={n}: before {1e3 * t_old:.2f} ms, after {1e3 * t_new:.2f} ms (x{t_old / t_new:.1f})")
     with capsys.disabled():
         print("\n[wrench margins per configuration] " + "; ".join(lines))
+
+
+def test_margins_per_configuration_n_3_4_6_8(capsys, pytestconfig) -> None:
+    """Issue 21: ms per configuration of ``capacity_margin`` for n = 3, 4, 6, 8 (best of a few;
+    n = 8 with --benchmark-enable or FPR_BENCH_WRENCH_N8=1), printed with the load average; no
+    timed assertion. Compare with a git revision: ``against_a_revision`` below."""
+    import os
+
+    n8 = bool(pytestconfig.getoption("benchmark_enable", False)) or os.environ.get("FPR_BENCH_WRENCH_N8") == "1"
+    lines = []
+    for n in [3, 4, 6] + ([8] if n8 else []):
+        p = params_n(n)
+        default_thrust_set(p)
+        q = make_q([0, 0, 0], INCLINED, np.radians(np.linspace(35, 50, n)))
+        best = _best_s(lambda p=p, q=q: capacity_margin(p, q), {3: 50, 4: 50, 6: 5, 8: 2}[n])
+        lines.append(f"n={n}: {1e3 * best:.2f} ms")
+    load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
+    with capsys.disabled():
+        print(f"\n[wrench capacity_margin per configuration, load {load}] " + "; ".join(lines))
 
 
 def _wrench_at_revision(rev: str, dest: Path):

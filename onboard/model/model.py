@@ -41,6 +41,9 @@ from onboard.model.state import checked_q, checked_vector
 
 Array = NDArray[np.float64]
 
+#: ``FPRModel._pin_q`` decides on its own float norm only this far inside the quaternion tolerance
+_NORM_FAST = QUAT_NORM_TOL - 1e-12
+
 
 @dataclass(frozen=True)
 class ModelTerms:
@@ -209,26 +212,34 @@ class FPRModel:
     def evaluate(self, q: ArrayLike, nu: ArrayLike) -> ModelTerms:
         """J (2.20), M (2.63), c = Cν + g (2.25), g (2.86) at one state (the backend's)."""
         pin = self._pin
-        if pin is not None:
-            nua = np.asarray(nu, dtype=float)
-            if nua.shape != (6 + self.n,) or not math.isfinite(float(nua.sum())):
-                nua = self._nu(nu)  # raises with the reference message (or a finite overflowing sum)
-            J, M, c, g = pin.evaluate_pin(self._pin_q(q), nua)
-            return ModelTerms._make(J, M, c, g)
-        return self.evaluate_reference(q, nu)
+        if pin is None:
+            return self.evaluate_reference(q, nu)
+        qp = self._pin_q(q)  # q first, then ν: the reference's order of errors
+        nua = np.asarray(nu, dtype=float)
+        # one float sum (on a list: cheaper than numpy's reduction for ~10 values) finds inf / nan
+        if nua.shape != (6 + self.n,) or not math.isfinite(sum(nua.tolist())):
+            nua = self._nu(nu)  # raises with the reference message (or a finite overflowing sum)
+        J, M, c, g = pin.evaluate_pin(qp, nua)
+        return ModelTerms._make(J, M, c, g)
 
     def _pin_q(self, q: ArrayLike) -> Array:
-        """``checked_q`` fused with the reordering for Pinocchio (one copy; same checks and errors)."""
+        """``checked_q`` (2.1) fused with the reordering for Pinocchio: one copy, the same checks and
+        errors, the same result to an ulp of ``|q_p|`` (a Python-float norm; near the tolerance,
+        ``checked_q`` itself decides)."""
+        n = self.n
         qa = np.asarray(q, dtype=float)
-        if qa.shape != (7 + self.n,) or not math.isfinite(float(qa.sum())):
-            checked_q(q, self.n)  # raises with the reference message (or passes: a finite overflowing sum)
-        qp = self._pin.pin_q(qa)  # type: ignore[union-attr]
-        quat = qp[3:7]  # x, y, z, w
-        nrm = math.sqrt(float(quat @ quat))
-        if abs(nrm - 1.0) > QUAT_NORM_TOL:
-            checked_q(q, self.n)  # raises with the reference message
+        if qa.shape != (7 + n,):
+            checked_q(q, n)  # raises with the reference message
+        v = qa.tolist()
+        if not math.isfinite(sum(v)):
+            checked_q(q, n)  # raises with the reference message (or passes: a finite overflowing sum)
+        w, x, y, z = v[3:7]
+        nrm = math.sqrt(w * w + x * x + y * y + z * z)
+        if not abs(nrm - 1.0) < _NORM_FAST:  # past or within rounding of the tolerance (or overflowing)
+            return self._pin.pin_q(checked_q(q, n))  # type: ignore[union-attr]  # raises, or the reference
+        qp = qa[self._pin._perm]  # type: ignore[union-attr]  # p, x y z w, θ (a copy)
         if nrm != 1.0:
-            quat /= nrm
+            qp[3:7] = (x / nrm, y / nrm, z / nrm, w / nrm)
         return qp
 
     def evaluate_reference(self, q: ArrayLike, nu: ArrayLike) -> ModelTerms:

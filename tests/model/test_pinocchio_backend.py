@@ -89,3 +89,105 @@ def test_bad_state_is_refused_the_same_way() -> None:
         m.evaluate(bad, nu)
     with pytest.raises(StateError, match="nu"):
         m.evaluate(q, nu[:-1])
+
+
+def _paths(n: int):
+    """PinocchioFPR on its three paths: fast with the tips' point contacts (the default here),
+    fast with the frame Jacobians, and the general one (copies, symmetrisation, joint-Jacobian pass)."""
+    from onboard.model.pinocchio_backend import PinocchioFPR
+
+    params = params_for(n)
+    contacts, frames, general = PinocchioFPR(params), PinocchioFPR(params), PinocchioFPR(params)
+    frames._tip_contacts = None
+    general.fast, general._tip_contacts = False, None
+    return contacts, frames, general
+
+
+def test_this_pinocchio_takes_the_fast_paths() -> None:
+    """Session 7 (issue 21): with the installed pin, evaluate uses the WORLD-convention CRBA's
+    joint Jacobians and the tips' stacked point-contact Jacobian (both probed bit for bit)."""
+    contacts, _, _ = _paths(3)
+    assert contacts.fast and contacts._tip_contacts is not None
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(min_value=3, max_value=8), seed=st.integers(min_value=0, max_value=2**31 - 1))
+def test_fast_and_general_paths_agree(n: int, seed: int) -> None:
+    """J is the same to the bit on all paths; M, c, g to rounding (WORLD vs LOCAL CRBA), and all
+    equal the numpy reference; inertia_coriolis_pin is the same to the bit with and without copies."""
+    contacts, frames, general = _paths(n)
+    ref = FPRModel(params_for(n), backend="numpy")
+    rng = np.random.default_rng(seed)
+    for _ in range(3):
+        q, nu = random_state(rng, n, theta_range=(-3.0, 3.0))
+        qp = contacts.pin_q(q)
+        a, b, c = (p.evaluate_pin(qp, nu) for p in (contacts, frames, general))
+        r = ref.evaluate(q, nu)
+        for k, x_ref in enumerate((r.J, r.M, r.c, r.g)):
+            for x in (a[k], b[k], c[k]):
+                _close(x, x_ref)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[0], c[0])
+        np.testing.assert_array_equal(a[1], a[1].T)
+        for x, y in zip(contacts.inertia_coriolis_pin(qp, nu), general.inertia_coriolis_pin(qp, nu)):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_fast_terms_are_arrays_of_their_own() -> None:
+    """Without the copies, no term aliases Pinocchio's Data, nor another call's terms."""
+    contacts, _, _ = _paths(4)
+    rng = np.random.default_rng(11)
+    q1, nu1 = random_state(rng, 4)
+    q2, nu2 = random_state(rng, 4)
+    first = contacts.evaluate(q1, nu1)
+    kept = [x.copy() for x in first]
+    second = contacts.evaluate(q2, nu2)
+    for x, y in zip(first, kept):
+        np.testing.assert_array_equal(x, y)
+    d = contacts.data
+    for x in (*first, *second, *contacts.inertia_coriolis(q1, nu1)):
+        assert not any(np.shares_memory(x, y) for y in (d.M, d.tau, d.C, d.J, d.g))
+
+
+def _error(fn, *args) -> str:
+    from onboard.model import StateError
+
+    with pytest.raises(StateError) as exc:
+        fn(*args)
+    return str(exc.value)
+
+
+def test_bad_input_raises_the_reference_errors() -> None:
+    """Pinocchio's evaluate refuses exactly what the numpy reference refuses, with its message;
+    a quaternion within the tolerance (even within rounding of it) gives the reference terms."""
+    from onboard.model.rotations import QUAT_NORM_TOL
+
+    n = 3
+    fast, ref = FPRModel(params_for(n), backend="pinocchio"), FPRModel(params_for(n), backend="numpy")
+    q, nu = random_state(np.random.default_rng(3), n)
+
+    def with_(x: np.ndarray, i: int, value: float) -> np.ndarray:
+        y = x.copy()
+        y[i] = value
+        return y
+
+    bad = [
+        (q[:-1], nu), (list(q) + [0.0], nu), (q.reshape(2, 5), nu), (with_(q, 0, np.nan), nu),
+        (with_(q, 8, np.inf), nu), (with_(q, 3, -np.inf), nu), (np.r_[q[:3], 2 * q[3:7], q[7:]], nu),
+        (np.r_[q[:3], q[3:7] * (1 + 1.01 * QUAT_NORM_TOL), q[7:]], nu), (np.r_[q[:3], 0, 0, 0, 0, q[7:]], nu),
+        (np.r_[q[:3], 1e200, 0, 0, 0, q[7:]], nu), (q, nu[:-1]), (q, with_(nu, 2, np.nan)),
+        (q, with_(nu, 8, -np.inf)), (q, np.zeros((9, 1))), (with_(q, 0, np.nan), nu[:-1]),
+    ]
+    for qb, nub in bad:
+        with np.errstate(over="ignore"):  # the reference's norm of the 1e200 quaternion
+            assert _error(fast.evaluate, qb, nub) == _error(ref.evaluate, qb, nub)
+    for scale in (1.0, 1 + 5e-4, 1 - 5e-4, 1 + QUAT_NORM_TOL * (1 - 1e-11), 1 - QUAT_NORM_TOL * (1 - 1e-11)):
+        qd = np.r_[q[:3], q[3:7] * scale, q[7:]]
+        qd_in = qd.copy()
+        t, r = fast.evaluate(qd, nu), ref.evaluate(qd, nu)
+        np.testing.assert_array_equal(qd, qd_in)  # the caller's q is not normalised in place
+        for a, b in zip((t.J, t.M, t.c, t.g), (r.J, r.M, r.c, r.g)):
+            _close(a, b)
+    t, r = fast.evaluate(q.tolist(), tuple(nu)), ref.evaluate(q, nu)  # any ArrayLike
+    for a, b in zip((t.J, t.M, t.c, t.g), (r.J, r.M, r.c, r.g)):
+        _close(a, b)

@@ -207,6 +207,10 @@ def _wait_ready(monitor: Monitor, timeout_s: float, checkpoint: Callable[[str], 
     raise DemoError("ready", f"not ready after {timeout_s:.0f} s: {'; '.join(why)}")
 
 
+#: SCHED_FIFO priority of the simulator process (sitl.demo_sim --rt-priority; refused without root)
+SIM_RT_PRIORITY = 15
+
+
 def _wait_standbys(children: Children, n: int, timeout_s: float, checkpoint: Callable[[str], None]) -> None:
     """Until every standby says it is prepared (its log's "standby, ready"); DemoError if one exits or after
     ``timeout_s``."""
@@ -405,7 +409,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
                "--duration", str(life_s), "--robot-name", args.robot_name,
                "--remote-port-base", str(sim_mav_remote), "--local-port-base", str(ports.autopilot_mavlink),
                "--bus-listen", f"tcp/{h.sim}:{ports.sim_bus}",  # dials nobody: the agents and the GCS dial it
-               "--bus-no-gossip"] + (["--bus-insecure"] if use_netns else [])
+               "--bus-no-gossip",
+               # just below the agents' loops (realtime_priority 20): a busy machine must not stall the
+               # world and the autopilots (real ones run on their own computers), the agents still preempt it
+               "--rt-priority", str(SIM_RT_PRIORITY)] + (["--bus-insecure"] if use_netns else [])
         sim += [x for p in agent_cfgs for x in ("--agent-config", str(p))]
         if args.joint_offset:
             sim.append("--joint-offset")

@@ -74,6 +74,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="agent i's config (its camera/marker sections give the rendered camera); one per agent")
     ap.add_argument("--no-cameras", action="store_true", help="do not render/publish camera frames")
     ap.add_argument("--camera-encoding", choices=["mono8", "png", "jpeg"], default="mono8")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                    help="SCHED_FIFO priority of the plant and its autopilots (inherited by the bus threads and PX4 "
+                         "SITL), 0: normal scheduling. The world and the autopilots' own computers do not wait "
+                         "for a busy machine: at normal priority a loaded 2-core machine stalled the whole "
+                         "simulator > 0.5 s, every agent saw its PX4 link lost")
     ap.add_argument("-v", "--verbose", action="store_true")
     return ap
 
@@ -92,6 +97,9 @@ def run(args: argparse.Namespace) -> int:
     from sitl.plant.plant import Plant
     from sitl.recording import publish_truth
 
+    from onboard.runtime.realtime import set_realtime
+
+    set_realtime(args.rt_priority)  # before the bus and PX4 start: their threads inherit it
     model = FPRModel(load_robot(args.robot))
     cfg = load_sitl_config(args.sitl)
     if args.joint_offset:

@@ -127,6 +127,15 @@ def vehicle(request):
     _timing[kind] = _timing.get(kind, 0.0) + time.monotonic() - t0
 
 
+@pytest.fixture(scope="package", autouse=True)
+def _vehicles_stopped_after_this_package():
+    """The cached vehicles (a real PX4 SITL, ~0.2 core) stop once this package's tests are done,
+    not at the end of the session: they loaded the machine under the later real-time tests."""
+    yield
+    for kind in list(_cache):
+        _drop(kind)
+
+
 def pytest_sessionfinish(session, exitstatus):
     for kind in list(_cache):
         _drop(kind)

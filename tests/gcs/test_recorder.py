@@ -157,7 +157,12 @@ def test_corrupted_chunk_is_detected_and_reported(tmp_path: Path, small_file: Pa
     path = small_file
     data = bytearray(path.read_bytes())
     full, _ = recover(path)
-    mid = len(data) // 2
+    # a byte in the middle of the middle chunk's compressed records (the middle of the file
+    # may fall in a message index, which carries no CRC: the test failed when it did)
+    with open(path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    c = chunks[len(chunks) // 2]
+    mid = c.chunk_start_offset + c.chunk_length - c.compressed_size // 2
     data[mid] ^= 0xFF
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))

@@ -42,7 +42,7 @@ from onboard.control.observers import WrenchObserver, make_observer
 from onboard.control.pid import PidLaw
 from onboard.control.reference import reference_f
 from onboard.control.setpoints import saturate_f, setpoint_f
-from onboard.control.tracking import _orientation_error
+from onboard.control.tracking import orientation_error_f
 from onboard.model import dynamics_spatial
 from onboard.model.geometry import Frames
 from onboard.model.model import select_backend
@@ -404,7 +404,7 @@ class Controller:
         tau_e_hat = self.observer.estimate
 
         # 4. Law (4.27–4.28 or 4.33–4.34).
-        e0, e1, _ = _orientation_error(x.quat_p, q_d_l[3:7])
+        e0, e1, _ = orientation_error_f(x.quat_p, q_d_l[3:7])
         eps = np.array([0.0, 0.0, 0.0, e0, e1, 0.0, *[b - a for a, b in zip(theta, q_d_l[7:])]])  # (4.29)
         law = x.law if x.law is not None else self.gains.law
         if law is Law.PID:

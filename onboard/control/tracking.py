@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 
-__all__ = ["orientation_error", "tracking_error"]
+__all__ = ["orientation_error", "orientation_error_f", "tracking_error"]
 
 
 def orientation_error(quat: Array, quat_d: Array) -> Array:
@@ -18,10 +18,10 @@ def orientation_error(quat: Array, quat_d: Array) -> Array:
     Expressed in the body frame of ``quat``; ``ε_o(𝔮) = ε_o(−𝔮)`` (no unwinding).
     """
     q, q_d = np.asarray(quat, dtype=float).tolist(), np.asarray(quat_d, dtype=float).tolist()
-    return np.array(_orientation_error(q, q_d))
+    return np.array(orientation_error_f(q, q_d))
 
 
-def _orientation_error(quat: list[float], quat_d: list[float]) -> tuple[float, float, float]:
+def orientation_error_f(quat: list[float], quat_d: list[float]) -> tuple[float, float, float]:
     """:func:`orientation_error` on plain floats."""
     a0, a1, a2, a3 = quat[0], -quat[1], -quat[2], -quat[3]  # 𝔮⁻¹ (A.47), unit quaternion
     b0, b1, b2, b3 = quat_d
@@ -43,7 +43,7 @@ def tracking_error(q: Array, q_d: Array, *, decentralized: bool = True) -> Array
     definition, 4.3.1).
     """
     qa, qb = q.tolist(), q_d.tolist()  # plain floats: one array built at the end
-    e = _orientation_error(qa[3:7], qb[3:7])
+    e = orientation_error_f(qa[3:7], qb[3:7])
     legs = (q_d[7:] - q[7:]).tolist()
     if decentralized:
         return np.array([0.0, 0.0, 0.0, e[0], e[1], 0.0, *legs])

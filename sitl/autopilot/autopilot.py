@@ -132,6 +132,8 @@ class Autopilot:
         self.main_mode = MainMode.AUTO
         self.sub_mode = SubMode.LOITER
         self.failsafe = False
+        #: in the offboard-loss fallback, OFFBOARD still the intended mode (PX4's user_intended_mode)
+        self._offboard_fallback = False
         self.now_usec = 0
         self.setpoint: OffboardSetpoint | None = None
         self.battery: HilBattery | None = None
@@ -226,7 +228,7 @@ class Autopilot:
                 self._text(4, f"Arming denied: {reason}")
                 return MavResult.TEMPORARILY_REJECTED
         self.armed = True
-        self.failsafe = False
+        self.failsafe = self._offboard_fallback = False
         self._terminated = False
         est = self.estimate
         self.home_m = est.position_m.copy() if est is not None else np.zeros(3)
@@ -302,7 +304,7 @@ class Autopilot:
                 name = _MODE_NAMES.get(mm, "Auto")
                 self._text(4, f"Switching to {name} is currently not available")
                 return MavResult.TEMPORARILY_REJECTED
-        self.failsafe = False
+        self.failsafe = self._offboard_fallback = False  # a new intended mode
         self._terminated = False
         self._enter(mm, sm)
         return MavResult.ACCEPTED
@@ -334,6 +336,7 @@ class Autopilot:
         if not (self.main_mode == MainMode.AUTO and self.sub_mode == SubMode.LAND):
             self._enter(MainMode.AUTO, SubMode.LAND)
         self.failsafe = self.failsafe and self.main_mode == MainMode.AUTO
+        self._offboard_fallback = False  # AUTO.LAND is now the intended mode
 
     def offboard_attitude(
         self, quat: ArrayLike | None, thrust: float, body_rates: ArrayLike | None = None
@@ -355,9 +358,13 @@ class Autopilot:
     def _offboard_lost(self) -> None:
         """Offboard loss at COM_OF_LOSS_T: the COM_OBL_RC_ACT action at once (failsafe.cpp
         ``fromOffboardLossActParam``; no COM_FAIL_ACT_T hold for this failsafe). Position, Altitude
-        and Stabilized fall back to Hold without manual control (``Action::FallbackPosCtrl`` chain)."""
+        and Stabilized fall back to Hold without manual control (``Action::FallbackPosCtrl`` chain).
+        As in PX4 (``Failsafe::checkModeFallback``), OFFBOARD stays the intended mode: the fallback
+        clears and the vehicle is back in OFFBOARD once setpoints return, unless a mode or land
+        command came in between (:meth:`handle_sensors`)."""
         act = int(self.params.value("COM_OBL_RC_ACT"))
         self.failsafe = True
+        self._offboard_fallback = act not in (6, 7)  # a mode fallback: it clears when setpoints return
         manual = self._manual_ok()
         if act in (0, 1, 2) and manual:
             mm = (MainMode.POSCTL, MainMode.ALTCTL, MainMode.STABILIZED)[act]
@@ -396,6 +403,10 @@ class Autopilot:
             self.thrust_u = 0.0
             return HilActuatorControls(self.now_usec, self.controls.copy(), False)
 
+        if self._offboard_fallback and self._offboard_signal() and self.armed:
+            self._offboard_fallback = self.failsafe = False
+            self._text(6, "Offboard control regained")
+            self._enter(MainMode.OFFBOARD, SubMode.NONE)
         if self.main_mode == MainMode.OFFBOARD and not self._offboard_signal():
             self._offboard_lost()
             if not self.armed:

@@ -116,3 +116,29 @@ def test_type_mask_semantics(vehicle) -> None:
     tt = [m.thrust for _, m in vehicle.since(m0, "ATTITUDE_TARGET")][-3:]
     assert tt and max(tt) < 0.05, f"{vehicle.kind}: ATTITUDE_TARGET thrust {tt}"
     assert vehicle.mode()[0] == OFFBOARD
+
+
+@pytest.mark.parametrize("land_first", [False, True])
+def test_offboard_loss_fallback_clears_when_setpoints_return(vehicle, land_first) -> None:
+    """PX4's offboard loss is a mode fallback (``Failsafe::checkModeFallback``): OFFBOARD stays
+    the intended mode, so when setpoints return the vehicle is back in OFFBOARD — unless a
+    land command made AUTO.LAND the intended mode meanwhile. (An agent whose link came back
+    mid-landing and streamed again took its quadrotor out of AUTO.LAND: 31-50° on real PX4.)"""
+    set_param(vehicle, "COM_OBL_RC_ACT", 4, True)
+    _takeoff(vehicle)
+    thrust = _hover_thrust(vehicle)
+    vehicle.stream_attitude(thrust=thrust)
+    vehicle.run(1.0)
+    assert vehicle.set_mode(OFFBOARD) == 0
+    assert vehicle.wait_mode(OFFBOARD, None, 2.0) is not None
+    vehicle.run(0.5)
+    vehicle.stop_streams()
+    assert vehicle.wait_mode(AUTO, LAND, 3.0) is not None, f"{vehicle.kind}: no offboard-loss landing"
+    if land_first:
+        vehicle.command(mav.MAV_CMD_NAV_LAND)
+        vehicle.run(0.3)
+    vehicle.stream_attitude(thrust=thrust)
+    vehicle.run(1.5)
+    main, sub, _ = vehicle.mode()
+    want = (AUTO, LAND) if land_first else (OFFBOARD, 0)
+    assert (main, sub if main == AUTO else 0) == want, f"{vehicle.kind}: mode {(main, sub)} with setpoints back"

@@ -518,11 +518,14 @@ class AgentCore:
     ) -> Setpoint | None:
         if not vs.alive or own is None or self.state == "link_down":
             return None
-        if vs.armed and not vs.offboard and vs.landed_state in _AIRBORNE and not any(
-                a.action == "offboard" for a in self._actions):
-            # its PX4 flies it (AUTO.LAND, Hold): a stream would hand it back to OFFBOARD — PX4's
-            # offboard loss is a mode fallback that clears once setpoints return (failsafe.cpp
-            # checkModeFallback) — with this agent's setpoints, mid-landing (a lost link back: 31-50°)
+        if self.autopilot_land or (self.state == "armed" and vs.armed and not vs.offboard and vs.landed_state
+                                   in _AIRBORNE and not any(a.action == "offboard" for a in self._actions)):
+            # its PX4 flies it: the landing is handed to AUTO.LAND (asked for, and PX4's offboard
+            # loss does it anyway without setpoints), or a restarted agent finds it in the air
+            # without OFFBOARD. A stream would hand it back to OFFBOARD — PX4's offboard loss is a
+            # mode fallback that clears once setpoints return (failsafe.cpp checkModeFallback) —
+            # with this agent's setpoints, mid-landing (a lost link back: 31-50° on real PX4).
+            # (The mode it knows may be a heartbeat old, 1 Hz: not judged from it in a landing.)
             return None
         try:
             sp = _checked(self.control.step(now, own, peers if self.comm_mode == "C" else [None] * self.n, ref, vs))

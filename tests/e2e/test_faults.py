@@ -163,7 +163,9 @@ def test_agent_stalled_1_2_s_the_robot_lands_as_one(tmp_path: Path) -> None:
     _show("SIGSTOP agent1 1.2 s", r)
     assert rc == 0, (out[-2000:], err[-1000:])
     gap = [g for g in r["setpoint_gaps"] if g["agent"] == 1 and 9.5 < g["at_s"] < 11.0]
-    assert gap and 1.1 <= gap[0]["gap_s"] <= 1.6, r["setpoint_gaps"]  # the stall really happened
+    # the stall really happened (and the stream never resumed: every agent hands its quadrotor
+    # to AUTO.LAND and stops commanding it)
+    assert gap and gap[0]["gap_s"] >= 1.1, r["setpoint_gaps"]
     _guarantees(r, "stop 1.2 s")
     _joined_in_auto_land(r)
 

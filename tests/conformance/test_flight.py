@@ -72,8 +72,8 @@ def _hover_thrust(vehicle) -> float:
     return sum(t) / len(t)
 
 
-@pytest.mark.parametrize("action, mode", [(4, (AUTO, LAND)), (5, (AUTO, LOITER))])
-def test_offboard_loss_action_at_com_of_loss_t(vehicle, action, mode) -> None:
+def _fly_offboard(vehicle, action: int) -> float:
+    """Take off, then hover in OFFBOARD on an attitude stream, ``COM_OBL_RC_ACT`` = ``action``: the thrust."""
     set_param(vehicle, "COM_OBL_RC_ACT", action, True)
     _takeoff(vehicle)
     thrust = _hover_thrust(vehicle)
@@ -81,6 +81,12 @@ def test_offboard_loss_action_at_com_of_loss_t(vehicle, action, mode) -> None:
     vehicle.run(1.0)
     assert vehicle.set_mode(OFFBOARD) == 0
     assert vehicle.wait_mode(OFFBOARD, None, 2.0) is not None
+    return thrust
+
+
+@pytest.mark.parametrize("action, mode", [(4, (AUTO, LAND)), (5, (AUTO, LOITER))])
+def test_offboard_loss_action_at_com_of_loss_t(vehicle, action, mode) -> None:
+    _fly_offboard(vehicle, action)
     vehicle.run(1.0)
     m0 = vehicle.mark()
     t_last = vehicle.stop_streams()
@@ -124,13 +130,7 @@ def test_offboard_loss_fallback_clears_when_setpoints_return(vehicle, land_first
     the intended mode, so when setpoints return the vehicle is back in OFFBOARD — unless a
     land command made AUTO.LAND the intended mode meanwhile. (An agent whose link came back
     mid-landing and streamed again took its quadrotor out of AUTO.LAND: 31-50° on real PX4.)"""
-    set_param(vehicle, "COM_OBL_RC_ACT", 4, True)
-    _takeoff(vehicle)
-    thrust = _hover_thrust(vehicle)
-    vehicle.stream_attitude(thrust=thrust)
-    vehicle.run(1.0)
-    assert vehicle.set_mode(OFFBOARD) == 0
-    assert vehicle.wait_mode(OFFBOARD, None, 2.0) is not None
+    thrust = _fly_offboard(vehicle, 4)
     vehicle.run(0.5)
     vehicle.stop_streams()
     assert vehicle.wait_mode(AUTO, LAND, 3.0) is not None, f"{vehicle.kind}: no offboard-loss landing"

@@ -16,8 +16,7 @@ The FPR as a Pinocchio kinematic tree (thesis 2.3, 2.5; Table B.1 inertias):
 ``g = g₀ M e_z`` (gravity is an upward acceleration of the translating base,
 2.39; equal to the static model 2.86), ``J`` = the tips' translational
 Jacobians in world axes, from the joint Jacobians that the WORLD-convention
-CRBA leaves in ``data.J`` (no separate pass), stacked in one call as the tips'
-3D point-contact Jacobian (:attr:`PinocchioFPR.fast`). The pure-numpy model
+CRBA leaves in ``data.J`` (no separate pass, :attr:`PinocchioFPR.fast`). The pure-numpy model
 (:mod:`onboard.model.dynamics_spatial`, :mod:`dynamics_rne`, :mod:`statics`)
 stays the reference; ``tests/model/test_pinocchio_backend.py`` pins this one to it.
 
@@ -96,47 +95,12 @@ class PinocchioFPR:
         #: the fast path of :meth:`evaluate_pin` (no copies, no symmetrisation, no separate
         #: joint-Jacobian pass) holds for this Pinocchio (:meth:`_bindings_fast`)
         self.fast = self._world is not None and self._bindings_fast()
-        #: the tips as 3D point contacts (joint ↔ world, LOCAL_WORLD_ALIGNED): Pinocchio stacks their
-        #: Jacobians — the tips' translational ones, J (2.20) — in one call (None: not this Pinocchio)
-        self._tip_contacts = self._tip_contacts_checked() if self.fast else None
 
     def _probe_state(self) -> tuple[Array, Array]:
         """A generic Pinocchio state ``(q, ν)`` (no symmetry, θ_i distinct) for the binding probes."""
         quat = np.array([0.1, -0.2, 0.3, 0.9])
         q = np.r_[0.1, -0.2, 0.3, quat / np.linalg.norm(quat), 0.3 + 0.1 * np.arange(self.n)]
         return q, np.linspace(-0.5, 0.7, self.model.nv)
-
-    def _tip_contacts_checked(self):  # type: ignore[no-untyped-def]  # (models, datas, pairs, jac) | None
-        """The tips' point contacts if ``getConstraintsJacobian`` after each contact's ``calc`` gives,
-        bit for bit, the stacked frame Jacobians (:meth:`_evaluate_general`) as an array of its own."""
-        pin, model = self._pin, self.model
-        try:
-            cms = pin.StdVec_RigidConstraintModel()
-            cds = pin.StdVec_RigidConstraintData()
-            for f in self.tips:
-                fr = model.frames[f]
-                cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_3D, model, fr.parentJoint, fr.placement,
-                                              pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-                cms.append(cm)
-                cds.append(cm.createData())
-            pairs = list(zip(cms, cds))
-            cjac = pin.getConstraintsJacobian
-            qp, _ = self._probe_state()
-            d, ok = model.createData(), True
-            for qk in (qp, qp[::-1].copy()):  # the second (a valid config too) must not alter the first result
-                qk[3:7] /= np.linalg.norm(qk[3:7])
-                self._crba(model, d, qk, self._world)
-                for cm, cd in pairs:
-                    cm.calc(model, d, cd)
-                J = cjac(model, d, cms, cds)
-                ref = np.concatenate([self._fjac(model, d, f, self._frame)[0:3] for f in self.tips])
-                ok = ok and np.array_equal(J, ref)
-                if qk is qp:
-                    J_first, J_keep = J, J.copy()
-            ok = ok and np.array_equal(J_first, J_keep)
-        except Exception:  # noqa: BLE001  # another Pinocchio: the frame Jacobians path
-            return None
-        return (cms, cds, pairs, cjac) if ok else None
 
     def _bindings_fast(self) -> bool:
         """True if, on a fresh ``Data`` at a generic state, this Pinocchio's bindings return
@@ -175,23 +139,15 @@ class PinocchioFPR:
         """:meth:`evaluate` with Pinocchio's configuration ``qp`` (:meth:`pin_q`).
 
         Fast path (:attr:`fast`): one WORLD-convention CRBA gives M (2.63, symmetric, a fresh
-        array) and the joint Jacobians; the tips' J (2.20) is then Pinocchio's stacked Jacobian of
-        the tips as 3D point contacts (one call, bit for bit the frame Jacobians); one RNEA gives
-        c (2.25); g = g₀ M e_z. No copies.
+        array) and the joint Jacobians, from which the tips' translational Jacobians J (2.20)
+        are read; one RNEA gives c (2.25); g = g₀ M e_z. No copies.
         """
         if not self.fast:
             return self._evaluate_general(qp, nu)
         model, data = self.model, self.data
         M = self._crba(model, data, qp, self._world)  # M (2.63), and data.J
-        tc = self._tip_contacts
-        if tc is not None:  # the tips' translational Jacobians, world axes (2.20), stacked by Pinocchio
-            cms, cds, pairs, cjac = tc
-            for cm, cd in pairs:
-                cm.calc(model, data, cd)  # the tip placement
-            J = cjac(model, data, cms, cds)
-        else:
-            fj, frame = self._fjac, self._frame
-            J = np.concatenate([fj(model, data, f, frame)[0:3] for f in self.tips])
+        fj, frame = self._fjac, self._frame
+        J = np.concatenate([fj(model, data, f, frame)[0:3] for f in self.tips])  # world axes (2.20)
         c = self._rnea(model, data, qp, nu, self._zero)  # C ν + g (2.25)
         # gravity acts as an upward acceleration of the base (2.39): g(q) = g₀ M e_z (= 2.86); M = Mᵀ
         return J, M, c, self._g0 * M[2]

@@ -92,60 +92,58 @@ def test_bad_state_is_refused_the_same_way() -> None:
 
 
 def _paths(n: int):
-    """PinocchioFPR on its three paths: fast with the tips' point contacts (the default here),
-    fast with the frame Jacobians, and the general one (copies, symmetrisation, joint-Jacobian pass)."""
+    """PinocchioFPR on its two paths: fast (the default here) and the general one (copies,
+    symmetrisation, joint-Jacobian pass)."""
     from onboard.model.pinocchio_backend import PinocchioFPR
 
     params = params_for(n)
-    contacts, frames, general = PinocchioFPR(params), PinocchioFPR(params), PinocchioFPR(params)
-    frames._tip_contacts = None
-    general.fast, general._tip_contacts = False, None
-    return contacts, frames, general
+    fast, general = PinocchioFPR(params), PinocchioFPR(params)
+    general.fast = False
+    return fast, general
 
 
-def test_this_pinocchio_takes_the_fast_paths() -> None:
+def test_this_pinocchio_takes_the_fast_path() -> None:
     """Session 7 (issue 21): with the installed pin, evaluate uses the WORLD-convention CRBA's
-    joint Jacobians and the tips' stacked point-contact Jacobian (both probed bit for bit)."""
-    contacts, _, _ = _paths(3)
-    assert contacts.fast and contacts._tip_contacts is not None
+    joint Jacobians and no copies (probed bit for bit)."""
+    fast, _ = _paths(3)
+    assert fast.fast
 
 
 @settings(max_examples=25, deadline=None)
 @given(n=st.integers(min_value=3, max_value=8), seed=st.integers(min_value=0, max_value=2**31 - 1))
 def test_fast_and_general_paths_agree(n: int, seed: int) -> None:
-    """J is the same to the bit on all paths; M, c, g to rounding (WORLD vs LOCAL CRBA), and all
+    """J is the same to the bit on both paths; M, c, g to rounding (WORLD vs LOCAL CRBA), and all
     equal the numpy reference; inertia_coriolis_pin is the same to the bit with and without copies."""
-    contacts, frames, general = _paths(n)
+    fast, general = _paths(n)
     ref = FPRModel(params_for(n), backend="numpy")
     rng = np.random.default_rng(seed)
     for _ in range(3):
         q, nu = random_state(rng, n, theta_range=(-3.0, 3.0))
-        qp = contacts.pin_q(q)
-        a, b, c = (p.evaluate_pin(qp, nu) for p in (contacts, frames, general))
+        qp = fast.pin_q(q)
+        a, c = (p.evaluate_pin(qp, nu) for p in (fast, general))
         r = ref.evaluate(q, nu)
         for k, x_ref in enumerate((r.J, r.M, r.c, r.g)):
-            for x in (a[k], b[k], c[k]):
+            for x in (a[k], c[k]):
                 _close(x, x_ref)
-        np.testing.assert_array_equal(a[0], b[0])
         np.testing.assert_array_equal(a[0], c[0])
         np.testing.assert_array_equal(a[1], a[1].T)
-        for x, y in zip(contacts.inertia_coriolis_pin(qp, nu), general.inertia_coriolis_pin(qp, nu)):
+        for x, y in zip(fast.inertia_coriolis_pin(qp, nu), general.inertia_coriolis_pin(qp, nu)):
             np.testing.assert_array_equal(x, y)
 
 
 def test_fast_terms_are_arrays_of_their_own() -> None:
     """Without the copies, no term aliases Pinocchio's Data, nor another call's terms."""
-    contacts, _, _ = _paths(4)
+    fast, _ = _paths(4)
     rng = np.random.default_rng(11)
     q1, nu1 = random_state(rng, 4)
     q2, nu2 = random_state(rng, 4)
-    first = contacts.evaluate(q1, nu1)
+    first = fast.evaluate(q1, nu1)
     kept = [x.copy() for x in first]
-    second = contacts.evaluate(q2, nu2)
+    second = fast.evaluate(q2, nu2)
     for x, y in zip(first, kept):
         np.testing.assert_array_equal(x, y)
-    d = contacts.data
-    for x in (*first, *second, *contacts.inertia_coriolis(q1, nu1)):
+    d = fast.data
+    for x in (*first, *second, *fast.inertia_coriolis(q1, nu1)):
         assert not any(np.shares_memory(x, y) for y in (d.M, d.tau, d.C, d.J, d.g))
 
 

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from onboard.control import allocation, terms
 from onboard.control.config import BatteryThrust, ControlGains, Law
-from onboard.control.impedance import ImpedanceLaw, desired_wrench
+from onboard.control.impedance import ImpedanceLaw, contact_force_estimate_f, desired_wrench
 from onboard.control.interface import (
     ControlInput,
     ControlInputError,
@@ -47,7 +47,7 @@ from onboard.model import dynamics_spatial
 from onboard.model.geometry import Frames
 from onboard.model.model import select_backend
 from onboard.model.params import RobotParams
-from onboard.model.rotations import QUAT_NORM_TOL, body_z_f, yaw_f
+from onboard.model.rotations import QUAT_NORM_TOL, body_z_f, quat_to_rot_f, roll_pitch_f, yaw_f
 
 Array = NDArray[np.float64]
 
@@ -355,9 +355,8 @@ class Controller:
         dt = self._dt(float(inp.t))
 
         # 1. Reference (4.26) at the measured roll/pitch of the platform.
-        Rf = _rot_f(x.quat_p)  # R_p (A.60), row-major floats
-        roll = math.atan2(Rf[7], Rf[8])  # (4.21)
-        pitch = -math.asin(max(-1.0, min(1.0, Rf[6])))
+        Rf = quat_to_rot_f(x.quat_p)  # R_p (A.60), row-major floats
+        roll, pitch = roll_pitch_f(x.quat_p)  # (4.21)
         q_d_l, nu_d_l, nu_d_dot_l, ref_saturated = reference_f(x.chi_d, x.chi_d_dot, roll, pitch, self.gains.reference)
         nu_d = np.array(nu_d_l)
 
@@ -442,16 +441,6 @@ class Controller:
             inp.t, i, mode, law, fallback, thrust, u_f, f_max, np.array(quat), np.array(quat_fp), yaw,
             np.array(f_own), f_flat, f_raw, sat[i], saturated_any, u_f_clipped, batt_clamped, ref_saturated,
             singular or singular_fkm, tau, tau_e_hat.copy(),
-            -(Rf[2] * fe0 + Rf[5] * fe1 + Rf[8] * fe2),  # −(R_pᵀ f̂_p,e)_z (3.45)
+            contact_force_estimate_f((Rf[2], Rf[5], Rf[8]), (fe0, fe1, fe2)),  # (3.45)
             q, nu, np.array(q_d_l), nu_d, eps,
         )
-
-
-def _rot_f(q: Quat) -> tuple[float, ...]:
-    """R(q) (A.60) of a unit quaternion as 9 floats, row-major (as :func:`quat_to_rot`)."""
-    q0, q1, q2, q3 = q
-    return (
-        q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2),
-        2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1),
-        2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3,
-    )

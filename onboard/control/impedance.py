@@ -22,7 +22,7 @@ from onboard.control.config import ImpedanceAxis, ImpedanceGains, expand
 
 Array = NDArray[np.float64]
 
-__all__ = ["ImpedanceLaw", "contact_force_estimate", "damping_ratio", "desired_wrench"]
+__all__ = ["ImpedanceLaw", "contact_force_estimate", "contact_force_estimate_f", "damping_ratio", "desired_wrench"]
 
 
 class ImpedanceLaw:
@@ -52,7 +52,12 @@ def desired_wrench(R_p: Array, contact_force: float, extra: Array | None, n: int
 
 def contact_force_estimate(R_p: Array, tau_e_hat: Array) -> float:
     """Estimated contact force exerted by the robot: ``−(R_pᵀ f̂_p,e)_z`` (3.45)."""
-    return -float(R_p[:, 2] @ tau_e_hat[0:3])
+    return contact_force_estimate_f(tuple(R_p[:, 2].tolist()), tuple(tau_e_hat[0:3].tolist()))
+
+
+def contact_force_estimate_f(r_z: tuple[float, float, float], f_e: tuple[float, float, float]) -> float:
+    """:func:`contact_force_estimate` on floats: ``r_z`` the third column of R_p, ``f_e`` f̂_p,e (3.45)."""
+    return -(r_z[0] * f_e[0] + r_z[1] * f_e[1] + r_z[2] * f_e[2])
 
 
 def damping_ratio(axis: ImpedanceAxis) -> float:

@@ -92,13 +92,16 @@ def quat_matrix(q: ArrayLike) -> Array:
 
 def quat_to_rot(q: ArrayLike) -> Array:
     """Rotation matrix of a unit quaternion (A.60)."""
-    q0, q1, q2, q3 = q  # type: ignore[misc]
-    return np.array(
-        [
-            [q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)],
-            [2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1)],
-            [2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3],
-        ]
+    return np.array(quat_to_rot_f(q), dtype=float).reshape(3, 3)  # type: ignore[arg-type]
+
+
+def quat_to_rot_f(q: tuple[float, ...]) -> tuple[float, ...]:
+    """:func:`quat_to_rot` as 9 floats, row-major (A.60)."""
+    q0, q1, q2, q3 = q
+    return (
+        q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2),
+        2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1),
+        2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3,
     )
 
 

@@ -26,7 +26,8 @@ What it does each step, in order:
    and say so in ζ_i, so the robot lands as one. When a quadrotor of the robot
    is in its PX4's hands (a peer lost, this agent's link lost or its autopilot
    taking over, nothing left to send), every agent hands its own to AUTO.LAND
-   (``failsafe.landing`` "autopilot"): every PX4 holds its corner; otherwise the
+   (``failsafe.landing`` "autopilot") and stops commanding it (a stream would take it
+   back to OFFBOARD: PX4's offboard loss is a mode fallback): every PX4 holds its corner; otherwise the
    landing is a descent in OFFBOARD, then a PX4-detectable touchdown
    (:mod:`onboard.runtime.landing`);
 5. control (the plugged :class:`~onboard.runtime.ports.ControlLaw`) → the

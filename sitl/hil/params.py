@@ -37,8 +37,8 @@ def px4_params(
     """
     p: dict[str, float] = {
         "MAV_SYS_ID": cfg.mavlink.sysid_base + instance,  # the agents expect sysid 1 + i
-        # offboard loss: COM_OF_LOSS_T (> the agents' peer_lost_s; 0.3 s for their failsafe.landing
-        # "autopilot"), then AUTO.LAND (docs/failsafes.md)
+        # offboard loss: COM_OF_LOSS_T (short: before the leg swings), then AUTO.LAND, which the
+        # other agents join (docs/failsafes.md)
         "COM_OF_LOSS_T": cfg.autopilot.offboard_loss_timeout_s,
         "COM_OBL_RC_ACT": 4,  # Land
         "MPC_LAND_SPEED": cfg.autopilot.land_speed_mps,

@@ -218,9 +218,10 @@ def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: st
 
 
 _SHARED_WHY = {
-    "COM_OF_LOSS_T": "{v:g} s: with the agents' `failsafe.landing: offboard` longer than their "
-                     "`failsafe.peer_lost_s` ({peer:g} s), so the others lead the landing a lost agent's PX4 joins; "
-                     "with `autopilot` 0.3 s, before its leg swings (docs/failsafes.md); as in SITL/HIL",
+    "COM_OF_LOSS_T": "{v:g} s: with the agents' `failsafe.landing: autopilot` (the default) short, so a "
+                     "quadrotor whose agent is gone is in AUTO.LAND before its leg swings and the others follow "
+                     "after `failsafe.peer_lost_s` ({peer:g} s); with `offboard` longer than peer_lost_s "
+                     "(docs/failsafes.md); as in SITL/HIL",
     "MPC_XY_P": "{v:g}, the top of PX4's range (default 0.95): in a failsafe AUTO.LAND every quadrotor holds its "
                 "corner against the pull of its leg (docs/failsafes.md); unused in OFFBOARD flight; as in SITL/HIL",
     "MPC_XY_VEL_P_ACC": "{v:g}, the top of PX4's range (default 1.8), for the same reason as MPC_XY_P",

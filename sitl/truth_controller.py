@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from onboard.control.allocation import distribute
 from onboard.control.setpoints import attitude_from_thrust
 from onboard.model import FPRModel
 from onboard.model.rotations import quat_conj, quat_mul, rot_to_quat
@@ -70,8 +71,7 @@ class TruthController:
 
     def thrusts(self, q: Array, tau: Array) -> Array:
         """``f = J^{-T} τ`` as (n, 3) world vectors (2.28)."""
-        J = self.model.jacobian(q)
-        f = np.linalg.lstsq(J.T, tau, rcond=None)[0]
+        f, _singular = distribute(self.model.jacobian(q), tau)  # [Jᵀ]† τ, the agents' own (3.32)
         return f.reshape(self.model.n, 3)
 
     def setpoints(self, q: Array, nu: Array, q_d: Array, dt: float) -> list[ThrustAttitude]:

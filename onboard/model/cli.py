@@ -16,6 +16,7 @@ import sys
 import numpy as np
 
 from onboard.configfile import ConfigError
+from onboard.control.allocation import hover_thrusts
 from onboard.model import FPRModel, StateError, load_robot, make_nu, make_q
 from onboard.model.rotations import euler_zyx_to_quat
 
@@ -46,11 +47,10 @@ def main(argv: list[str] | None = None) -> int:
         q = make_q(np.zeros(3), quat, theta)
         model = FPRModel(params)
         terms = model.evaluate(q, make_nu(np.zeros(3), np.zeros(3), np.zeros(n)))
+        f_hover = hover_thrusts(model, q)  # the minimum-norm f with Jᵀ f = g(q) (2.28, 2.86)
     except (ConfigError, StateError) as exc:
         print(f"fpr-model: {exc}", file=sys.stderr)
         return 2
-    # Static hover thrusts: the minimum-norm f with Jᵀ f = g(q) (2.28, 2.86).
-    f_hover = np.linalg.lstsq(terms.J.T, terms.g, rcond=None)[0].reshape(n, 3)
     out = {
         "robot": params.name,
         "n": n,

@@ -11,17 +11,43 @@ from __future__ import annotations
 import argparse
 import sys
 
-from onboard.model import load_robot
+import math
+
+import numpy as np
+
+from onboard.control.allocation import hover_thrusts
+from onboard.model import FPRModel, load_robot, make_q
 from onboard.model.params import RobotParams
 from sitl.airframe import quad_rotor_layout
+from sitl.plant.battery import Battery
 from sitl.config import SitlConfig, load_sitl_config
 
-__all__ = ["px4_params", "main"]
+__all__ = ["HOVER_THETA_DEG", "hover_throttle", "px4_params", "main"]
+
+#: the configuration the robot hovers in (the scenarios' and the demo's θ, ``Plant.reset_flat``)
+HOVER_THETA_DEG = 45.0
 
 _INT = {"SYS_HITL", "SYS_AUTOSTART", "MAV_SYS_ID", "MC_BAT_SCALE_EN", "COM_OBL_RC_ACT", "COM_RC_IN_MODE",
         "COM_RCL_EXCEPT", "NAV_DLL_ACT", "NAV_RCL_ACT", "CA_ROTOR_COUNT", "CA_AIRFRAME", "IMU_INTEG_RATE",
         "BAT1_N_CELLS", "EKF2_EV_CTRL", "EKF2_HGT_REF", "EKF2_GPS_CTRL", "SIM_BAT_ENABLE", "SDLOG_BACKEND"} | {
         f"PWM_MAIN_FUNC{j}" for j in range(1, 5)} | {f"HIL_ACT_FUNC{j}" for j in range(1, 5)}
+
+
+def hover_throttle(robot: RobotParams, instance: int, f_max: float) -> float:
+    """Quadrotor ``instance``'s share of the robot's weight as PX4's throttle: the vertical
+    static hover thrust (:func:`hover_thrusts`, level at θ = ``HOVER_THETA_DEG``) over
+    ``f_max`` [N] (C.1)."""
+    q = make_q(np.zeros(3), [1.0, 0.0, 0.0, 0.0], [math.radians(HOVER_THETA_DEG)] * robot.n)
+    return float(hover_thrusts(FPRModel(robot), q)[instance, 2]) / f_max
+
+
+def _plant_f_max(robot: RobotParams, cfg: SitlConfig, instance: int) -> float:
+    """The plant's f_max (C.2) of quadrotor ``instance`` at the voltage its full battery
+    gives at hover (SITL's quadrotors fly from full)."""
+    bat = Battery(cfg.battery, cfg.battery.a_f[instance], cfg.battery.b_f[instance])
+    f = hover_throttle(robot, instance, 1.0)  # the vertical hover thrust [N]
+    bat.update(0.0, [f / 4] * 4)
+    return bat.f_max()
 
 
 def px4_params(
@@ -45,6 +71,10 @@ def px4_params(
         # in a failsafe AUTO.LAND every quadrotor holds its corner against its leg (docs/failsafes.md)
         "MPC_XY_P": cfg.autopilot.xy_p,
         "MPC_XY_VEL_P_ACC": cfg.autopilot.xy_vel_p,
+        # AUTO.LAND starts from it (PX4's hover-thrust estimator learns only above 1 m): at
+        # PX4's 0.5, where each quadrotor of the robot hovers at ~0.3, a failsafe AUTO.LAND
+        # first climbed 0.2-0.4 m, the corners apart (up to 79 deg, docs/failsafes.md)
+        "MPC_THR_HOVER": round(hover_throttle(robot, instance, _plant_f_max(robot, cfg, instance)), 3),
         "COM_RC_IN_MODE": 1,  # no RC transmitter in the loop
         "COM_RCL_EXCEPT": 4,  # ignore RC loss in Offboard
         "NAV_RCL_ACT": 0,

@@ -36,3 +36,16 @@ def test_params_cli(capsys) -> None:
     assert "2\t1\tMC_BAT_SCALE_EN\t0\t6" in lines
     assert main(["--robot", str(ROBOT_YAML), "--sitl", str(SITL_YAML), "--instance", "7"]) == 2
     assert "quadrotors 0..2" in capsys.readouterr().err
+
+
+def test_hover_throttle_is_what_each_quadrotor_of_the_robot_hovers_at() -> None:
+    """``MPC_THR_HOVER`` is the throttle each quadrotor of the robot holds it at (what a
+    failsafe AUTO.LAND starts from on real PX4): flown, not PX4's 0.5. At 0.5 the real-PX4
+    kill fault first climbed 0.2-0.4 m and tipped 61-79° in 2 of ~21 runs."""
+    from sitl.scenarios.hover import fly_hover
+    from tests.sitl.helpers import make_rig
+
+    rig = make_rig()
+    fly_hover(rig.sim, rig.autopilots, rig.model, duration_s=5.0)
+    for i, ap in enumerate(rig.autopilots):
+        assert abs(px4_params(rig.model.params, rig.cfg, i)["MPC_THR_HOVER"] - ap.thrust_u) < 0.02

@@ -83,6 +83,8 @@ class FlightOptions:
     fence_vertical_m: float = 10.0     # GF_MAX_VER_DIST from home
     land_speed_mps: float = 0.6        # MPC_LAND_SPEED (PX4's minimum in this version: 0.6)
     battery_cells: int = 3             # BAT1_N_CELLS (the thesis' quadrotors: 3-cell LiPo, Appendix B)
+    #: the cell voltage MPC_THR_HOVER is computed at: a LiPo under hover load mid-flight
+    hover_cell_v: float = 3.8
     #: the TELEM2 MAVLink rate, as a fraction of the line rate (baud / 10 bytes/s on 8N1)
     line_fraction: float = 0.8
 
@@ -94,6 +96,8 @@ class FlightOptions:
                 raise ValueError(f"{flag} {v:g}: must be in (0, 10000] m (0 would turn the geofence off)")
         if not (math.isfinite(self.land_speed_mps) and 0.6 <= self.land_speed_mps <= 2.0):
             raise ValueError(f"--land-speed {self.land_speed_mps:g}: must be in [0.6, 2] m/s (PX4's minimum is 0.6)")
+        if not (math.isfinite(self.hover_cell_v) and 3.0 <= self.hover_cell_v <= 4.35):
+            raise ValueError(f"--hover-cell-v {self.hover_cell_v:g}: must be in [3.0, 4.35] V")
         if not 1 <= self.battery_cells <= 14:
             raise ValueError(f"--cells {self.battery_cells}: must be 1..14")
         if not 0.1 <= self.line_fraction <= 0.95:
@@ -136,12 +140,15 @@ def _check_failsafe_design(fs, base: dict[str, float], source: str) -> None:
         raise ValueError(f"{source}: field '{field}' = {shown}: {why} (PX4's values: config/sitl.yaml autopilot)")
 
 
-def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: str = "agent config") -> list[Param]:
+def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: str = "agent config", *,
+                  hover_thrust_n: float = math.nan) -> list[Param]:
     """The parameter table of one quadrotor for real flight.
 
     ``agent``: its :class:`onboard.runtime.config.AgentConfig`; ``base``: the HIL
     table :func:`sitl.hil.params.px4_params` of the same quadrotor (its shared
-    values are taken as they are). Raise ``ValueError`` (one line naming the
+    values are taken as they are); ``hover_thrust_n``: its vertical share of the robot's
+    weight [N] (:func:`sitl.hil.params.hover_throttle` at f_max 1), for ``MPC_THR_HOVER``
+    (not set when NaN). Raise ``ValueError`` (one line naming the
     file and field) when the agent's own settings contradict PX4's.
     """
     from onboard.link.url import SerialUrl
@@ -211,6 +218,17 @@ def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: st
               "the batteries of the robot drain together: the operator lands it (`fpr-gcs`)"),
         Param("BAT1_N_CELLS", opts.battery_cells, "cells of the flight battery (PX4's charge estimate and warnings)"),
     ]
+    if math.isfinite(hover_thrust_n):
+        v = opts.battery_cells * opts.hover_cell_v
+        f_max = agent.battery.a_f * v + agent.battery.b_f
+        if not 0 < hover_thrust_n < f_max:
+            raise ValueError(f"{source}: field 'battery': f_max = {f_max:.1f} N at {v:.1f} V (a_f V + b_f, C.2) does "
+                             f"not lift this quadrotor's share of the robot ({hover_thrust_n:.1f} N)")
+        u = round(hover_thrust_n / f_max, 3)
+        p.append(Param("MPC_THR_HOVER", u, f"this quadrotor's share of the robot's weight ({hover_thrust_n:.2f} N "
+                       f"vertical at theta 45 deg) over f_max at {v:.1f} V ({f_max:.1f} N, C.2): a failsafe AUTO.LAND "
+                       "starts from it (PX4 learns the hover thrust only above 1 m); at PX4's 0.5 it first climbed "
+                       "0.2-0.4 m, the corners apart (docs/failsafes.md)"))
     names = [x.name for x in p]
     dup = sorted({n for n in names if names.count(n) > 1})
     assert not dup, dup
@@ -335,6 +353,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--fence-vertical", type=float, default=10.0, help="geofence height above home [m]")
     ap.add_argument("--land-speed", type=float, default=0.6, help="MPC_LAND_SPEED [m/s], the same on every quadrotor")
     ap.add_argument("--cells", type=int, default=3, help="battery cells (default %(default)s)")
+    ap.add_argument("--hover-cell-v", type=float, default=3.8,
+                    help="cell voltage under hover load MPC_THR_HOVER is computed at (default %(default)s V)")
     ap.add_argument("--current-sysid", type=int, default=1,
                     help="the system id the PX4 has before step 1 (its factory 1), for <quad>-1-ports.params")
     return ap
@@ -348,13 +368,13 @@ def main(argv: list[str] | None = None) -> int:
     from onboard.model import load_robot
     from onboard.runtime.config import load_agent_config
     from sitl.config import load_sitl_config
-    from sitl.hil.params import px4_params
+    from sitl.hil.params import hover_throttle, px4_params
     from tools.certs.pki import agent_cn
 
     try:
         opts = FlightOptions(link=args.link, kill_channel=args.kill_channel, fence_horizontal_m=args.fence_horizontal,
                              fence_vertical_m=args.fence_vertical, land_speed_mps=args.land_speed,
-                             battery_cells=args.cells)
+                             battery_cells=args.cells, hover_cell_v=args.hover_cell_v)
         if not 1 <= args.current_sysid <= 250:
             raise ValueError(f"--current-sysid {args.current_sysid}: must be 1..250")
         sitl_cfg = load_sitl_config(resolve(args.sitl))
@@ -374,7 +394,7 @@ def main(argv: list[str] | None = None) -> int:
                                  "every quadrotor needs its own MAV_SYS_ID")
             seen[agent.link.sysid] = q
             tables[q] = flight_params(agent, px4_params(robot, sitl_cfg, agent.agent, battery_from_sim=False),
-                                      opts, str(f))
+                                      opts, str(f), hover_thrust_n=hover_throttle(robot, agent.agent, 1.0))
             if _link_kind(agent.link.url, opts)[0] == "telem2-default":
                 notes.append(f"{q}: `link.url` in {f} is {agent.link.url} (SITL): set it to "
                              "serial:///dev/ttyAMA0:921600 (TELEM2) or udp://:14540 (Ethernet) before deploying")

@@ -421,7 +421,9 @@ class AgentCore:
 
     def _estimate(self, now: float, inp: CoreInputs) -> Estimate | None:
         try:
-            own = self.estimator.update(now, inp.vehicle, inp.frames)
+            ref = self.reference  # last tick's: χᵈ starts with the platform's velocity in F_Fp (4.25)
+            v_p = (0.0, 0.0, 0.0) if ref is None else tuple(ref.chi_d[0:3])
+            own = self.estimator.update(now, inp.vehicle, inp.frames, v_p)
         except Exception as exc:  # noqa: BLE001 - estimation errors must not kill the loop
             self.estimator_errors += 1
             if self.estimator_errors == 1 or self.estimator_errors % 100 == 0:

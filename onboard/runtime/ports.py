@@ -33,9 +33,12 @@ __all__ = ["StateEstimator", "ControlLaw", "Pending", "AutopilotPort", "BusPort"
 
 
 class StateEstimator(Protocol):
-    def update(self, t: float, vehicle: VehicleState, frames: Sequence[Frame]) -> Estimate | None:
+    def update(self, t: float, vehicle: VehicleState, frames: Sequence[Frame],
+               platform_v_fp: Sequence[float] = (0.0, 0.0, 0.0)) -> Estimate | None:
         """Own estimate at ``t`` from the autopilot's state and the camera frames
-        since the last call (None: not initialised yet)."""
+        since the last call (None: not initialised yet); ``platform_v_fp``: the
+        platform's velocity in F_Fp the agent's reference commands (4.25), for a
+        relative pose that is a prediction (marker lost)."""
 
 
 class ControlLaw(Protocol):

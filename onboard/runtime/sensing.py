@@ -39,10 +39,10 @@ from onboard.estimation.reconstruct import reconstruct_agent
 from onboard.messages import AgentInfo
 from onboard.model.geometry import joint_positions
 from onboard.model.params import RobotParams
-from onboard.model.rotations import euler_zyx_to_quat, roll_pitch_f, rotate_inv_f, yaw_f
+from onboard.model.rotations import euler_zyx_to_quat, quat_to_rot, roll_pitch_f, rotate_inv_f, yaw_f
 from onboard.runtime.types import Estimate, VehicleState
 
-__all__ = ["PoseFix", "RelativePoseSource", "DetectionWorker", "MarkerPose", "ZetaEstimator", "PlaceholderEstimator"]
+__all__ = ["COAST_AFTER_S", "coast_relative_position", "PoseFix", "RelativePoseSource", "DetectionWorker", "MarkerPose", "ZetaEstimator", "PlaceholderEstimator"]
 
 Array = NDArray[np.float64]
 
@@ -236,6 +236,24 @@ class MarkerPose:
             self.worker.close()
 
 
+#: a relative pose older than this [s] is the EKF's prediction, which holds ᵖpᵢ (4.6)
+COAST_AFTER_S = 0.1
+_TRAIL_S = 0.5
+
+
+def coast_relative_position(T_pb: Array, q_enu_flu: Sequence[float], p_enu: Sequence[float],
+                            p_seen: Array, p_enu_seen: Array, platform_shift_enu: Array) -> Array:
+    """ᵖT_bᵢ with ᵖpᵢ moved by the quadrotor's own displacement since it was last seen,
+    less the platform's, ``ᵖpᵢ = ᵖpᵢ,seen + ᵖR₀ (⁰pᵢ − ⁰pᵢ,seen − Δ⁰p_p)`` (⁰pᵢ: the
+    autopilot's position), where the EKF's prediction holds ᵖpᵢ (4.6). Beyond the
+    thesis: a quadrotor flying blind (marker lost) would otherwise drift unseen (its
+    corner climbed 0.5 m in 3 s on real PX4 and tipped the robot)."""
+    R_0p = quat_to_rot(q_enu_flu) @ T_pb[:3, :3].T  # ⁰R_p = ⁰R_bᵢ ᵖR_bᵢᵀ
+    out = T_pb.copy()
+    out[:3, 3] = p_seen + R_0p.T @ (np.asarray(p_enu, dtype=float) - p_enu_seen - platform_shift_enu)
+    return out
+
+
 class ZetaEstimator:
     """ζᵢ and its health from a relative pose and the autopilot's attitude and velocity (4.17–4.23, 4.36)."""
 
@@ -245,14 +263,40 @@ class ZetaEstimator:
         self.pose = pose
         self.label = str(getattr(pose, "label", type(pose).__name__))
         self._anchors = joint_positions(params)
+        #: ᵖpᵢ and the own position (the autopilot's) at the last fresh relative pose
+        self._seen: tuple[Array, Array] | None = None
+        self._platform_shift = np.zeros(3)  #: the platform's displacement since, by the reference
+        self._t_last = -math.inf
+        self._trail: deque[tuple[float, Array]] = deque()  #: (t, own position) of the last _TRAIL_S
 
-    def update(self, t: float, vehicle: VehicleState, frames: Sequence[Frame]) -> Estimate | None:
+    def update(self, t: float, vehicle: VehicleState, frames: Sequence[Frame],
+               platform_v_fp: Sequence[float] = (0.0, 0.0, 0.0)) -> Estimate | None:
         fix = self.pose.update(t, vehicle, frames)
         if fix is None:
             return None
+        T_pb = fix.T_pb
+        trail = self._trail
+        trail.append((t, np.array(vehicle.p_enu)))
+        while t - trail[0][0] > _TRAIL_S:
+            trail.popleft()
+        if fix.marker_age_s <= COAST_AFTER_S or self._seen is None:
+            t_fix = t - fix.marker_age_s  # the own position when ᵖpᵢ was measured
+            p_fix = min(trail, key=lambda e: abs(e[0] - t_fix))[1]
+            self._seen = (T_pb[:3, 3].copy(), p_fix)
+            self._platform_shift = np.zeros(3)
+            self._t_last = t_fix if math.isfinite(t_fix) else t
+        else:  # a prediction: the platform moves as the reference says (F_Fp: its yaw, level)
+            R_0p = quat_to_rot(vehicle.q_enu_flu) @ T_pb[:3, :3].T
+            c, s = R_0p[0, 0], R_0p[1, 0]
+            h = math.hypot(c, s) or 1.0
+            vx, vy, vz = platform_v_fp
+            dt = max(0.0, t - self._t_last)
+            self._platform_shift += dt * np.array([(c * vx - s * vy) / h, (s * vx + c * vy) / h, vz])
+            T_pb = coast_relative_position(T_pb, vehicle.q_enu_flu, vehicle.p_enu, *self._seen, self._platform_shift)
+            self._t_last = t
         roll, pitch = roll_pitch_f(vehicle.q_enu_flu)
         st = reconstruct_agent(
-            self.params, self.index, fix.T_pb, roll, pitch, vehicle.v_body_flu, t, 0.0, not fix.stale, self._anchors
+            self.params, self.index, T_pb, roll, pitch, vehicle.v_body_flu, t, 0.0, not fix.stale, self._anchors
         )
         return Estimate(st.zeta, fix.marker_age_s, fix.detection_rate_hz, fix.stale, fix.innovation_d2)
 
@@ -284,7 +328,8 @@ class PlaceholderEstimator:
     def detection(self, t: float) -> None:
         self._t_det = t
 
-    def update(self, t: float, vehicle: VehicleState, frames: Sequence[Frame] = ()) -> Estimate | None:
+    def update(self, t: float, vehicle: VehicleState, frames: Sequence[Frame] = (),
+               platform_v_fp: Sequence[float] = (0.0, 0.0, 0.0)) -> Estimate | None:
         q = vehicle.q_enu_flu
         roll, pitch = roll_pitch_f(q)
         yaw = yaw_f(q)

@@ -50,3 +50,41 @@ def test_vision_estimator_tracks_theta_and_goes_stale():
     for j in range(1, 60):
         own = est.update(t_last + 0.02 * j, vs, [])
     assert own.marker_age_s > 1.0 and own.ekf_stale and not own.zeta.valid
+
+
+class _HeldPose:
+    """A relative-pose source whose marker was last seen at t = 0: ᵖT_bᵢ held (the EKF's
+    prediction, 4.6), its age growing."""
+
+    def __init__(self, T_pb: np.ndarray) -> None:
+        self.T_pb = T_pb
+
+    def update(self, t, vehicle, frames):
+        from onboard.runtime.sensing import PoseFix
+
+        return PoseFix(self.T_pb, t, 0.0, t > 0.5)
+
+
+def test_blind_leg_angle_follows_the_quadrotors_own_displacement_less_the_platforms():
+    """Marker lost: ᵖpᵢ moves with the autopilot's position, less the platform's motion by
+    the reference, so the leg angle a blind agent flies on is not frozen (a corner that
+    climbed 0.5 m unseen in 3 s tipped the robot on real PX4, 78°)."""
+    from onboard.estimation.reconstruct import leg_angle
+
+    params = load_robot("config/robot.yaml")
+    p0 = np.array([0.127 + 1.043 * math.cos(math.radians(45)), 0.0, 1.043 * math.sin(math.radians(45))])
+    T = np.eye(4)
+    T[:3, 3] = p0
+    est = ZetaEstimator(params, 0, _HeldPose(T))
+    vs = VehicleState(p_enu=(5.0, 2.0, 1.0))
+    assert abs(est.update(0.0, vs, []).zeta.theta_rad - leg_angle(params, 0, p0)) < 1e-12
+    for k in range(1, 51):  # 1 s blind, the quadrotor climbs 0.3 m while the platform holds
+        vs = VehicleState(p_enu=(5.0, 2.0, 1.0 + 0.3 * k / 50))
+        own = est.update(0.02 * k, vs, [], (0.0, 0.0, 0.0))
+    assert own.marker_age_s == 1.0 and own.ekf_stale
+    want = leg_angle(params, 0, p0 + [0.0, 0.0, 0.3])
+    assert abs(own.zeta.theta_rad - want) < 1e-9 and math.degrees(want - leg_angle(params, 0, p0)) > 9
+    for k in range(51, 101):  # 1 s more: both descend at 0.5 m/s as the reference says
+        vs = VehicleState(p_enu=(5.0, 2.0, 1.3 - 0.5 * (k - 50) / 50))
+        own = est.update(0.02 * k, vs, [], (0.0, 0.0, -0.5))
+    assert abs(own.zeta.theta_rad - want) < 1e-9

@@ -42,6 +42,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--script", type=Path, help="scripted operator (YAML of timed commands)")
     r.add_argument("--headless", action="store_true", help="no terminal UI (gamepad or script input)")
     r.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    r.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                   help="run under SCHED_FIFO priority N (a simulation sharing its machine with the agents and "
+                        "PX4, as if the ground station had its own computer; refused without the right: normal)")
     r.add_argument("--log-file", type=Path, default=None,
                    help="with the terminal UI, the log goes here and to the UI's log pane, never to the terminal "
                         "(default: next to the recordings, <recorder.directory>/<recorder.prefix>_gcs_<UTC stamp>.log)")
@@ -103,6 +106,9 @@ def _source(args, cfg):
 
 
 def _run(args, cfg) -> int:
+    from onboard.runtime.realtime import set_realtime
+
+    set_realtime(args.rt_priority)  # before the bus, the recorder and the UI start: their threads inherit it
     if args.headless:
         return _run_station(args, cfg)
     import contextlib

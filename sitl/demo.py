@@ -209,6 +209,10 @@ def _wait_ready(monitor: Monitor, timeout_s: float, checkpoint: Callable[[str], 
 
 #: SCHED_FIFO priority of the simulator process (sitl.demo_sim --rt-priority; refused without root)
 SIM_RT_PRIORITY = 15
+#: SCHED_FIFO priority of the ground station (gcs.cli run --rt-priority): it has its own computer
+#: in the field; here, under the simulator and the agents, it starved (script 3.7 s late, teleop
+#: silent > 1 s) while three real PX4s ran
+GCS_RT_PRIORITY = 10
 
 
 def _wait_standbys(children: Children, n: int, timeout_s: float, checkpoint: Callable[[str], None]) -> None:
@@ -446,7 +450,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         # ---- stage: the ground station plays the script and records
         gcs = children.start("gcs", hosts.prefix("gcs") + [py, "-m", "gcs.cli", "--config", str(gcs_cfg), "run",
                                                             "--headless", "--script", str(script),
-                                                            "--duration", str(phases.end + 60)])
+                                                            "--duration", str(phases.end + 60),
+                                                            "--rt-priority", str(GCS_RT_PRIORITY)])
         t_gcs = time.monotonic()
         if faults:
             assert blackbox is not None

@@ -83,6 +83,10 @@ _AIRBORNE = (LANDED_IN_AIR, 3, 4)
 _AUTO, _AUTO_LAND = 4, 6  # PX4 custom main mode AUTO, sub mode LAND
 #: a refusal shows among the telemetry's alerts this long after the last one [s]
 _REFUSAL_ALERT_S = 5.0
+#: a HEARTBEAT received this soon after a transition may predate it: real PX4 acks a mode
+#: change before it publishes the new vehicle_status, and a heartbeat 21 ms after the OFFBOARD
+#: ack still said AUTO.LOITER (the agent left OFFBOARD, its PX4 then landed it alone)
+MODE_SETTLE_S = 0.2
 #: the alert of an agent without a command key
 NO_KEY_ALERT = "no command_key: every command and teleop refused"
 FALLBACK_ALERT = "flying the fallback law"
@@ -364,8 +368,8 @@ class AgentCore:
 
     def _track_autopilot(self, now: float, vs: VehicleState) -> None:
         """Follow what the autopilot does on its own (failsafes, auto-disarm)."""
-        # only a heartbeat received after our last transition tells its new state
-        if not vs.alive or vs.t_heartbeat <= self._t_state or self._actions:
+        # only a heartbeat received after our last transition has settled tells its new state
+        if not vs.alive or vs.t_heartbeat <= self._t_state + MODE_SETTLE_S or self._actions:
             return
         if self.state in ("armed", "offboard", "landing") and not vs.armed:
             self._set_state(now, "disarmed", "PX4 disarmed")

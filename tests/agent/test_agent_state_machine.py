@@ -124,6 +124,27 @@ def test_px4_leaving_offboard_is_followed(rig):
     assert rig.tick_until(lambda: a.state == "armed")
 
 
+def test_a_heartbeat_sent_before_the_mode_change_took_effect_is_not_a_mode_change(request):
+    """Real PX4 acked OFFBOARD, then a heartbeat 21 ms later still said AUTO.LOITER: the agent
+    left OFFBOARD, stopped streaming, and that PX4 landed its quadrotor alone at take-off."""
+    rig = make_rig(failsafe={"peer_lost_s": 60.0})  # no peer publishes here
+    request.addfinalizer(rig.close)
+    a, peer = rig.agent, rig.peer
+    peer.stale_heartbeat_after_mode_ack = True
+    assert rig.tick_until(lambda: a.state == "ready")
+    rig.command(1, "arm")
+    assert rig.tick_until(lambda: a.state == "armed")
+    n_hb = peer.heartbeats_sent
+    rig.command(2, "offboard")
+    assert rig.tick_until(lambda: a.state == "offboard")
+    states = []
+    rig.ticks(1.0, each=lambda _t: states.append(a.state))
+    assert peer.heartbeats_sent >= n_hb + 4 and set(states) == {"offboard"}, (states, a.core.land_reason)
+    assert peer.mode_name == "OFFBOARD"
+    peer.main_mode = 3  # a real change is still followed
+    assert rig.tick_until(lambda: a.state == "armed")
+
+
 def test_placeholders_are_visible_and_controller_reset_on_offboard(rig):
     a = rig.agent
     resets = []

@@ -101,6 +101,9 @@ class Px4Peer:
         self.offboard_loss_s = offboard_loss_s
         self.refuse_arm = refuse_arm
         self.answer_commands = answer_commands
+        #: after acking a mode change, one heartbeat with the previous mode (as real PX4 may send)
+        self.stale_heartbeat_after_mode_ack = False
+        self._stale_heartbeat: tuple[float, tuple[int, int]] | None = None
         self.armed = False
         self.main_mode, self.sub_mode = 3, 0  # POSCTL
         self.landed_state = mav.MAV_LANDED_STATE_ON_GROUND
@@ -209,6 +212,11 @@ class Px4Peer:
         self.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, base, custom, mav.MAV_STATE_ACTIVE)
 
     def _periodic(self, now: float) -> None:
+        if self._stale_heartbeat is not None and now >= self._stale_heartbeat[0]:
+            after, (self.main_mode, self.sub_mode) = (self.main_mode, self.sub_mode), self._stale_heartbeat[1]
+            self._heartbeat(now)
+            self.main_mode, self.sub_mode = after
+            self._stale_heartbeat = None
         if now - self._t_hb >= 1.0 / self.heartbeat_hz:
             self._heartbeat(now)
         if self.main_mode == 6 and now - self._t_sp > self.offboard_loss_s:
@@ -266,8 +274,13 @@ class Px4Peer:
         elif t == "COMMAND_LONG":
             self.rx.commands.append((int(m.command), (m.param1, m.param2, m.param3)))
             if self.answer_commands:
+                before = (self.main_mode, self.sub_mode)
                 res = self._command(m, now)
                 self.mav.command_ack_send(m.command, res, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+                if self.stale_heartbeat_after_mode_ack and (self.main_mode, self.sub_mode) != before:
+                    # real PX4 acks a mode change before it publishes the new vehicle_status: a
+                    # heartbeat 21 ms after the ack still said the old mode
+                    self._stale_heartbeat = (now + 0.021, before)
         elif t == "PARAM_REQUEST_READ":
             name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else m.param_id.decode().rstrip("\x00")
             self.rx.param_reads.append(name)

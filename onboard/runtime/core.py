@@ -61,6 +61,7 @@ from onboard.runtime.landing import Touchdown
 from onboard.runtime.ports import ControlLaw, StateEstimator
 from onboard.runtime.types import (
     LANDED_IN_AIR,
+    LANDED_ON_GROUND,
     AutopilotAction,
     AutopilotRequest,
     CoreInputs,
@@ -526,10 +527,12 @@ class AgentCore:
         if not vs.alive or own is None or self.state == "link_down":
             return None
         if self.autopilot_land or (self.state == "armed" and vs.armed and not vs.offboard and vs.landed_state
-                                   in _AIRBORNE and not any(a.action == "offboard" for a in self._actions)):
+                                   != LANDED_ON_GROUND and not any(a.action == "offboard" for a in self._actions)):
             # its PX4 flies it: the landing is handed to AUTO.LAND (asked for, and PX4's offboard
             # loss does it anyway without setpoints), or a restarted agent finds it in the air
-            # without OFFBOARD. A stream would hand it back to OFFBOARD — PX4's offboard loss is a
+            # without OFFBOARD — or not yet known to be on the ground (EXTENDED_SYS_STATE, 1 Hz,
+            # not in yet: a standby that streamed at once put its PX4 back in OFFBOARD mid-
+            # AUTO.LAND, real time, 71°). A stream would hand it back to OFFBOARD — PX4's offboard loss is a
             # mode fallback that clears once setpoints return (failsafe.cpp checkModeFallback) —
             # with this agent's setpoints, mid-landing (a lost link back: 31-50° on real PX4).
             # (The mode it knows may be a heartbeat old, 1 Hz: not judged from it in a landing.)

@@ -198,3 +198,25 @@ def test_agent_started_in_offboard_flight_asks_for_a_heartbeat_and_resumes_at_on
         assert rig.tick_until(lambda: a.core.setpoints_sent > 0)
     finally:
         rig.close()
+
+
+def test_agent_started_beside_a_px4_landing_it_alone_streams_nothing():
+    """A standby taking over after COM_OF_LOSS_T finds its PX4 armed in AUTO.LAND before
+    EXTENDED_SYS_STATE said whether it flies: it must not stream (a stream puts real PX4 back
+    in OFFBOARD: its offboard-loss fallback clears when setpoints return). It did, for 20 ms,
+    in a real-time real-PX4 run: that quadrotor's landing restarted and the robot tipped 71°."""
+    rig = make_rig(start_peer=False, heartbeat_hz=5.0, failsafe={"peer_lost_s": 60.0})
+    try:
+        a, peer = rig.agent, rig.peer
+        # the landed state not known yet (PX4's first EXTENDED_SYS_STATE, 1 Hz, not in: said as undefined)
+        peer.armed, peer.main_mode, peer.sub_mode, peer.landed_state = True, 4, 6, mav.MAV_LANDED_STATE_UNDEFINED
+        peer.start()
+        assert rig.tick_until(lambda: a.state == "armed", timeout=5.0), (a.state, a.link.state)
+        rig.ticks(1.0)
+        assert a.link.state.landed_state == 0 and a.core.setpoints_sent == 0 and not peer.rx.setpoints
+        peer.landed_state = mav.MAV_LANDED_STATE_IN_AIR  # now it says: in the air, alone
+        assert rig.tick_until(lambda: a.state == "landing", timeout=5.0)
+        rig.ticks(0.5)
+        assert a.core.setpoints_sent == 0 and peer.mode_name == "AUTO"
+    finally:
+        rig.close()

@@ -42,7 +42,7 @@ from onboard.model.params import RobotParams
 from onboard.model.rotations import euler_zyx_to_quat, quat_to_rot, roll_pitch_f, rotate_inv_f, yaw_f
 from onboard.runtime.types import Estimate, VehicleState
 
-__all__ = ["COAST_AFTER_S", "coast_relative_position", "PoseFix", "RelativePoseSource", "DetectionWorker", "MarkerPose", "ZetaEstimator", "PlaceholderEstimator"]
+__all__ = ["FRESH_S", "coast_relative_position", "PoseFix", "RelativePoseSource", "DetectionWorker", "MarkerPose", "ZetaEstimator", "PlaceholderEstimator"]
 
 Array = NDArray[np.float64]
 
@@ -236,9 +236,9 @@ class MarkerPose:
             self.worker.close()
 
 
-#: a relative pose older than this [s] is the EKF's prediction, which holds ᵖpᵢ (4.6)
-COAST_AFTER_S = 0.1
-_TRAIL_S = 0.5
+#: a relative pose at most this old [s] is a detection (the camera's period and latency)
+FRESH_S = 0.1
+_TRAIL_S = 2 * FRESH_S  #: own positions kept: a fresh pose is at most FRESH_S old
 
 
 def coast_relative_position(T_pb: Array, q_enu_flu: Sequence[float], p_enu: Sequence[float],
@@ -246,8 +246,11 @@ def coast_relative_position(T_pb: Array, q_enu_flu: Sequence[float], p_enu: Sequ
     """ᵖT_bᵢ with ᵖpᵢ moved by the quadrotor's own displacement since it was last seen,
     less the platform's, ``ᵖpᵢ = ᵖpᵢ,seen + ᵖR₀ (⁰pᵢ − ⁰pᵢ,seen − Δ⁰p_p)`` (⁰pᵢ: the
     autopilot's position), where the EKF's prediction holds ᵖpᵢ (4.6). Beyond the
-    thesis: a quadrotor flying blind (marker lost) would otherwise drift unseen (its
-    corner climbed 0.5 m in 3 s on real PX4 and tipped the robot)."""
+    thesis, once the EKF is stale (the marker lost: the robot holds, then descends, so
+    the platform's motion is the reference's, without rotation): a quadrotor flying
+    blind would otherwise drift unseen (its corner climbed 0.5 m in 3 s on real PX4 and
+    tipped the robot). Between detections (not stale) the EKF's hold stands: applied
+    there, a platform rotating under teleop (roll 5°) read as the leg moving."""
     R_0p = quat_to_rot(q_enu_flu) @ T_pb[:3, :3].T  # ⁰R_p = ⁰R_bᵢ ᵖR_bᵢᵀ
     out = T_pb.copy()
     out[:3, 3] = p_seen + R_0p.T @ (np.asarray(p_enu, dtype=float) - p_enu_seen - platform_shift_enu)
@@ -279,13 +282,17 @@ class ZetaEstimator:
         trail.append((t, np.array(vehicle.p_enu)))
         while t - trail[0][0] > _TRAIL_S:
             trail.popleft()
-        if fix.marker_age_s <= COAST_AFTER_S or self._seen is None:
+        if fix.marker_age_s <= FRESH_S or self._seen is None:
             t_fix = t - fix.marker_age_s  # the own position when ᵖpᵢ was measured
-            p_fix = min(trail, key=lambda e: abs(e[0] - t_fix))[1]
+            p_fix = trail[-1][1]
+            for t_k, p_k in reversed(trail):  # the newest at or before t_fix (a few entries back)
+                p_fix = p_k
+                if t_k <= t_fix:
+                    break
             self._seen = (T_pb[:3, 3].copy(), p_fix)
             self._platform_shift = np.zeros(3)
             self._t_last = t_fix if math.isfinite(t_fix) else t
-        else:  # a prediction: the platform moves as the reference says (F_Fp: its yaw, level)
+        elif fix.stale:  # the marker lost: the agent holds, the platform moves as the reference says
             R_0p = quat_to_rot(vehicle.q_enu_flu) @ T_pb[:3, :3].T
             c, s = R_0p[0, 0], R_0p[1, 0]
             h = math.hypot(c, s) or 1.0

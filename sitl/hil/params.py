@@ -9,9 +9,8 @@ or the ``pxh>`` console). See docs/hil.md for why each is there.
 from __future__ import annotations
 
 import argparse
-import sys
-
 import math
+import sys
 
 import numpy as np
 
@@ -22,7 +21,7 @@ from sitl.airframe import quad_rotor_layout
 from sitl.plant.battery import Battery
 from sitl.config import SitlConfig, load_sitl_config
 
-__all__ = ["HOVER_THETA_DEG", "hover_throttle", "px4_params", "main"]
+__all__ = ["HOVER_THETA_DEG", "vertical_hover_thrust", "px4_params", "main"]
 
 #: the configuration the robot hovers in (the scenarios' and the demo's θ, ``Plant.reset_flat``)
 HOVER_THETA_DEG = 45.0
@@ -33,20 +32,19 @@ _INT = {"SYS_HITL", "SYS_AUTOSTART", "MAV_SYS_ID", "MC_BAT_SCALE_EN", "COM_OBL_R
         f"PWM_MAIN_FUNC{j}" for j in range(1, 5)} | {f"HIL_ACT_FUNC{j}" for j in range(1, 5)}
 
 
-def hover_throttle(robot: RobotParams, instance: int, f_max: float) -> float:
-    """Quadrotor ``instance``'s share of the robot's weight as PX4's throttle: the vertical
-    static hover thrust (:func:`hover_thrusts`, level at θ = ``HOVER_THETA_DEG``) over
-    ``f_max`` [N] (C.1)."""
+def vertical_hover_thrust(robot: RobotParams, instance: int) -> float:
+    """Quadrotor ``instance``'s share of the robot's weight [N]: the vertical component of
+    its static hover thrust (:func:`hover_thrusts`), the robot level at θ = ``HOVER_THETA_DEG``.
+    Over f_max (C.1) it is PX4's ``MPC_THR_HOVER``."""
     q = make_q(np.zeros(3), [1.0, 0.0, 0.0, 0.0], [math.radians(HOVER_THETA_DEG)] * robot.n)
-    return float(hover_thrusts(FPRModel(robot), q)[instance, 2]) / f_max
+    return float(hover_thrusts(FPRModel(robot), q)[instance, 2])
 
 
 def _plant_f_max(robot: RobotParams, cfg: SitlConfig, instance: int) -> float:
     """The plant's f_max (C.2) of quadrotor ``instance`` at the voltage its full battery
     gives at hover (SITL's quadrotors fly from full)."""
     bat = Battery(cfg.battery, cfg.battery.a_f[instance], cfg.battery.b_f[instance])
-    f = hover_throttle(robot, instance, 1.0)  # the vertical hover thrust [N]
-    bat.update(0.0, [f / 4] * 4)
+    bat.update(0.0, [vertical_hover_thrust(robot, instance) / 4] * 4)
     return bat.f_max()
 
 
@@ -74,7 +72,7 @@ def px4_params(
         # AUTO.LAND starts from it (PX4's hover-thrust estimator learns only above 1 m): at
         # PX4's 0.5, where each quadrotor of the robot hovers at ~0.3, a failsafe AUTO.LAND
         # first climbed 0.2-0.4 m, the corners apart (up to 79 deg, docs/failsafes.md)
-        "MPC_THR_HOVER": round(hover_throttle(robot, instance, _plant_f_max(robot, cfg, instance)), 3),
+        "MPC_THR_HOVER": round(vertical_hover_thrust(robot, instance) / _plant_f_max(robot, cfg, instance), 3),
         "COM_RC_IN_MODE": 1,  # no RC transmitter in the loop
         "COM_RCL_EXCEPT": 4,  # ignore RC loss in Offboard
         "NAV_RCL_ACT": 0,

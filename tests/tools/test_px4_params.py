@@ -141,6 +141,8 @@ def test_stream_budget_is_the_agents_streams_in_mavlink2_frames():
     ({}, ("--fence-horizontal", "0"), "--fence-horizontal 0: must be in (0, 10000]"),
     ({}, ("--land-speed", "0.5"), "--land-speed 0.5: must be in [0.6, 2] m/s"),
     ({"link__sysid": 251}, (), "field 'link.sysid' = 251: PX4's MAV_SYS_ID must be 1..250"),
+    ({"battery__b_f": -95.0}, (), "field 'battery': f_max = -3.6 N at 11.4 V (a_f V + b_f, C.2) does not lift"),
+    ({}, ("--hover-cell-v", "2.5"), "--hover-cell-v 2.5: must be in [3.0, 4.35] V"),
 ])
 def test_bad_settings_are_one_line(tmp_path, capsys, change, args, needle):
     f = _write_agent(tmp_path, "uav1", **change)
@@ -206,3 +208,17 @@ def test_real_px4_boots_with_them_and_uses_each(tmp_path, capsys):
                 time.sleep(0.2)
     assert set(got) == set(want), f"not set in PX4: {sorted(set(want) - set(got))}"
     assert all(used == "x" for used in got.values()), f"unused in PX4: {[k for k, u in got.items() if u != 'x']}"
+
+
+def test_hover_throttle_is_the_share_of_the_robot_over_the_calibrated_f_max(tmp_path):
+    """MPC_THR_HOVER: the quadrotor's vertical share of the robot's weight over its own
+    f_max = a_f V + b_f (C.2) at --cells x --hover-cell-v, not PX4's 0.5 (a failsafe
+    AUTO.LAND starts from it: at 0.5 it first climbed and tipped the robot)."""
+    from onboard.model import load_robot
+    from sitl.hil.params import vertical_hover_thrust
+
+    f = _write_agent(tmp_path, "uav1", battery={"a_f": 8.0, "b_f": -60.0})
+    assert _run(tmp_path, "--agents", str(f), "--hover-cell-v", "3.9") == 0
+    _vid, table = parse_qgc((tmp_path / "out" / "uav1.params").read_text())
+    want = vertical_hover_thrust(load_robot(ROOT / "config" / "robot.yaml"), 0) / (8.0 * 3 * 3.9 - 60.0)
+    assert table["MPC_THR_HOVER"][0] == pytest.approx(want, abs=5e-4) and 0.25 < want < 0.45

@@ -147,7 +147,7 @@ def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: st
     ``agent``: its :class:`onboard.runtime.config.AgentConfig`; ``base``: the HIL
     table :func:`sitl.hil.params.px4_params` of the same quadrotor (its shared
     values are taken as they are); ``hover_thrust_n``: its vertical share of the robot's
-    weight [N] (:func:`sitl.hil.params.hover_throttle` at f_max 1), for ``MPC_THR_HOVER``
+    weight [N] (:func:`sitl.hil.params.vertical_hover_thrust`), for ``MPC_THR_HOVER``
     (not set when NaN). Raise ``ValueError`` (one line naming the
     file and field) when the agent's own settings contradict PX4's.
     """
@@ -368,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
     from onboard.model import load_robot
     from onboard.runtime.config import load_agent_config
     from sitl.config import load_sitl_config
-    from sitl.hil.params import hover_throttle, px4_params
+    from sitl.hil.params import px4_params, vertical_hover_thrust
     from tools.certs.pki import agent_cn
 
     try:
@@ -394,7 +394,7 @@ def main(argv: list[str] | None = None) -> int:
                                  "every quadrotor needs its own MAV_SYS_ID")
             seen[agent.link.sysid] = q
             tables[q] = flight_params(agent, px4_params(robot, sitl_cfg, agent.agent, battery_from_sim=False),
-                                      opts, str(f), hover_thrust_n=hover_throttle(robot, agent.agent, 1.0))
+                                      opts, str(f), hover_thrust_n=vertical_hover_thrust(robot, agent.agent))
             if _link_kind(agent.link.url, opts)[0] == "telem2-default":
                 notes.append(f"{q}: `link.url` in {f} is {agent.link.url} (SITL): set it to "
                              "serial:///dev/ttyAMA0:921600 (TELEM2) or udp://:14540 (Ethernet) before deploying")

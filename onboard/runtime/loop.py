@@ -109,6 +109,8 @@ class LoopStats:
         self.lateness = _Ring(window)
         self.intervals = _Ring(window)
         self.durations = _Ring(window)
+        #: the loop thread's own CPU time per tick (wall duration less preemption and stalls)
+        self.cpu_durations = _Ring(window)
         self.ticks = 0
         self.overruns = 0
         #: (start, duration, lateness) [s] of the latest overrun ticks, on the loop's clock
@@ -117,8 +119,9 @@ class LoopStats:
         #: whole-run histogram of lateness, 10 µs bins up to 20 ms (+ overflow bin)
         self.hist = [0] * (_HIST_BINS + 1)
 
-    def record(self, deadline: float, start: float, end: float, overrun: bool) -> None:
+    def record(self, deadline: float, start: float, end: float, overrun: bool, cpu_s: float = math.nan) -> None:
         self.ticks += 1
+        self.cpu_durations.append(cpu_s)
         late = max(0.0, start - deadline)
         self.lateness.append(late)
         self.hist[min(_HIST_BINS, int(late / _HIST_BIN_S))] += 1
@@ -159,6 +162,7 @@ class LoopStats:
             "jitter_p99_total_ms": round(self.jitter_p99_total_s * 1e3, 4),
             "jitter_max_ms": round(self.jitter_max_s * 1e3, 4),
             "tick_duration_p99_ms": round(self.duration_p99_s * 1e3, 4),
+            "tick_cpu_p99_ms": round(self.cpu_durations.pct(99.0) * 1e3, 4),
             #: [start s, duration ms, lateness ms] of the latest overruns
             "overruns_at": [[round(t, 6), round(d * 1e3, 3), round(lt * 1e3, 3)] for t, d, lt in self.overrun_log],
         }
@@ -211,12 +215,12 @@ class RateLoop:
         while not self._stop and (max_ticks is None or n < max_ticks):
             deadline = t0 + k * T
             clock.sleep_until(deadline)
-            start = clock.now()
+            start, c0 = clock.now(), time.thread_time()
             tick(deadline if isinstance(clock, ManualClock) else start)
-            end = clock.now()
+            end, c1 = clock.now(), time.thread_time()
             n += 1
             k += 1
             overrun = end > t0 + k * T
             if overrun:  # skip the deadlines we missed, re-anchor on the next one
                 k = int(math.floor((end - t0) / T)) + 1
-            self.stats.record(deadline, start, end, overrun)
+            self.stats.record(deadline, start, end, overrun, c1 - c0)

@@ -203,6 +203,7 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
     stats, machine = results["agents"], results["machine"]
     worst_p99 = max(s["jitter_p99_total_ms"] for s in stats)
     worst_tick = max(s["tick_duration_p99_ms"] for s in stats)
+    worst_cpu = max(s["tick_cpu_p99_ms"] for s in stats)  # the loop thread's own CPU time: no preemption
     overruns = sum(s["overruns"] for s in stats)
     stalls = [tuple(x) for m in machine for x in m["stalls"]]
     at = [x for s in stats for x in s["overruns_at"]]  # [start s, duration ms, late ms], the last 256 per agent
@@ -212,10 +213,12 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
     others = [x for x, e in zip(at, explained) if not e]
     big = [late for _, late in stalls if late >= 1e-3]
     benchmark.extra_info.update({"window_s": window, "worst_jitter_p99_ms": worst_p99, "worst_tick_p99_ms": worst_tick,
+                                 "worst_tick_cpu_p99_ms": worst_cpu,
                                  "detection_rate_hz": detections, "overruns": overruns,
                                  "overruns_unexplained": unexplained, "agents": stats, "machine": machine})
     print(f"\n3 agents @{HZ:g} Hz ({control}) for {window:g} s: worst jitter p99 {worst_p99:.3f} ms, overruns {overruns}"
-          f" ({overruns - unexplained} during machine stalls, {unexplained} unexplained), worst tick p99 {worst_tick:.3f} ms")
+          f" ({overruns - unexplained} during machine stalls, {unexplained} unexplained), worst tick p99 {worst_tick:.3f} ms"
+          f" (its own CPU time p99 {worst_cpu:.3f} ms)")
     if frames is not None:
         print(f"   camera {CAMERA_HZ:g} Hz: detection rate per agent (telemetry, mid-window) "
               + ", ".join(f"{d:.0f} Hz" for d in detections))

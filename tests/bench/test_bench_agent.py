@@ -61,6 +61,8 @@ CAMERA_HZ = float(os.environ.get("FPR_BENCH_CAMERA_HZ", "30"))
 RT = os.environ.get("FPR_BENCH_RT", "20")
 #: loop rate of the three-agent benchmark (the issue's target is for 250 Hz; 50 Hz is the default rate)
 HZ = float(os.environ.get("FPR_BENCH_AGENT_HZ", "250"))
+#: the agents' telemetry rate (10 Hz: 4 % of the ticks at 250 Hz build and publish one)
+TELEMETRY_HZ = float(os.environ.get("FPR_BENCH_TELEMETRY_HZ", "10"))
 
 
 _tcp_port = free_tcp_port
@@ -145,7 +147,7 @@ def test_bench_three_agents_at_250hz(benchmark, tmp_path: Path, control: str):
             robot_config: config/robot.yaml
             gains_config: config/gains.yaml
             rate_hz: {HZ}
-            telemetry_hz: 10.0
+            telemetry_hz: {TELEMETRY_HZ}
             {camera}
             link: {{url: "udp://127.0.0.1:{udps[i]}", sysid: {i + 1}, autopilot_pin_s: 0.2}}
             bus: {{robot: {robot}, listen: ["tcp/127.0.0.1:{zports[i]}"], connect: {json.dumps(others)}}}

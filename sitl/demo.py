@@ -456,6 +456,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         if faults:
             assert blackbox is not None
             return _fault_flight(args, out, n, faults, phases, children, monitor, blackbox, netns, checkpoint)
+        children.expected_exit.add("gcs")  # its exit ends this loop (a checkpoint between the two: a race)
         while gcs.poll() is None:
             checkpoint("flight")
             monitor.progress()

@@ -19,14 +19,11 @@ solve on these 9x9 systems).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
-if TYPE_CHECKING:
-    from onboard.model import FPRModel
+from onboard.model import FPRModel, make_nu
 
 Array = NDArray[np.float64]
 
@@ -66,10 +63,8 @@ def forward_kinematics(J: Array, v: Array) -> tuple[Array, bool]:
     return np.linalg.lstsq(J, v, rcond=1.0 / COND_MAX)[0], True
 
 
-def hover_thrusts(model: "FPRModel", q: Array) -> Array:
+def hover_thrusts(model: FPRModel, q: Array) -> Array:
     """The static thrusts that hold the robot still at ``q``: ``f = [Jᵀ]† g(q)``
     (2.28 with ν = 0, 2.86, 3.32), one row per quadrotor, (n, 3) in F_0 [N]."""
-    from onboard.model import make_nu
-
     terms = model.evaluate(q, make_nu(np.zeros(3), np.zeros(3), np.zeros(model.n)))
     return distribute(terms.J, terms.g)[0].reshape(model.n, 3)

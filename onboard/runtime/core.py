@@ -528,13 +528,11 @@ class AgentCore:
             return None
         if self.autopilot_land or (self.state == "armed" and vs.armed and not vs.offboard and vs.landed_state
                                    != LANDED_ON_GROUND and not any(a.action == "offboard" for a in self._actions)):
-            # its PX4 flies it: the landing is handed to AUTO.LAND (asked for, and PX4's offboard
-            # loss does it anyway without setpoints), or a restarted agent finds it in the air
-            # without OFFBOARD — or not yet known to be on the ground (EXTENDED_SYS_STATE, 1 Hz,
-            # not in yet: a standby that streamed at once put its PX4 back in OFFBOARD mid-
-            # AUTO.LAND, real time, 71°). A stream would hand it back to OFFBOARD — PX4's offboard loss is a
-            # mode fallback that clears once setpoints return (failsafe.cpp checkModeFallback) —
-            # with this agent's setpoints, mid-landing (a lost link back: 31-50° on real PX4).
+            # its PX4 flies it: the landing is handed to AUTO.LAND, or a (restarted) agent finds it
+            # armed outside OFFBOARD and not known to be on the ground (EXTENDED_SYS_STATE is 1 Hz).
+            # A stream would hand it back to OFFBOARD — PX4's offboard loss is a mode fallback that
+            # clears once setpoints return (failsafe.cpp checkModeFallback) — mid-landing: a lost
+            # link back tipped 31-50°, a standby streaming before the landed state came 71°.
             # (The mode it knows may be a heartbeat old, 1 Hz: not judged from it in a landing.)
             return None
         try:

@@ -39,7 +39,7 @@ from onboard.estimation.reconstruct import reconstruct_agent
 from onboard.messages import AgentInfo
 from onboard.model.geometry import joint_positions
 from onboard.model.params import RobotParams
-from onboard.model.rotations import euler_zyx_to_quat, quat_to_rot, roll_pitch_f, rotate_inv_f, yaw_f
+from onboard.model.rotations import euler_zyx_to_quat, quat_to_rot, roll_pitch_f, rot_z, rotate_inv_f, yaw_f
 from onboard.runtime.types import Estimate, VehicleState
 
 __all__ = ["FRESH_S", "coast_relative_position", "PoseFix", "RelativePoseSource", "DetectionWorker", "MarkerPose", "ZetaEstimator", "PlaceholderEstimator"]
@@ -241,20 +241,16 @@ FRESH_S = 0.1
 _TRAIL_S = 2 * FRESH_S  #: own positions kept: a fresh pose is at most FRESH_S old
 
 
-def coast_relative_position(T_pb: Array, q_enu_flu: Sequence[float], p_enu: Sequence[float],
-                            p_seen: Array, p_enu_seen: Array, platform_shift_enu: Array) -> Array:
-    """ᵖT_bᵢ with ᵖpᵢ moved by the quadrotor's own displacement since it was last seen,
-    less the platform's, ``ᵖpᵢ = ᵖpᵢ,seen + ᵖR₀ (⁰pᵢ − ⁰pᵢ,seen − Δ⁰p_p)`` (⁰pᵢ: the
-    autopilot's position), where the EKF's prediction holds ᵖpᵢ (4.6). Beyond the
+def coast_relative_position(p_seen: Array, R_0p: Array, own_shift_enu: Array) -> Array:
+    """ᵖpᵢ moved by the quadrotor's own displacement since it was last seen, less the
+    platform's: ``ᵖpᵢ = ᵖpᵢ,seen + ᵖR₀ (Δ⁰pᵢ − Δ⁰p_p)`` (``own_shift_enu`` = Δ⁰pᵢ − Δ⁰p_p,
+    ⁰pᵢ the autopilot's position), where the EKF's prediction holds ᵖpᵢ (4.6). Beyond the
     thesis, once the EKF is stale (the marker lost: the robot holds, then descends, so
     the platform's motion is the reference's, without rotation): a quadrotor flying
     blind would otherwise drift unseen (its corner climbed 0.5 m in 3 s on real PX4 and
     tipped the robot). Between detections (not stale) the EKF's hold stands: applied
     there, a platform rotating under teleop (roll 5°) read as the leg moving."""
-    R_0p = quat_to_rot(q_enu_flu) @ T_pb[:3, :3].T  # ⁰R_p = ⁰R_bᵢ ᵖR_bᵢᵀ
-    out = T_pb.copy()
-    out[:3, 3] = p_seen + R_0p.T @ (np.asarray(p_enu, dtype=float) - p_enu_seen - platform_shift_enu)
-    return out
+    return p_seen + R_0p.T @ own_shift_enu
 
 
 class ZetaEstimator:
@@ -270,7 +266,7 @@ class ZetaEstimator:
         self._seen: tuple[Array, Array] | None = None
         self._platform_shift = np.zeros(3)  #: the platform's displacement since, by the reference
         self._t_last = -math.inf
-        self._trail: deque[tuple[float, Array]] = deque()  #: (t, own position) of the last _TRAIL_S
+        self._trail: deque[tuple[float, Sequence[float]]] = deque()  #: (t, own position) of the last _TRAIL_S
 
     def update(self, t: float, vehicle: VehicleState, frames: Sequence[Frame],
                platform_v_fp: Sequence[float] = (0.0, 0.0, 0.0)) -> Estimate | None:
@@ -279,7 +275,7 @@ class ZetaEstimator:
             return None
         T_pb = fix.T_pb
         trail = self._trail
-        trail.append((t, np.array(vehicle.p_enu)))
+        trail.append((t, vehicle.p_enu))
         while t - trail[0][0] > _TRAIL_S:
             trail.popleft()
         if fix.marker_age_s <= FRESH_S or self._seen is None:
@@ -289,18 +285,18 @@ class ZetaEstimator:
                 p_fix = p_k
                 if t_k <= t_fix:
                     break
-            self._seen = (T_pb[:3, 3].copy(), p_fix)
+            self._seen = (T_pb[:3, 3].copy(), np.array(p_fix))
             self._platform_shift = np.zeros(3)
             self._t_last = t_fix if math.isfinite(t_fix) else t
         elif fix.stale:  # the marker lost: the agent holds, the platform moves as the reference says
-            R_0p = quat_to_rot(vehicle.q_enu_flu) @ T_pb[:3, :3].T
-            c, s = R_0p[0, 0], R_0p[1, 0]
-            h = math.hypot(c, s) or 1.0
-            vx, vy, vz = platform_v_fp
-            dt = max(0.0, t - self._t_last)
-            self._platform_shift += dt * np.array([(c * vx - s * vy) / h, (s * vx + c * vy) / h, vz])
-            T_pb = coast_relative_position(T_pb, vehicle.q_enu_flu, vehicle.p_enu, *self._seen, self._platform_shift)
+            R_0p = quat_to_rot(vehicle.q_enu_flu) @ T_pb[:3, :3].T  # ⁰R_p = ⁰R_bᵢ ᵖR_bᵢᵀ
+            v_p = rot_z(math.atan2(R_0p[1, 0], R_0p[0, 0])) @ np.asarray(platform_v_fp, dtype=float)  # F_Fp → F_0
+            self._platform_shift += max(0.0, t - self._t_last) * v_p
             self._t_last = t
+            p_seen, p_enu_seen = self._seen
+            T_pb = T_pb.copy()
+            T_pb[:3, 3] = coast_relative_position(
+                p_seen, R_0p, np.asarray(vehicle.p_enu, dtype=float) - p_enu_seen - self._platform_shift)
         roll, pitch = roll_pitch_f(vehicle.q_enu_flu)
         st = reconstruct_agent(
             self.params, self.index, T_pb, roll, pitch, vehicle.v_body_flu, t, 0.0, not fix.stale, self._anchors

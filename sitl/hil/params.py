@@ -40,12 +40,13 @@ def vertical_hover_thrust(robot: RobotParams, instance: int) -> float:
     return float(hover_thrusts(FPRModel(robot), q)[instance, 2])
 
 
-def _plant_f_max(robot: RobotParams, cfg: SitlConfig, instance: int) -> float:
-    """The plant's f_max (C.2) of quadrotor ``instance`` at the voltage its full battery
-    gives at hover (SITL's quadrotors fly from full)."""
+def _plant_hover_throttle(robot: RobotParams, cfg: SitlConfig, instance: int) -> float:
+    """``MPC_THR_HOVER`` in SITL: :func:`vertical_hover_thrust` over the plant's f_max (C.2)
+    at the voltage its full battery gives at that hover (SITL's quadrotors fly from full)."""
+    f = vertical_hover_thrust(robot, instance)
     bat = Battery(cfg.battery, cfg.battery.a_f[instance], cfg.battery.b_f[instance])
-    bat.update(0.0, [vertical_hover_thrust(robot, instance) / 4] * 4)
-    return bat.f_max()
+    bat.update(0.0, [f / 4] * 4)
+    return f / bat.f_max()
 
 
 def px4_params(
@@ -72,7 +73,7 @@ def px4_params(
         # AUTO.LAND starts from it (PX4's hover-thrust estimator learns only above 1 m): at
         # PX4's 0.5, where each quadrotor of the robot hovers at ~0.3, a failsafe AUTO.LAND
         # first climbed 0.2-0.4 m, the corners apart (up to 79 deg, docs/failsafes.md)
-        "MPC_THR_HOVER": round(vertical_hover_thrust(robot, instance) / _plant_f_max(robot, cfg, instance), 3),
+        "MPC_THR_HOVER": round(_plant_hover_throttle(robot, cfg, instance), 3),
         "COM_RC_IN_MODE": 1,  # no RC transmitter in the loop
         "COM_RCL_EXCEPT": 4,  # ignore RC loss in Offboard
         "NAV_RCL_ACT": 0,

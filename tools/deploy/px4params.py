@@ -151,6 +151,7 @@ def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: st
     (not set when NaN). Raise ``ValueError`` (one line naming the
     file and field) when the agent's own settings contradict PX4's.
     """
+    from onboard.control.config import BatteryThrust
     from onboard.link.url import SerialUrl
 
     fs, link = agent.failsafe, agent.link
@@ -220,7 +221,7 @@ def flight_params(agent, base: dict[str, float], opts: FlightOptions, source: st
     ]
     if math.isfinite(hover_thrust_n):
         v = opts.battery_cells * opts.hover_cell_v
-        f_max = agent.battery.a_f * v + agent.battery.b_f
+        f_max = BatteryThrust(agent.battery.a_f, agent.battery.b_f).f_max(v)
         if not 0 < hover_thrust_n < f_max:
             raise ValueError(f"{source}: field 'battery': f_max = {f_max:.1f} N at {v:.1f} V (a_f V + b_f, C.2) does "
                              f"not lift this quadrotor's share of the robot ({hover_thrust_n:.1f} N)")

@@ -71,6 +71,28 @@ ControllerKind = Literal["motion", "impedance"]
 
 
 def _finite(name: str, value: Any) -> None:
+    """Every float in ``value`` (nested tuples, lists, dicts) is finite.
+
+    The flat cases — a float, a tuple of numbers — take one C-level pass
+    (``math.isfinite`` over the tuple): a message's validation is ~6 of them per
+    agent tick, and the general walk cost a third of the tick's Python calls.
+    """
+    t = type(value)
+    if t is float:
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        return
+    if t is int or t is bool or t is str:
+        return
+    if t is tuple or t is list:
+        try:
+            ok = all(map(math.isfinite, value))
+        except (TypeError, OverflowError):  # nested, strings, an int beyond float: the walk below
+            pass
+        else:
+            if not ok:
+                raise ValueError(f"{name} must be finite, got {value!r}")
+            return
     stack = [value]
     while stack:
         x = stack.pop()
@@ -84,7 +106,8 @@ def _finite(name: str, value: Any) -> None:
 
 
 def _unit(name: str, q: Quat) -> None:
-    n = math.sqrt(sum(c * c for c in q))
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
     if abs(n - 1.0) > QUAT_TOL:
         raise ValueError(f"{name} must be a unit quaternion (w first), norm is {n:.6g}")
 
@@ -141,8 +164,14 @@ class BusMessage(
             raise ValueError(f"schema version {self.v} != {SCHEMA_VERSION}")
         if self.seq < 0:
             raise ValueError(f"seq must be >= 0, got {self.seq}")
-        for name in self.__struct_fields__:
-            _finite(name, getattr(self, name))
+        for name in self.__struct_fields__:  # _finite, its scalar cases inline (~13 fields, every tick)
+            x = getattr(self, name)
+            t = type(x)
+            if t is float:
+                if not math.isfinite(x):
+                    raise ValueError(f"{name} must be finite, got {x!r}")
+            elif t is not int and t is not bool and t is not str:
+                _finite(name, x)
         self._check()
 
     def _check(self) -> None:

@@ -24,7 +24,8 @@ class ZenohBusPort:
         r = bus.cfg.robot
         self._info_keys = [keys.agent_info(r, j) for j in range(n)]
         self._teleop_key = keys.teleop(r)
-        self.peers_in = bus.inbox(keys.all_agents(r, "info"), AgentInfo, polled=True)
+        # our own ζ is on that key too, and the core ignores it (a ζ forged on it comes from another session)
+        self.peers_in = bus.inbox(keys.all_agents(r, "info"), AgentInfo, polled=True, remote_only=True)
         self.teleop_in = bus.inbox(self._teleop_key, Teleop, polled=True)
         self.cmd_in = bus.inbox(keys.command(r), Command, polled=True, queue=64, restart_after_s=0.0)
         self.info_out = bus.publisher(keys.agent_info(r, index), AgentInfo)

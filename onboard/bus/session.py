@@ -437,6 +437,7 @@ class Bus:
         *,
         polled: bool = False,
         buffer: int = 256,
+        remote_only: bool = False,
         **kw: float | int,
     ) -> Inbox[M]:
         """Subscribe ``key_expr``, validating arrivals as ``typ``.
@@ -445,15 +446,18 @@ class Bus:
         (oldest overwritten) and are decoded by the thread that reads the
         inbox, stamped with its clock at that read; no callback, no zenoh
         thread touching Python. ``on_message`` then runs on the reading thread.
+        ``remote_only``: what this session publishes itself never arrives (an
+        agent's own ζ on the all-agents key: a third of its decoding per tick).
         """
         box: Inbox[M] = Inbox(typ, self.clock, self.cfg.wire, on_message=on_message, **kw)  # type: ignore[arg-type]
+        origin = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
         if polled:
             if buffer < 1:
                 raise ValueError(f"buffer = {buffer!r}: must be >= 1")
-            sub = self.session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(buffer))
+            sub = self.session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(buffer), allowed_origin=origin)
             box._sub = sub
         else:
-            sub = self.session.declare_subscriber(key_expr, box._on_sample)
+            sub = self.session.declare_subscriber(key_expr, box._on_sample, allowed_origin=origin)
         self._keep(sub)
         return box
 

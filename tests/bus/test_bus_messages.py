@@ -141,6 +141,25 @@ def test_sender_cannot_build_invalid_message():
         Teleop(theta_rad=[0.1, 0.2, 0.3], theta_rate_rps=[0.0])
 
 
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_number_anywhere_in_a_message_is_refused_on_decode(bad):
+    # flat tuple, list, nested list of tuples, dict: every shape the messages use
+    ok = SimTruth(t_s=0.0, q=[0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.5], nu=[0.0] * 9,
+                  quad_pos_m=[(0.0, 0.0, 1.0)], extra={"wind": 1.0})
+    raw = msgspec.to_builtins(ok)
+    cases = [("external_wrench", (0.0, 0.0, bad, 0.0, 0.0, 0.0)), ("nu", [0.0] * 8 + [bad]),
+             ("quad_pos_m", [(0.0, 0.0, 1.0), (bad, 0.0, 1.0)]), ("extra", {"wind": bad}), ("t_s", bad)]
+    codec = Codec(SimTruth)  # msgpack carries NaN and inf (JSON cannot)
+    for field, value in cases:
+        data = msgspec.msgpack.encode({**raw, field: value})
+        drops = DropCounter()
+        assert codec.try_decode(data, drops) is None, field
+        assert drops["invalid"] == 1, (field, dict(drops))
+    assert codec.try_decode(msgspec.msgpack.encode(raw), DropCounter()) == ok
+    with pytest.raises(ValueError, match="v_fp_mps must be finite"):
+        AgentInfo(agent=0, theta_rad=0.5, v_fp_mps=(0.0, bad, 0.0))
+
+
 def test_teleop_chi_order_eq_4_25():
     t = Teleop(v_p_mps=(0.1, 0.2, 0.3), yaw_rate_rps=0.4, pitch_rad=0.5, roll_rad=0.6, theta_rad=[0.7, 0.8, 0.9])
     assert t.chi() == [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]

@@ -239,3 +239,21 @@ def test_polled_inbox_decodes_on_the_reading_thread(pair):
     assert seen_on and set(seen_on) == {threading.get_ident()}  # callbacks ran here, not on zenoh's threads
     with pytest.raises(ValueError, match="buffer"):
         a.inbox("x/y", AgentInfo, polled=True, buffer=0)
+
+
+def test_remote_only_inbox_never_sees_its_own_sessions_samples(pair):
+    """An agent's peers inbox (all agents' ζ) skips its own ζ before decoding; a
+    sample on the same key from another session (a peer, or a forger) still arrives."""
+    a, b, _ = pair
+    key = keys.agent_info(ROBOT, 0)
+    remote = a.inbox(keys.all_agents(ROBOT, "info"), AgentInfo, polled=True, remote_only=True)
+    every = a.inbox(keys.all_agents(ROBOT, "info"), AgentInfo, polled=True)
+    own, other = a.publisher(key, AgentInfo), b.publisher(key, AgentInfo)
+    time.sleep(0.2)
+    own.put(info(0, 1))
+    time.sleep(0.2)
+    assert remote.latest(key) is None and remote.received == 0
+    assert every.latest(key).msg.seq == 1
+    other.put(info(0, 7))
+    time.sleep(0.2)
+    assert remote.latest(key).msg.seq == 7 and remote.received == 1

@@ -117,7 +117,8 @@ def margins_of(ws: WrenchSet) -> Margins:
 
 def _margins_any_n(problem: WrenchProblem, ats: ThrustSet) -> Margins:
     """``margins_of(wrench_set(problem, ats))`` without building the H-rep: the
-    minima are taken over the facets as they are enumerated (:func:`facet_margins`)."""
+    minima are taken over the facets as they are enumerated (:func:`facet_margins`; for
+    n >= 5 the compiled branch and bound of :mod:`onboard.wrench.facets_jit`, same minima)."""
     if problem.A.shape[0] == 4:
         m4 = margins_four(problem, ats)
         if m4 is not None:
@@ -129,8 +130,14 @@ def _margins_any_n(problem: WrenchProblem, ats: ThrustSet) -> Margins:
             return margins_of(WrenchSet(problem, tuple(polys) + (P,), None, i))
         polys.append(P)
     A = problem.A
-    m = facet_margins([P.points @ A[i].T for i, P in enumerate(polys)], [A[i] @ P.basis for i, P in enumerate(polys)],
-                      [P.dim for P in polys], [P.z for P in polys], problem.p, problem.r_p)
+    parts = ([P.points @ A[i].T for i, P in enumerate(polys)], [A[i] @ P.basis for i, P in enumerate(polys)],
+             [P.dim for P in polys], [P.z for P in polys])
+    if len(polys) >= 5:  # the compiled branch and bound (numpy reference without numba)
+        from onboard.wrench.facets_jit import facet_margins_jit
+
+        m = facet_margins_jit(*parts, problem.p, problem.r_p)
+    else:
+        m = facet_margins(*parts, problem.p, problem.r_p)
     if m is None:
         return Margins(0.0, 0.0, 0.0, False, "a limb is at its thrust limit (flat wrench set): zero margin")
     return _judge(*m)

@@ -44,7 +44,10 @@ def test_scenario_on_three_real_px4(name, px4_build, ports, tmp_path, no_px4_lef
     assert r.returncode in (0, 1), r.stderr[-2000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["armed"], r.stderr[-2000:]
-    assert out["passed"], [(c["name"], c["value"], c["limit"]) for c in out["criteria"] if not c["passed"]]
+    # a failure says which criterion, the run's figures and the agents' last events (an
+    # intermittent one must be diagnosable from the CI log alone)
+    assert out["passed"], ([(c["name"], c["value"], c["limit"]) for c in out["criteria"] if not c["passed"]],
+                           out["rmse"], r.stderr[-6000:])
     m = out["rmse"]
     if name == "land-C":
         assert m["touchdown_speed_mps"] < 0.3 and m["landing_to_disarm_s"] < 10.0

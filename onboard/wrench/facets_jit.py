@@ -21,9 +21,12 @@ a branch and bound over the 5-sphere: a cell is the cone over a box on a face of
   (in the leg's plane coordinates ``y = P_jᵀa``) is a direction of ``{P_jᵀa : a in the
   cell}`` (a disc around the centre's image, radius ``Σ_m w_m |P_j[m]|``), or the leg's
   whole plane if that disc holds the origin: the candidate edges of every leg are an
-  angular window of its sorted edge normals. A cell is split (its widest side halved,
-  the child with the lower centre bound first) until the candidate combinations of the
-  two patterns are few, then they are enumerated with the reference's exact sign tests.
+  angular window of its sorted edge normals (then each edge's wall ``a·T_e = 0`` must meet
+  the box). A cell is split (halving the side along which its candidate walls move most)
+  until the candidate combinations of the two patterns are few, then they are enumerated
+  with the reference's exact sign tests, keeping only the normals inside the cell (a
+  facet's normal is in some cell: enumerated there, or in a dropped one). Cells are taken
+  best first (lowest centre bound relative to the running minima), so the minima fall early.
 
 A facet found twice (in two cells, or also by the (2,2,1) pass) changes no minimum, and a
 facet whose normal lies in a dropped cell cannot lower any margin, so the minima are the
@@ -79,7 +82,7 @@ _W_IDX, _W_VIX, _W_SGN = _tables()
 _NCOMB = np.array([1, 6, 15, 20, 15, 6, 1], dtype=np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _wedge(pre, k, V, j, e):
     """pre[k+1] = pre[k] ∧ V[j, e] (pre[k] a k-vector, V[j, e] in R⁶)."""
     for K in range(_NCOMB[k + 1]):
@@ -89,14 +92,14 @@ def _wedge(pre, k, V, j, e):
         pre[k + 1, K] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _dual5(pre, a):
     """The normal ``a`` of the 5-vector pre[5]: ``a·x = (pre[5]∧x)_{012345}``."""
     for m in range(6):
         a[m] = (-1.0 if (5 - m) % 2 else 1.0) * pre[5, 5 - m]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _norm(x, n):
     s = 0.0
     for i in range(n):
@@ -104,7 +107,7 @@ def _norm(x, n):
     return math.sqrt(s)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _normrow(pre, g, n):
     s = 0.0
     for i in range(n):
@@ -112,7 +115,7 @@ def _normrow(pre, g, n):
     return math.sqrt(s)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _h(Q, nv, j, a, sign):
     """Support value of leg j in direction ``sign·a``."""
     best = -np.inf
@@ -121,12 +124,11 @@ def _h(Q, nv, j, a, sign):
         for i in range(6):
             d += a[i] * Q[j, v, i]
         d *= sign
-        if d > best:
-            best = d
+        best = max(best, d)
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _update(mins, a, sign, slack, r):
     """Running minima (ζ, ζ_f, ζ_τ) with the row ``(sign·a, slack)`` (as ``MarginSink``)."""
     nf2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
@@ -136,21 +138,20 @@ def _update(mins, a, sign, slack, r):
         return
     nf, nm = math.sqrt(nf2), math.sqrt(nm2)
     z = slack / math.sqrt(nf2 + r * r * nm2)
-    if z < mins[0]:
-        mins[0] = z
+    mins[0] = min(mins[0], z)
     if nf > 1e-9 * an and slack / nf < mins[1]:
         mins[1] = slack / nf
     if nm > 1e-9 * an and slack / nm < mins[2]:
         mins[2] = slack / nm
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _thresholds(mins, t):
     for i in range(3):
         t[i] = mins[i] + 1e-6 * abs(mins[i]) + 1e-9
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _row(Q, nv, n, a, face, used, p, r, mins, pos, neg, lbx, t):
     """Slack of the rows ``±a`` (faces summed in ``face``, legs in ``used`` fixed) and the minima.
 
@@ -238,10 +239,14 @@ def _two_planes(Q, nv, dim, ne, T, W, Wn, Ph, p, r, mins):
                     _row(Q, nv, n, a, face, used, p, r, mins, pos, neg, lbx, t)
 
 
-@njit(cache=True)
-def _cell_prunable(v, kk, s, u, hw, r, t):
+@njit(cache=True, inline="always")
+def _cell_prunable(v, kk, s, u, hw, r, t, free, up):
     """-1 if ``a·v > t_i N_i(a)`` on the whole cell for the three norms (module docstring),
-    else the first margin i where it may fail."""
+    else the first margin i where it may fail.
+
+    ``t_i > 0``: ``a·v − t_i N_i(a)`` is concave, so it is checked at the box's 32 corners
+    (walked in Gray-code order, ``L > t N`` as ``L > 0, L² > t² N²``); ``t_i <= 0``: the
+    separable bound ``min a·v − t_i min N_i > 0``."""
     # the separable bound first: min a·v over the box against the largest norms
     Lmin = 0.0
     f2 = 0.0
@@ -260,63 +265,83 @@ def _cell_prunable(v, kk, s, u, hw, r, t):
     if (Lmin > 0.0 and Lmin > t[0] * math.sqrt(f2 + r * r * m2) and Lmin > t[1] * math.sqrt(f2)
             and Lmin > t[2] * math.sqrt(m2)):
         return -1
+    for i in range(3):
+        if not math.isfinite(t[i]):
+            return i
+    corners = t[0] > 0.0 or t[1] > 0.0 or t[2] > 0.0
+    if corners:
+        # start at the corner with every free coordinate at its low end
+        L = 0.0
+        nf2 = 0.0
+        nm2 = 0.0
+        q = 0
+        for m in range(6):
+            am = s if m == kk else u[m] - hw[m]
+            up[m] = False
+            if m != kk:
+                free[q] = m
+                q += 1
+            L += am * v[m]
+            if m < 3:
+                nf2 += am * am
+            else:
+                nm2 += am * am
+        t0 = t[0] * t[0]
+        t1 = t[1] * t[1]
+        t2 = t[2] * t[2]
+        r2 = r * r
+        for c in range(32):
+            if c > 0:  # flip the coordinate of the lowest set bit of c (Gray code)
+                b = 0
+                while not (c >> b) & 1:
+                    b += 1
+                m = free[b]
+                old = u[m] + hw[m] if up[m] else u[m] - hw[m]
+                new = u[m] - hw[m] if up[m] else u[m] + hw[m]
+                up[m] = not up[m]
+                L += (new - old) * v[m]
+                if m < 3:
+                    nf2 += new * new - old * old
+                else:
+                    nm2 += new * new - old * old
+            LL = L * L
+            if t[0] > 0.0 and not (L > 0.0 and LL > t0 * (nf2 + r2 * nm2)):
+                return 0
+            if t[1] > 0.0 and not (L > 0.0 and LL > t1 * nf2):
+                return 1
+            if t[2] > 0.0 and not (L > 0.0 and LL > t2 * nm2):
+                return 2
     for which in range(3):
         ti = t[which]
-        if not math.isfinite(ti):
-            return which
         if ti > 0.0:
-            for c in range(32):
-                L = 0.0
-                nf2 = 0.0
-                nm2 = 0.0
-                bit = 0
-                for m in range(6):
-                    if m == kk:
-                        am = s
-                    else:
-                        am = u[m] + (hw[m] if (c >> bit) & 1 else -hw[m])
-                        bit += 1
-                    L += am * v[m]
-                    if m < 3:
-                        nf2 += am * am
-                    else:
-                        nm2 += am * am
-                if which == 0:
-                    N = math.sqrt(nf2 + r * r * nm2)
-                elif which == 1:
-                    N = math.sqrt(nf2)
-                else:
-                    N = math.sqrt(nm2)
-                if not L > ti * N:
-                    return which
-        else:
-            Lmin = 0.0
-            nf2 = 0.0
-            nm2 = 0.0
-            for m in range(6):
-                if m == kk:
-                    Lmin += s * v[m]
-                    lo2 = 1.0
-                else:
-                    Lmin += u[m] * v[m] - abs(v[m]) * hw[m]
-                    lo, hi = u[m] - hw[m], u[m] + hw[m]
-                    lo2 = 0.0 if lo <= 0.0 <= hi else min(lo * lo, hi * hi)
-                if m < 3:
-                    nf2 += lo2
-                else:
-                    nm2 += lo2
-            if which == 0:
-                N = math.sqrt(nf2 + r * r * nm2)
-            elif which == 1:
-                N = math.sqrt(nf2)
+            continue
+        Lmin = 0.0
+        nf2 = 0.0
+        nm2 = 0.0
+        for m in range(6):
+            if m == kk:
+                Lmin += s * v[m]
+                lo2 = 1.0
             else:
-                N = math.sqrt(nm2)
-            if not Lmin - ti * N > 0.0:
-                return which
+                Lmin += u[m] * v[m] - abs(v[m]) * hw[m]
+                a_, b_ = u[m] - hw[m], u[m] + hw[m]
+                lo2 = 0.0 if a_ <= 0.0 <= b_ else min(a_ * a_, b_ * b_)
+            if m < 3:
+                nf2 += lo2
+            else:
+                nm2 += lo2
+        if which == 0:
+            N = math.sqrt(nf2 + r * r * nm2)
+        elif which == 1:
+            N = math.sqrt(nf2)
+        else:
+            N = math.sqrt(nm2)
+        if not Lmin - ti * N > 0.0:
+            return which
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _crosses(c, kk, hw, V, j, e):
     """Whether the hyperplane ``a·V[j, e] = 0`` meets the cell (``a·V[j, e]`` over the box: centre ± radius)."""
     ct = 0.0
@@ -331,7 +356,7 @@ def _crosses(c, kk, hw, V, j, e):
     return abs(ct) <= rad * (1.0 + 1e-7) + 1e-12 * nv_
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _reaches(c, kk, hw, V, j, e):
     """Whether ``a·V[j, e] >= 0`` somewhere in the cell (up to the sign tests' tolerance)."""
     ct = 0.0
@@ -346,8 +371,8 @@ def _reaches(c, kk, hw, V, j, e):
     return ct + rad >= -1e-7 * (abs(ct) + rad) - 1e-12 * nv_
 
 
-@njit(cache=True)
-def _cell_legs(kk, s, u, hw, Q, Z, PT, Prn, WU, nv, ne, dim, T, W, cand, ncand, plane, X, c):
+@njit(cache=True, inline="always")
+def _cell_legs(kk, s, u, hw, Q, Z, PT, Prn, WU, nv, ne, dim, T, W, cand, ncand, plane, X, c, BV):
     """Per leg: support vertex at the centre (X[j]), candidate edges (cand[j, :ncand[j]]),
     whether the leg's plane may be orthogonal to a normal of the cell (plane[j])."""
     n = dim.shape[0]
@@ -365,13 +390,32 @@ def _cell_legs(kk, s, u, hw, Q, Z, PT, Prn, WU, nv, ne, dim, T, W, cand, ncand, 
                 y1 += c[m] * PT[j, 1, m]
                 if m != kk:
                     rho += hw[m] * Prn[j, m]
-            best = -np.inf
-            bv = 0
-            for v in range(nv[j]):
-                d = y0 * Z[j, v, 0] + y1 * Z[j, v, 1]
-                if d > best:
-                    best = d
-                    bv = v
+            # support vertex: hill climbing from the parent cell's (z·y0 is unimodal around a
+            # convex polygon); a tie with a neighbour (a plateau) takes the full scan
+            mv = nv[j]
+            bv = BV[j]
+            best = y0 * Z[j, bv, 0] + y1 * Z[j, bv, 1]
+            tie = False
+            for _step in range(mv):
+                nx = bv + 1 if bv + 1 < mv else 0
+                pv = bv - 1 if bv > 0 else mv - 1
+                dn = y0 * Z[j, nx, 0] + y1 * Z[j, nx, 1]
+                dp = y0 * Z[j, pv, 0] + y1 * Z[j, pv, 1]
+                if dn > best and dn >= dp:
+                    bv, best = nx, dn
+                elif dp > best:
+                    bv, best = pv, dp
+                else:
+                    tie = dn == best or dp == best
+                    break
+            if tie:
+                best = -np.inf
+                for vv in range(mv):
+                    d = y0 * Z[j, vv, 0] + y1 * Z[j, vv, 1]
+                    if d > best:
+                        best = d
+                        bv = vv
+            BV[j] = bv
             for i in range(6):
                 X[j, i] = Q[j, bv, i]
             ny = math.sqrt(y0 * y0 + y1 * y1)
@@ -447,7 +491,7 @@ def _cell_legs(kk, s, u, hw, Q, Z, PT, Prn, WU, nv, ne, dim, T, W, cand, ncand, 
                 X[j, i] = Q[j, 0, i] if nv[j] > 0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _count(ncand, plane, n, e, f):
     """Candidate combinations of the patterns (2,1,1,1) and (1,1,1,1,1) in a cell."""
     e[:] = 0.0
@@ -473,7 +517,7 @@ def _count(ncand, plane, n, e, f):
 
 @njit(cache=True)
 def _enum_combo(legs, r_, plane_leg, cand, ncand, Q, nv, dim, T, W, Wn, Ph, p, r, mins, X, Xsum, t, pre, digit,
-                a, face, used, lbx, kk, s_, u, hw):
+                a, face, used, lbx, kk, s_, u, hw, stats):
     """Every choice of one candidate edge per leg in ``legs[:r_]`` (odometer, prefix wedges
     cached), with the plane of ``plane_leg`` (or none, −1): normals, sign tests, rows."""
     n = dim.shape[0]
@@ -491,6 +535,7 @@ def _enum_combo(legs, r_, plane_leg, cand, ncand, Q, nv, dim, T, W, Wn, Ph, p, r
         for q in range(q0, r_):
             j = legs[q]
             _wedge(pre, g0 + q, T, j, cand[j, digit[q]])
+        stats[3] += 1
         ok = True
         vol = 1.0
         if five:
@@ -511,6 +556,7 @@ def _enum_combo(legs, r_, plane_leg, cand, ncand, Q, nv, dim, T, W, Wn, Ph, p, r
                     break
             ok = ok and lim > 0.0
         if ok:
+            stats[4] += 1
             an = _norm(a, 6)
             pos = lam > 0.0
             neg = lam < 0.0
@@ -526,6 +572,7 @@ def _enum_combo(legs, r_, plane_leg, cand, ncand, Q, nv, dim, T, W, Wn, Ph, p, r
                 pos = pos and sv > -tol
                 neg = neg and sv < tol
             if pos or neg:
+                stats[5] += 1
                 used[:] = False
                 for i in range(6):
                     face[i] = 0.0
@@ -559,32 +606,25 @@ def _enum_combo(legs, r_, plane_leg, cand, ncand, Q, nv, dim, T, W, Wn, Ph, p, r
 
 
 @njit(cache=True)
-def _enum_cell(cand, ncand, plane, Q, nv, dim, T, W, Wn, Ph, p, r, mins, X, t, kk, s_, u, hw):
+def _enum_cell(cand, ncand, plane, Q, nv, dim, T, W, Wn, Ph, p, r, mins, X, t, kk, s_, u, hw, stats,
+               pre, digit, a, face, used, lbx, Xsum, el, legs, idx, sub):
+    """The candidate combinations of a cell (patterns (2,1,1,1) and (1,1,1,1,1)); the rest are work buffers."""
     n = dim.shape[0]
-    pre = np.zeros((6, 20))
-    digit = np.zeros(5, dtype=np.int64)
-    a = np.zeros(6)
-    face = np.zeros(6)
-    used = np.zeros(n, dtype=np.bool_)
-    lbx = np.zeros(6)
-    Xsum = np.zeros(6)
+    pre[0, 0] = 1.0
+    Xsum[:] = 0.0
     for j in range(n):
         for i in range(6):
             Xsum[i] += X[j, i]
-    el = np.empty(n, dtype=np.int64)
     ne_ = 0
     for j in range(n):
         if ncand[j] > 0:
             el[ne_] = j
             ne_ += 1
-    legs = np.empty(5, dtype=np.int64)
-    idx = np.empty(5, dtype=np.int64)
     for pl in range(-1, n):
         if pl >= 0 and not plane[pl]:
             continue
         r_ = 5 if pl < 0 else 3
         # the legs with candidate edges other than the plane's
-        sub = np.empty(n, dtype=np.int64)
         ns = 0
         for q in range(ne_):
             if el[q] != pl:
@@ -599,7 +639,7 @@ def _enum_cell(cand, ncand, plane, Q, nv, dim, T, W, Wn, Ph, p, r, mins, X, t, k
                 legs[q] = sub[idx[q]]
             _thresholds(mins, t)
             _enum_combo(legs, r_, pl, cand, ncand, Q, nv, dim, T, W, Wn, Ph, p, r, mins, X, Xsum, t, pre, digit,
-                        a, face, used, lbx, kk, s_, u, hw)
+                        a, face, used, lbx, kk, s_, u, hw, stats)
             q = r_ - 1
             while q >= 0 and idx[q] == ns - r_ + q:
                 q -= 1
@@ -613,7 +653,7 @@ def _enum_cell(cand, ncand, plane, Q, nv, dim, T, W, Wn, Ph, p, r, mins, X, t, k
 SPLIT_EPS = 1.0  #: weight of the cell's own extent against its walls' in the choice of the side to split
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _key(v, kk, s_, u, r, mins):
     """Priority of a cell: the relative excess of its centre's bound ``a·v/N_i(a)`` over the
     running minima, the smallest over the three margins (lower: examined first)."""
@@ -642,7 +682,7 @@ def _key(v, kk, s_, u, r, mins):
     return key
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _heap_push(hk, hs, size, key, slot):
     i = size
     hk[i] = key
@@ -657,7 +697,7 @@ def _heap_push(hk, hs, size, key, slot):
     return size + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _heap_pop(hk, hs, size):
     slot = hs[0]
     size -= 1
@@ -687,13 +727,15 @@ def _kernel(Q, Z, PT, Prn, Ph, T, W, Wn, WU, nv, ne, dim, p, r, leaf_max, depth_
     n = dim.shape[0]
     _two_planes(Q, nv, dim, ne, T, W, Wn, Ph, p, r, mins)
     t = np.empty(3)
-    stats = np.zeros(3, dtype=np.int64)
+    stats = np.zeros(6, dtype=np.int64)
     cap = 4096
     sk = np.empty(cap, dtype=np.int64)
     ss = np.empty(cap)
     su = np.empty((cap, 6))
     sh = np.empty((cap, 6))
     sd = np.empty(cap, dtype=np.int64)
+    sbv = np.zeros((cap, n), dtype=np.int64)  # the legs' support vertices at the cell's parent
+    BV = np.zeros(n, dtype=np.int64)
     hk = np.empty(cap)
     hs = np.empty(cap, dtype=np.int64)
     free = np.empty(cap, dtype=np.int64)  # free slots (a stack)
@@ -722,6 +764,19 @@ def _kernel(Q, Z, PT, Prn, Ph, T, W, Wn, WU, nv, ne, dim, p, r, leaf_max, depth_
     ebuf = np.zeros(6)
     fbuf = np.zeros(4)
     cu = np.zeros(6)
+    gfree = np.empty(5, dtype=np.int64)
+    gup = np.zeros(6, dtype=np.bool_)
+    w_pre = np.zeros((6, 20))
+    w_digit = np.zeros(5, dtype=np.int64)
+    w_a = np.zeros(6)
+    w_face = np.zeros(6)
+    w_used = np.zeros(n, dtype=np.bool_)
+    w_lbx = np.zeros(6)
+    w_xsum = np.zeros(6)
+    w_el = np.empty(n, dtype=np.int64)
+    w_legs = np.empty(5, dtype=np.int64)
+    w_idx = np.empty(5, dtype=np.int64)
+    w_sub = np.empty(n, dtype=np.int64)
     while size > 0:
         slot, size = _heap_pop(hk, hs, size)
         kk = sk[slot]
@@ -736,21 +791,24 @@ def _kernel(Q, Z, PT, Prn, Ph, T, W, Wn, WU, nv, ne, dim, p, r, leaf_max, depth_
         if stats[0] > cell_max:
             stats[2] = 1
             break
-        _cell_legs(kk, s_, u, hw, Q, Z, PT, Prn, WU, nv, ne, dim, T, W, cand, ncand, plane, X, cbuf)
+        for j in range(n):
+            BV[j] = sbv[slot, j]
+        _cell_legs(kk, s_, u, hw, Q, Z, PT, Prn, WU, nv, ne, dim, T, W, cand, ncand, plane, X, cbuf, BV)
         for i in range(6):
             v[i] = -p[i]
         for j in range(n):
             for i in range(6):
                 v[i] += X[j, i]
         _thresholds(mins, t)
-        if _cell_prunable(v, kk, s_, u, hw, r, t) < 0:
+        if _cell_prunable(v, kk, s_, u, hw, r, t, gfree, gup) < 0:
             continue
         cnt = _count(ncand, plane, n, ebuf, fbuf)
         if cnt == 0.0:
             continue
         if cnt <= leaf_max or depth >= depth_max:
             stats[1] += 1
-            _enum_cell(cand, ncand, plane, Q, nv, dim, T, W, Wn, Ph, p, r, mins, X, t, kk, s_, u, hw)
+            _enum_cell(cand, ncand, plane, Q, nv, dim, T, W, Wn, Ph, p, r, mins, X, t, kk, s_, u, hw, stats,
+                       w_pre, w_digit, w_a, w_face, w_used, w_lbx, w_xsum, w_el, w_legs, w_idx, w_sub)
             continue
         # split the side along which the candidate edges' walls move the most (their
         # linearisation loss), plus the cell's own extent
@@ -779,6 +837,7 @@ def _kernel(Q, Z, PT, Prn, Ph, T, W, Wn, WU, nv, ne, dim, p, r, leaf_max, depth_
             su = np.concatenate((su, np.empty((cap2 - cap, 6))))
             sh = np.concatenate((sh, np.empty((cap2 - cap, 6))))
             sd = np.concatenate((sd, np.empty(cap2 - cap, dtype=np.int64)))
+            sbv = np.concatenate((sbv, np.zeros((cap2 - cap, n), dtype=np.int64)))
             hk = np.concatenate((hk, np.empty(cap2 - cap)))
             hs = np.concatenate((hs, np.empty(cap2 - cap, dtype=np.int64)))
             free = np.concatenate((free, np.empty(cap2 - cap, dtype=np.int64)))
@@ -799,6 +858,8 @@ def _kernel(Q, Z, PT, Prn, Ph, T, W, Wn, WU, nv, ne, dim, p, r, leaf_max, depth_
             su[sl, mm] = u[mm] + (h2 if side == 1 else -h2)
             sh[sl, mm] = h2
             sd[sl] = depth + 1
+            for j in range(n):
+                sbv[sl, j] = BV[j]
             for i in range(6):
                 cu[i] = su[sl, i]
             size = _heap_push(hk, hs, size, _key(v, kk, s_, cu, r, mins), sl)
@@ -849,7 +910,7 @@ def pack(mapped: list[Array], planes: list[Array], dims: list[int], zs: list[Arr
     return Q, Z, PT, Prn, Ph, T, W, Wn, WU, nv, ne, dim
 
 
-LEAF_MAX = 256.0  #: a cell with at most this many candidate combinations is enumerated
+LEAF_MAX = 48.0  #: a cell with at most this many candidate combinations is enumerated
 DEPTH_MAX = 200  #: … and so is any cell this deep (halvings of one side)
 CELL_MAX = 2_000_000  #: beyond this many cells: the numpy reference (degenerate input)
 

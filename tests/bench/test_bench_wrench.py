@@ -197,3 +197,38 @@ def test_margins_per_configuration_against_a_revision(capsys, tmp_path: Path) ->
         lines.append(f"n={n}: {rev} {1e3 * t_old:.2f} ms, now {1e3 * t_new:.2f} ms (x{t_old / t_new:.1f})")
     with capsys.disabled():
         print("\n[wrench margins, slices + facets] " + "; ".join(lines))
+
+
+def test_margins_numpy_vs_kernel_same_run(capsys) -> None:
+    """Issue 21: the margins' facet pass of one configuration, the numpy reference
+    (``facets.facet_margins``) against the compiled branch and bound (``facets_jit``), n = 4, 5,
+    6, 8 (n = 4: the kernel on the general sum; ``capacity_margin`` takes ``four.py`` there),
+    interleaved in this run, best of a few, with the load average; asserts equal margins.
+    The kernel is compiled (or loaded from numba's cache) first: ``warm_up``, timed."""
+    from onboard.wrench import facets_jit, wrench_problem
+    from onboard.wrench.facets import facet_margins
+    from onboard.wrench.polytope import slice_thrust_set
+
+    if not facets_jit.AVAILABLE:
+        pytest.skip("numba is not installed")
+    t_warm = facets_jit.warm_up()
+    lines = []
+    for n in [4, 5, 6, 8]:
+        p = params_n(n)
+        ats = default_thrust_set(p)
+        pb = wrench_problem(p, make_q([0, 0, 0], INCLINED, np.radians(np.linspace(35, 50, n))))
+        polys = [slice_thrust_set(ats, pb.u[i], float(pb.c[i])) for i in range(n)]
+        parts = ([P.points @ pb.A[i].T for i, P in enumerate(polys)], [pb.A[i] @ P.basis for i, P in enumerate(polys)],
+                 [P.dim for P in polys], [P.z for P in polys], pb.p, pb.r_p)
+        stats: dict = {}
+        t_np = t_jit = float("inf")
+        for _ in range({4: 10, 5: 5, 6: 3, 8: 2}[n]):  # interleaved: the other jobs' load hits both alike
+            t_jit = min(t_jit, _best_s(lambda parts=parts, stats=stats: facets_jit.facet_margins_jit(*parts, stats=stats), 1))
+            t_np = min(t_np, _best_s(lambda parts=parts: facet_margins(*parts), 1))
+        a, b = facets_jit.facet_margins_jit(*parts), facet_margins(*parts)
+        assert np.allclose(a, b, rtol=1e-11, atol=1e-9)
+        lines.append(f"n={n}: numpy {1e3 * t_np:.2f} ms, kernel {1e3 * t_jit:.2f} ms (x{t_np / t_jit:.1f}; "
+                     f"{stats['cells']} cells, {stats['leaves']} enumerated)")
+    load = " ".join(Path("/proc/loadavg").read_text().split()[:3]) if Path("/proc/loadavg").exists() else "?"
+    with capsys.disabled():
+        print(f"\n[wrench margins numpy vs kernel, load {load}, warm_up {t_warm:.2f} s] " + "; ".join(lines))

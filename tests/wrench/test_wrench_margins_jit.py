@@ -16,8 +16,13 @@ from hypothesis import strategies as st
 
 from onboard.model import make_q
 from onboard.model.rotations import euler_zyx_to_quat
-from onboard.wrench import capacity_margin, make_thrust_set, wrench_problem, wrench_set
-from onboard.wrench import facets_jit
+from onboard.wrench import (
+    capacity_margin,
+    facets_jit,
+    make_thrust_set,
+    wrench_problem,
+    wrench_set,
+)
 from onboard.wrench.facets import facet_margins
 from onboard.wrench.margins import margins_from_hrep
 
@@ -68,7 +73,7 @@ def test_kernel_equals_reference_and_oracle_n_5_6(n, rpy, data, f_max, tilt) -> 
     legs = data.draw(st.lists(st.floats(12.0, 78.0), min_size=n, max_size=n))
     masses = data.draw(st.lists(st.floats(0.7, 1.5), min_size=n, max_size=n))
     ats = make_thrust_set(f_max, math.radians(tilt), *((8, 16) if n == 6 else (12, 37)))
-    p, q, pb, ws = _case(n, rpy, legs, masses, f_max, tilt, ats)
+    _, _, pb, ws = _case(n, rpy, legs, masses, f_max, tilt, ats)
     if ws.hrep is None:  # a leg cannot be balanced: no facets to look at
         return
     _check(_parts(pb, ws), pb.p, pb.r_p)

@@ -115,7 +115,7 @@ def _normrow(pre, g, n):
     return math.sqrt(s)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _h(Q, nv, j, a, sign):
     """Support value of leg j in direction ``sign·a``."""
     best = -np.inf
@@ -128,7 +128,7 @@ def _h(Q, nv, j, a, sign):
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _update(mins, a, sign, slack, r):
     """Running minima (ζ, ζ_f, ζ_τ) with the row ``(sign·a, slack)`` (as ``MarginSink``)."""
     nf2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
@@ -151,7 +151,7 @@ def _thresholds(mins, t):
         t[i] = mins[i] + 1e-6 * abs(mins[i]) + 1e-9
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _row(Q, nv, n, a, face, used, p, r, mins, pos, neg, lbx, t):
     """Slack of the rows ``±a`` (faces summed in ``face``, legs in ``used`` fixed) and the minima.
 
@@ -239,7 +239,7 @@ def _two_planes(Q, nv, dim, ne, T, W, Wn, Ph, p, r, mins):
                     _row(Q, nv, n, a, face, used, p, r, mins, pos, neg, lbx, t)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cell_prunable(v, kk, s, u, hw, r, t, free, up):
     """-1 if ``a·v > t_i N_i(a)`` on the whole cell for the three norms (module docstring),
     else the first margin i where it may fail.
@@ -371,7 +371,7 @@ def _reaches(c, kk, hw, V, j, e):
     return ct + rad >= -1e-7 * (abs(ct) + rad) - 1e-12 * nv_
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cell_legs(kk, s, u, hw, Q, Z, PT, Prn, WU, nv, ne, dim, T, W, cand, ncand, plane, X, c, BV):
     """Per leg: support vertex at the centre (X[j]), candidate edges (cand[j, :ncand[j]]),
     whether the leg's plane may be orthogonal to a normal of the cell (plane[j])."""
@@ -491,7 +491,7 @@ def _cell_legs(kk, s, u, hw, Q, Z, PT, Prn, WU, nv, ne, dim, T, W, cand, ncand, 
                 X[j, i] = Q[j, 0, i] if nv[j] > 0 else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _count(ncand, plane, n, e, f):
     """Candidate combinations of the patterns (2,1,1,1) and (1,1,1,1,1) in a cell."""
     e[:] = 0.0
@@ -653,7 +653,7 @@ def _enum_cell(cand, ncand, plane, Q, nv, dim, T, W, Wn, Ph, p, r, mins, X, t, k
 SPLIT_EPS = 1.0  #: weight of the cell's own extent against its walls' in the choice of the side to split
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _key(v, kk, s_, u, r, mins):
     """Priority of a cell: the relative excess of its centre's bound ``a·v/N_i(a)`` over the
     running minima, the smallest over the three margins (lower: examined first)."""
@@ -682,7 +682,7 @@ def _key(v, kk, s_, u, r, mins):
     return key
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _heap_push(hk, hs, size, key, slot):
     i = size
     hk[i] = key
@@ -697,7 +697,7 @@ def _heap_push(hk, hs, size, key, slot):
     return size + 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _heap_pop(hk, hs, size):
     slot = hs[0]
     size -= 1

@@ -1,4 +1,5 @@
-"""Exact capacity margins of a Minkowski sum of polygons in R⁶, compiled (numba), n ≥ 5.
+"""Exact capacity margins of a Minkowski sum of polygons in R⁶, compiled (numba), n ≥ 5
+(``_margins_any_n`` takes it for n ≥ 6: at n = 5 the numpy reference is as fast).
 
 Same quantity as :func:`onboard.wrench.facets.facet_margins` (the numpy reference, kept as
 the fallback when numba is not importable): ``min`` over the facets ``(a, b)`` of

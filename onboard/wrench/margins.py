@@ -118,7 +118,7 @@ def margins_of(ws: WrenchSet) -> Margins:
 def _margins_any_n(problem: WrenchProblem, ats: ThrustSet) -> Margins:
     """``margins_of(wrench_set(problem, ats))`` without building the H-rep: the
     minima are taken over the facets as they are enumerated (:func:`facet_margins`; for
-    n >= 5 the compiled branch and bound of :mod:`onboard.wrench.facets_jit`, same minima)."""
+    n >= 6 the compiled branch and bound of :mod:`onboard.wrench.facets_jit`, same minima)."""
     if problem.A.shape[0] == 4:
         m4 = margins_four(problem, ats)
         if m4 is not None:
@@ -132,7 +132,8 @@ def _margins_any_n(problem: WrenchProblem, ats: ThrustSet) -> Margins:
     A = problem.A
     parts = ([P.points @ A[i].T for i, P in enumerate(polys)], [A[i] @ P.basis for i, P in enumerate(polys)],
              [P.dim for P in polys], [P.z for P in polys])
-    if len(polys) >= 5:  # the compiled branch and bound (numpy reference without numba)
+    if len(polys) >= 6:  # the compiled branch and bound (numpy reference without numba; at n = 5
+        # the reference's single choice of five legs is as fast, see tests/bench/test_bench_wrench.py)
         from onboard.wrench.facets_jit import facet_margins_jit
 
         m = facet_margins_jit(*parts, problem.p, problem.r_p)

@@ -202,7 +202,7 @@ def test_margins_per_configuration_against_a_revision(capsys, tmp_path: Path) ->
 def test_margins_numpy_vs_kernel_same_run(capsys) -> None:
     """Issue 21: the margins' facet pass of one configuration, the numpy reference
     (``facets.facet_margins``) against the compiled branch and bound (``facets_jit``), n = 4, 5,
-    6, 8 (n = 4: the kernel on the general sum; ``capacity_margin`` takes ``four.py`` there),
+    6, 8 (``capacity_margin`` takes the kernel for n >= 6; n = 4: ``four.py``, n = 5: the reference),
     interleaved in this run, best of a few, with the load average; asserts equal margins.
     The kernel is compiled (or loaded from numba's cache) first: ``warm_up``, timed."""
     from onboard.wrench import facets_jit, wrench_problem

@@ -107,7 +107,9 @@ def wrench_margin_fn(params: object, which: str = "zeta") -> MarginFn:
     refuses (e.g. a leg angle outside (0, 90)°) counts as inadmissible.
     """
     from onboard.model import make_q
-    from onboard.wrench import WrenchInputError, capacity_margin
+    from onboard.wrench import WrenchInputError, capacity_margin, warm_up_margins
+
+    warm_up_margins(int(params.n))  # type: ignore[attr-defined] # n >= 6: compiled now, not mid-flight
 
     def fn(roll: float, pitch: float, theta: NDArray[np.float64]) -> float:
         q = make_q(np.zeros(3), platform_quat(roll, pitch), theta)

@@ -106,7 +106,9 @@ def capacity_margins_fn(params: RobotParams) -> MarginFn:
     """(ζ, ζ_f, ζ_τ) of ``onboard.wrench.capacity_margin`` at q with the position
     and yaw dropped (the margin of the flat-frame configuration, as
     :func:`gcs.envelope.wrench_margin_fn`); NaNs where the package refuses q."""
-    from onboard.wrench import WrenchInputError, capacity_margin
+    from onboard.wrench import WrenchInputError, capacity_margin, warm_up_margins
+
+    warm_up_margins(params.n)  # n >= 6: compiled now, not at the first frame
 
     def fn(q: Array) -> tuple[float, float, float]:
         roll, pitch, _ = quat_to_euler_zyx(q[3:7])

@@ -28,7 +28,7 @@ from onboard.wrench.api import (
     leg_sweep,
 )
 from onboard.wrench.errors import WrenchInputError
-from onboard.wrench.margins import Margins, WrenchSet, margins_of, wrench_set
+from onboard.wrench.margins import Margins, WrenchSet, margins_of, warm_up_margins, wrench_set
 from onboard.wrench.maps import OrientationMap, orientation_map
 from onboard.wrench.models import MODELS, WrenchProblem, wrench_problem
 from onboard.wrench.thrust_set import PRESETS, ThrustSet, exact_volume, make_thrust_set, preset_thrust_set
@@ -55,6 +55,7 @@ __all__ = [
     "margins_of",
     "orientation_map",
     "preset_thrust_set",
+    "warm_up_margins",
     "wrench_problem",
     "wrench_set",
 ]

@@ -115,6 +115,21 @@ def margins_of(ws: WrenchSet) -> Margins:
     return _judge(*margins_from_hrep(ws.hrep, pb.p, pb.r_p))
 
 
+#: legs from which the margins take the compiled kernel (at n = 5 the reference's single
+#: choice of five legs is as fast: tests/bench/test_bench_wrench.py)
+JIT_MIN_LEGS = 6
+
+
+def warm_up_margins(n: int) -> float:
+    """Compile (or load from numba's cache) what the margins of an ``n``-leg robot run, so
+    that no first evaluation pays it (14–50 s cold, 0.3 s cached); seconds taken, 0 if none."""
+    if n < JIT_MIN_LEGS:
+        return 0.0
+    from onboard.wrench.facets_jit import warm_up
+
+    return warm_up()
+
+
 def _margins_any_n(problem: WrenchProblem, ats: ThrustSet) -> Margins:
     """``margins_of(wrench_set(problem, ats))`` without building the H-rep: the
     minima are taken over the facets as they are enumerated (:func:`facet_margins`; for
@@ -132,8 +147,7 @@ def _margins_any_n(problem: WrenchProblem, ats: ThrustSet) -> Margins:
     A = problem.A
     parts = ([P.points @ A[i].T for i, P in enumerate(polys)], [A[i] @ P.basis for i, P in enumerate(polys)],
              [P.dim for P in polys], [P.z for P in polys])
-    if len(polys) >= 6:  # the compiled branch and bound (numpy reference without numba; at n = 5
-        # the reference's single choice of five legs is as fast, see tests/bench/test_bench_wrench.py)
+    if len(polys) >= JIT_MIN_LEGS:  # the compiled branch and bound (numpy reference without numba)
         from onboard.wrench.facets_jit import facet_margins_jit
 
         m = facet_margins_jit(*parts, problem.p, problem.r_p)

@@ -150,5 +150,10 @@ def test_flat_sum_is_none_like_the_reference() -> None:
     assert facet_margins(mapped, planes, [2] * 5, zs, p, 0.127) is None
 
 
-def test_warm_up_compiles_and_returns_a_time() -> None:
-    assert facets_jit.warm_up() >= 0.0
+def test_warm_up_compiles_the_kernel_for_the_robots_that_use_it() -> None:
+    from onboard.wrench import warm_up_margins
+
+    assert warm_up_margins(3) == 0.0 and warm_up_margins(5) == 0.0  # their paths are numpy
+    assert warm_up_margins(6) > 0.0
+    if facets_jit.AVAILABLE:  # compiled (or loaded from the cache): the next call pays nothing
+        assert facets_jit._kernel.signatures

@@ -343,8 +343,8 @@ def _cell_prunable(v, kk, s, u, hw, r, t, free, up):
 
 
 @njit(cache=True, inline="always")
-def _crosses(c, kk, hw, V, j, e):
-    """Whether the hyperplane ``a·V[j, e] = 0`` meets the cell (``a·V[j, e]`` over the box: centre ± radius)."""
+def _span(c, kk, hw, V, j, e):
+    """``a·V[j, e]`` over the cell's box: (value at the centre, radius, ‖V[j, e]‖₁)."""
     ct = 0.0
     rad = 0.0
     nv_ = 0.0
@@ -354,21 +354,20 @@ def _crosses(c, kk, hw, V, j, e):
         nv_ += abs(x)
         if m != kk:
             rad += hw[m] * abs(x)
+    return ct, rad, nv_
+
+
+@njit(cache=True, inline="always")
+def _crosses(c, kk, hw, V, j, e):
+    """Whether the hyperplane ``a·V[j, e] = 0`` meets the cell."""
+    ct, rad, nv_ = _span(c, kk, hw, V, j, e)
     return abs(ct) <= rad * (1.0 + 1e-7) + 1e-12 * nv_
 
 
 @njit(cache=True, inline="always")
 def _reaches(c, kk, hw, V, j, e):
     """Whether ``a·V[j, e] >= 0`` somewhere in the cell (up to the sign tests' tolerance)."""
-    ct = 0.0
-    rad = 0.0
-    nv_ = 0.0
-    for m in range(6):
-        x = V[j, e, m]
-        ct += c[m] * x
-        nv_ += abs(x)
-        if m != kk:
-            rad += hw[m] * abs(x)
+    ct, rad, nv_ = _span(c, kk, hw, V, j, e)
     return ct + rad >= -1e-7 * (abs(ct) + rad) - 1e-12 * nv_
 
 

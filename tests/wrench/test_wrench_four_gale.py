@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull, cKDTree
 
@@ -52,6 +52,12 @@ def _qhull(pb, ats) -> HRep:
     return HRep(eq[:, :6], -eq[:, 6], True)
 
 
+def _distinct(rows: np.ndarray, tol: float = 1e-9) -> int:
+    """Rows that are not within ``tol`` of an earlier one."""
+    dup = {j for _, j in cKDTree(rows).query_pairs(tol)}
+    return rows.shape[0] - len(dup)
+
+
 def _assert_same_rows(pb, ats, old: HRep) -> bool:
     """Every facet of the kernel path is one of the oracle's rows and conversely (unit normal,
     offset). False (nothing compared) if a circuit is near zero: a degenerate (e.g. symmetric)
@@ -62,11 +68,13 @@ def _assert_same_rows(pb, ats, old: HRep) -> bool:
     an = np.linalg.norm(a, axis=1)
     rows = np.c_[a / an[:, None], (slack + a @ pb.p) / an]
     ref = np.c_[old.A, old.b]
-    assert rows.shape[0] == ref.shape[0]
     scale = max(1.0, float(np.abs(ref[:, 6]).max()))
     ref_s, rows_s = ref.copy(), rows.copy()
     ref_s[:, 6] /= scale
     rows_s[:, 6] /= scale
+    # the same facets, each counted once: where a facet is reached by two patterns (legs of
+    # equal angles, e.g. 8° ×4 at pitch 13°) both enumerations keep it twice, not always equally
+    assert _distinct(rows_s) == _distinct(ref_s)
     d1, _ = cKDTree(ref_s).query(rows_s)
     d2, _ = cKDTree(rows_s).query(ref_s)
     assert max(d1.max(), d2.max()) < 1e-9
@@ -78,6 +86,7 @@ def _assert_same_rows(pb, ats, old: HRep) -> bool:
        legs=st.lists(st.floats(8.0, 82.0), min_size=4, max_size=4),
        masses=st.lists(st.floats(0.7, 1.6), min_size=4, max_size=4),
        f_max=st.floats(11.0, 32.0), tilt=st.floats(25.0, 45.0))
+@example(rpy=[0.0, 13.0, 0.0], legs=[8.0] * 4, masses=[1.0] * 4, f_max=11.0, tilt=25.0)  # a CI run's: 1614 vs 1612 rows
 def test_kernel_path_gives_the_oracles_facets_and_margins(rpy, legs, masses, f_max, tilt) -> None:
     """Random robots and configurations (low thrust limits make many of them infeasible)."""
     ats = make_thrust_set(f_max, math.radians(tilt))

@@ -248,21 +248,29 @@ def _cell_prunable(v, kk, s, u, hw, r, t, free, up):
     ``t_i > 0``: ``a·v − t_i N_i(a)`` is concave, so it is checked at the box's 32 corners
     (walked in Gray-code order, ``L > t N`` as ``L > 0, L² > t² N²``); ``t_i <= 0``: the
     separable bound ``min a·v − t_i min N_i > 0``."""
-    # the separable bound first: min a·v over the box against the largest norms
+    # the separable bound first: min a·v over the box against the largest norms (and,
+    # for t_i <= 0 below, the smallest)
     Lmin = 0.0
     f2 = 0.0
     m2 = 0.0
+    lf2 = 0.0
+    lm2 = 0.0
     for m in range(6):
         if m == kk:
             Lmin += s * v[m]
             hi2 = 1.0
+            lo2 = 1.0
         else:
             Lmin += u[m] * v[m] - abs(v[m]) * hw[m]
+            a_, b_ = u[m] - hw[m], u[m] + hw[m]
             hi2 = (abs(u[m]) + hw[m]) ** 2
+            lo2 = 0.0 if a_ <= 0.0 <= b_ else min(a_ * a_, b_ * b_)
         if m < 3:
             f2 += hi2
+            lf2 += lo2
         else:
             m2 += hi2
+            lm2 += lo2
     if (Lmin > 0.0 and Lmin > t[0] * math.sqrt(f2 + r * r * m2) and Lmin > t[1] * math.sqrt(f2)
             and Lmin > t[2] * math.sqrt(m2)):
         return -1
@@ -316,27 +324,12 @@ def _cell_prunable(v, kk, s, u, hw, r, t, free, up):
         ti = t[which]
         if ti > 0.0:
             continue
-        Lmin = 0.0
-        nf2 = 0.0
-        nm2 = 0.0
-        for m in range(6):
-            if m == kk:
-                Lmin += s * v[m]
-                lo2 = 1.0
-            else:
-                Lmin += u[m] * v[m] - abs(v[m]) * hw[m]
-                a_, b_ = u[m] - hw[m], u[m] + hw[m]
-                lo2 = 0.0 if a_ <= 0.0 <= b_ else min(a_ * a_, b_ * b_)
-            if m < 3:
-                nf2 += lo2
-            else:
-                nm2 += lo2
         if which == 0:
-            N = math.sqrt(nf2 + r * r * nm2)
+            N = math.sqrt(lf2 + r * r * lm2)
         elif which == 1:
-            N = math.sqrt(nf2)
+            N = math.sqrt(lf2)
         else:
-            N = math.sqrt(nm2)
+            N = math.sqrt(lm2)
         if not Lmin - ti * N > 0.0:
             return which
     return -1

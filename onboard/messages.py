@@ -71,20 +71,14 @@ ControllerKind = Literal["motion", "impedance"]
 
 
 def _finite(name: str, value: Any) -> None:
-    """Every float in ``value`` (nested tuples, lists, dicts) is finite.
+    """Every float in ``value`` (nested tuples, lists, dicts) is finite. Scalars are
+    judged inline by :meth:`BusMessage.__post_init__`, its only caller.
 
-    The flat cases — a float, a tuple of numbers — take one C-level pass
-    (``math.isfinite`` over the tuple): a message's validation is ~6 of them per
-    agent tick, and the general walk cost a third of the tick's Python calls.
+    A flat tuple or list of numbers takes one C-level pass (``math.isfinite`` over it):
+    a message's validation is ~6 of them per agent tick, and the general walk cost a
+    third of the tick's Python calls.
     """
-    t = type(value)
-    if t is float:
-        if not math.isfinite(value):
-            raise ValueError(f"{name} must be finite, got {value!r}")
-        return
-    if t is int or t is bool or t is str:
-        return
-    if t is tuple or t is list:
+    if type(value) is tuple or type(value) is list:
         try:
             ok = all(map(math.isfinite, value))
         except (TypeError, OverflowError):  # nested, strings, an int beyond float: the walk below
